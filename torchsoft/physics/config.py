@@ -1,0 +1,123 @@
+"""Simulation settings. Defaults are the paper's VoxCad settings (SPEC section 3)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+
+from torchsoft.physics.robots import resolve_device
+
+_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+BACKENDS = ("auto", "eager", "compiled")
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Physical world, material and evaluation settings.
+
+    Every field may be overridden by keyword; invalid values raise ValueError naming
+    the field and the allowed range.
+
+    Attributes:
+        voxel_size: voxel edge L in metres.
+        youngs_modulus: E of passive tissue and muscle, Pa.
+        hard_modulus: E of the optional hard material, Pa.
+        density: kg/m^3 (1e6 makes a 1 cm voxel weigh 1 kg).
+        gravity: 3-vector, m/s^2.
+        floor: whether the flat floor at z = 0 exists.
+        static_friction, kinetic_friction: Coulomb coefficients mu_s >= mu_d >= 0.
+        internal_damping, global_damping, floor_damping: damping ratios zeta in
+            Voxelyze's sense (see docs/physics.md).
+        dt_fraction: the time step as a fraction of the explicit stability limit.
+        dt: a fixed time step in seconds for every robot, overriding dt_fraction.
+        settle_time: seconds without actuation before fitness is measured.
+        cycles: actuation cycles after the settle, at each robot's own frequency.
+        amplitude: muscle linear size change, s(t) = 1 + amplitude*sin(...).
+        fitness: 'xy' (planar centre-of-mass distance) or 'x' (signed +x distance).
+        max_strain: an edge strained beyond this marks the robot diverged.
+        check_every: steps between divergence checks.
+        device: 'cpu', 'cuda' or 'cuda:N'.
+        dtype: 'float32' or 'float64'.
+        backend: 'eager' (reference), 'compiled' (torch.compile), or 'auto'.
+        chunk_size: robots per compiled call; larger batches are split.
+    """
+
+    voxel_size: float = 0.01
+    youngs_modulus: float = 5e6
+    hard_modulus: float = 5e8
+    density: float = 1e6
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    floor: bool = True
+    static_friction: float = 1.0
+    kinetic_friction: float = 0.5
+    internal_damping: float = 1.0
+    global_damping: float = 0.01
+    floor_damping: float = 0.8
+    dt_fraction: float = 0.9
+    dt: float | None = None
+    settle_time: float = 0.5
+    cycles: float = 20.0
+    amplitude: float = 0.14
+    fitness: str = "xy"
+    max_strain: float = 2.0
+    check_every: int = 64
+    device: str = "cpu"
+    dtype: str = "float32"
+    backend: str = "auto"
+    chunk_size: int = 384
+
+    def __post_init__(self) -> None:
+        for name in ("voxel_size", "youngs_modulus", "hard_modulus", "density", "dt_fraction",
+                     "max_strain"):
+            _positive(name, getattr(self, name))
+        for name in ("static_friction", "kinetic_friction", "internal_damping", "global_damping",
+                     "floor_damping", "settle_time", "cycles"):
+            _non_negative(name, getattr(self, name))
+        if self.dt is not None:
+            _positive("dt", self.dt)
+        if self.kinetic_friction > self.static_friction:
+            raise ValueError(
+                f"kinetic_friction: must be <= static_friction ({self.static_friction}), "
+                f"got {self.kinetic_friction}"
+            )
+        if not (isinstance(self.amplitude, (int, float)) and 0 <= self.amplitude < 1):
+            raise ValueError(f"amplitude: must be in [0, 1), got {self.amplitude!r}")
+        g = tuple(self.gravity) if isinstance(self.gravity, (list, tuple)) else None
+        if g is None or len(g) != 3 or not all(isinstance(c, (int, float)) and math.isfinite(c)
+                                                for c in g):
+            raise ValueError(f"gravity: must be a 3-vector of finite m/s^2, got {self.gravity!r}")
+        object.__setattr__(self, "gravity", tuple(float(c) for c in g))
+        if self.fitness not in ("xy", "x"):
+            raise ValueError(f"fitness: must be 'xy' or 'x', got {self.fitness!r}")
+        if self.dtype not in _DTYPES:
+            raise ValueError(f"dtype: must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend: must be one of {list(BACKENDS)}, got {self.backend!r}")
+        for name in ("check_every", "chunk_size"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name}: must be an int >= 1, got {value!r}")
+        resolve_device(self.device)
+
+    @property
+    def torch_dtype(self) -> torch.dtype:
+        return _DTYPES[self.dtype]
+
+    @property
+    def torch_device(self) -> torch.device:
+        return resolve_device(self.device)
+
+    def replace(self, **changes) -> SimConfig:
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,96 @@
+"""Robot files: a documented, NumPy-readable format for saving and re-simulating robots.
+
+A robot file is an uncompressed NumPy ``.npz`` archive holding:
+
+    format     str      "torchsoft-robots"
+    version    int      1
+    material   uint8    [B, X, Y, Z]  0 empty, 1 passive, 2 muscle, 3 hard
+    phase      float32/64 [B, X, Y, Z]  actuation phase, cycles
+    frequency  float32/64 [B]          actuation frequency, Hz
+    fixed      bool     [B, X, Y, Z]  optional, voxels clamped in place
+    metadata   str      optional JSON object (e.g. recorded fitness, generation, seed)
+
+It can be read without torchsoft: ``numpy.load(path)``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from torchsoft.physics.robots import Robots
+
+FORMAT = "torchsoft-robots"
+VERSION = 1
+
+
+def save_robots(path: str | os.PathLike, robots: Robots, metadata: dict[str, Any] | None = None) -> Path:
+    """Write robots (and optional JSON-serialisable metadata) atomically to ``path``."""
+    path = Path(path)
+    arrays: dict[str, np.ndarray] = {
+        "format": np.array(FORMAT),
+        "version": np.array(VERSION),
+        "material": robots.material.detach().cpu().numpy().astype(np.uint8),
+        "phase": robots.phase.detach().cpu().numpy(),
+        "frequency": robots.frequency.detach().cpu().numpy(),
+    }
+    if robots.fixed is not None:
+        arrays["fixed"] = robots.fixed.detach().cpu().numpy()
+    if metadata is not None:
+        arrays["metadata"] = np.array(json.dumps(metadata))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_robots(path: str | os.PathLike, device: str | torch.device = "cpu") -> Robots:
+    """Read a robot file written by :func:`save_robots`; errors name the bad field."""
+    robots, _ = load_robots_with_metadata(path, device)
+    return robots
+
+
+def load_robots_with_metadata(
+    path: str | os.PathLike, device: str | torch.device = "cpu"
+) -> tuple[Robots, dict[str, Any]]:
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"robot file: {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            fields = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise ValueError(f"robot file: {str(path)!r} is not a torchsoft robot file ({err})") from err
+    if str(fields.get("format", "")) != FORMAT:
+        raise ValueError(f"robot file: {str(path)!r} lacks format={FORMAT!r}")
+    version = int(fields.get("version", -1))
+    if version != VERSION:
+        raise ValueError(f"robot file: version must be {VERSION}, got {version}")
+    for key in ("material", "phase", "frequency"):
+        if key not in fields:
+            raise ValueError(f"robot file: missing array {key!r}")
+    fixed = fields.get("fixed")
+    robots = Robots(
+        material=torch.from_numpy(fields["material"].astype(np.int64)),
+        phase=torch.from_numpy(np.asarray(fields["phase"])),
+        frequency=torch.from_numpy(np.asarray(fields["frequency"])),
+        fixed=None if fixed is None else torch.from_numpy(fixed.astype(bool)),
+    ).to(device)
+    metadata = json.loads(str(fields["metadata"])) if "metadata" in fields else {}
+    return robots, metadata
