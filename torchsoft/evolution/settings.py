@@ -1,0 +1,114 @@
+"""Run settings as plain dataclasses: the schema of ``conf/`` and the library's input.
+
+``scripts/evolve.py`` registers :class:`EvolveSettings` with Hydra's ConfigStore; the
+library itself never imports hydra or omegaconf. :func:`validate` turns the settings into
+checked values and raises ``ValueError`` naming the key and the allowed values.
+"""
+
+import dataclasses
+import math
+from typing import Any
+
+from torchsoft.evolution.ages import PROTECTIONS
+from torchsoft.physics.robots import resolve_device
+
+RESOLUTIONS = {"low": 5, "high": 10}
+
+
+@dataclasses.dataclass
+class LogSettings:
+    """Outputs besides the history.
+
+    Attributes:
+        progress: 'auto' (a bar on a TTY, log lines otherwise), 'bar', 'lines' or 'off'.
+        line_every_s: seconds between plain progress lines.
+        champion_every: generations between champion files; 0 means at every checkpoint.
+        rerun: write a ``trial-<seed>.rrd`` recording per trial.
+    """
+
+    progress: str = "auto"
+    line_every_s: float = 10.0
+    champion_every: int = 0
+    rerun: bool = True
+
+
+@dataclasses.dataclass
+class EvolveSettings:
+    """Everything that defines a run (the user-facing keys of issue 4).
+
+    Attributes:
+        protection: 'none', 'morph' or 'control'.
+        threshold: fraction in [0, 1] of the R**3 cells a body mutation must change for
+            morphological protection to reset its age.
+        resolution: 'low' (R=5), 'high' (R=10) or an int R >= 2.
+        seed: the first trial's seed (>= 0).
+        trials: consecutive seeds from ``seed`` run in one tensor batch.
+        generations: selection generations after the initial population.
+        population: P, parents per trial and children per generation.
+        checkpoint_every: generations between checkpoints.
+        device: 'cpu', 'cuda' or 'cuda:N'.
+        sim: ``torchsoft.SimConfig`` fields (the evaluation).
+        genome: ``torchsoft.genome.GenomeConfig`` fields.
+        log: outputs besides the history.
+    """
+
+    protection: str = "morph"
+    threshold: float = 0.0
+    resolution: Any = "low"
+    seed: int = 0
+    trials: int = 1
+    generations: int = 40
+    population: int = 25
+    checkpoint_every: int = 10
+    device: str = "cpu"
+    sim: dict[str, Any] = dataclasses.field(default_factory=dict)
+    genome: dict[str, Any] = dataclasses.field(default_factory=dict)
+    log: LogSettings = dataclasses.field(default_factory=LogSettings)
+
+
+def resolve_resolution(value: Any) -> int:
+    """R from 'low', 'high' or an int >= 2."""
+    if isinstance(value, str) and value in RESOLUTIONS:
+        return RESOLUTIONS[value]
+    try:
+        r = int(value)
+        ok = not isinstance(value, bool) and float(value) == r and r >= 2
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"resolution: must be 'low' (R=5), 'high' (R=10) or an int >= 2, "
+                         f"got {value!r}")
+    return r
+
+
+def _int_at_least(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name}: must be an int >= {low}, got {value!r}")
+    return value
+
+
+def validate(s: EvolveSettings) -> EvolveSettings:
+    """Check every key; returns ``s`` with ``resolution`` resolved to an int.
+
+    Raises:
+        ValueError: naming the first bad key and its allowed values.
+    """
+    if s.protection not in PROTECTIONS:
+        raise ValueError(f"protection: must be one of {', '.join(PROTECTIONS)}, "
+                         f"got {s.protection!r}")
+    t = s.threshold
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) \
+            or not 0 <= t <= 1:
+        raise ValueError(f"threshold: must be a fraction in [0, 1], got {t!r}")
+    resolution = resolve_resolution(s.resolution)
+    _int_at_least("seed", s.seed, 0)
+    _int_at_least("trials", s.trials, 1)
+    _int_at_least("generations", s.generations, 0)
+    _int_at_least("population", s.population, 1)
+    _int_at_least("checkpoint_every", s.checkpoint_every, 1)
+    _int_at_least("log.champion_every", s.log.champion_every, 0)
+    if s.log.progress not in ("auto", "bar", "lines", "off"):
+        raise ValueError(f"log.progress: must be one of auto, bar, lines, off, "
+                         f"got {s.log.progress!r}")
+    resolve_device(s.device)
+    return dataclasses.replace(s, resolution=resolution, threshold=float(t))
