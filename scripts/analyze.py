@@ -1,0 +1,161 @@
+"""Analyse evolution runs: the paper's tables and figures (Cheney et al. 2018; SPEC section 5).
+
+    python scripts/analyze.py multirun/2026-12-13/10-00-00 [more run or multirun dirs]
+        [--out DIR] [--generations 1000 -1] [--within 1000 -1] [--waterfall-trial SEED]
+        [--morph-generations ...] [--top 10] [--resamples 2000] [--ci-points 300]
+
+Writes to --out (default ``<first path>/analysis``):
+
+    results.md            the results tables (treatments; p-values between and within)
+    results.csv           one row per treatment at the last --generations entry
+    pvalues.csv           rank-sum p-values, between treatments and within each
+    best_fitness.csv      mean best fitness per generation and treatment, with CI columns
+    fitness.png           mean best fitness over generations, CI bands, per treatment
+    waterfall_<t>.png     the rainbow waterfall of one trial per treatment
+    morphologies_<t>.png  best bodies of the top trials at --morph-generations (needs
+                          champions/*.npz in the run directories)
+
+Generations may be negative: -1 is each treatment's last recorded generation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from torchsoft.analysis import (
+    champion_at,
+    find_run_dirs,
+    fitness_curve,
+    pairwise_rows,
+    plot_fitness_curves,
+    plot_morphology_grid,
+    plot_waterfall,
+    read_champions,
+    read_run_info,
+    results_markdown,
+    results_rows,
+    summarize_runs,
+    within_rows,
+    write_csv,
+)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("paths", nargs="+", type=Path, help="run directories or multirun directories")
+    p.add_argument("--out", type=Path, default=None, help="output directory")
+    p.add_argument("--generations", type=int, nargs="+", default=[-1],
+                   help="generations for the between-treatment tests; the last one is the "
+                        "table's generation (default: -1, the last)")
+    p.add_argument("--within", type=int, nargs=2, metavar=("G1", "G2"), default=None,
+                   help="within-treatment test from G1 to G2 (default: 20%% of the run to "
+                        "the end, i.e. 1000 -> 5000 for the paper)")
+    p.add_argument("--waterfall-trial", type=int, default=None,
+                   help="seed of the waterfall trial (default: each treatment's smallest)")
+    p.add_argument("--morph-generations", type=int, nargs="+", default=None,
+                   help="rows of the morphology grid (default: --generations)")
+    p.add_argument("--top", type=int, default=10, help="trials per morphology-grid row")
+    p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
+    p.add_argument("--confidence", type=float, default=0.95, help="CI level")
+    p.add_argument("--ci-points", type=int, default=300,
+                   help="generations at which the fitness curve's CI is bootstrapped")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    start = time.perf_counter()
+    out = args.out or args.paths[0] / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        runs = [read_run_info(d) for d in find_run_dirs(args.paths)]
+    except ValueError as err:
+        print(f"analyze: {err}", file=sys.stderr)
+        return 2
+    summaries = summarize_runs(runs, waterfall_seed=args.waterfall_trial)
+    print(f"read {len(runs)} run(s), {sum(len(s.seeds) for s in summaries.values())} trial(s) "
+          f"in {time.perf_counter() - start:.1f} s")
+    ci = dict(confidence=args.confidence, n_resamples=args.resamples, seed=args.seed)
+
+    results = results_rows(summaries, args.generations[-1], **ci)
+    last = min(int(s.generations[-1]) for s in summaries.values())
+    g1, g2 = args.within if args.within else (round(0.2 * last), -1)
+    pvalues = pairwise_rows(summaries, args.generations) + within_rows(summaries, g1, g2)
+    write_csv(results, out / "results.csv")
+    write_csv(pvalues, out / "pvalues.csv")
+    (out / "results.md").write_text(results_markdown(results, pvalues))
+
+    curves, curve_rows = {}, []
+    for t, s in summaries.items():
+        gens, mean, ci_gens, low, high = fitness_curve(s, ci_points=args.ci_points, **ci)
+        curves[t.label] = (gens, mean, ci_gens, low, high)
+        at = dict(zip(ci_gens.tolist(), zip(low.tolist(), high.tolist(), strict=True),
+                      strict=True))
+        for g, m in zip(gens.tolist(), mean.tolist(), strict=True):
+            lo, hi = at.get(g, ("", ""))
+            curve_rows.append({"treatment": t.label, "generation": g, "mean": m,
+                               "ci_low": lo, "ci_high": hi, "trials": len(s.seeds)})
+    write_csv(curve_rows, out / "best_fitness.csv")
+    plot_fitness_curves(curves, out / "fitness.png", title="best fitness (mean, 95% CI)")
+
+    for t, s in summaries.items():
+        w = s.waterfall
+        if w is None:
+            print(f"{t.label}: no trial {args.waterfall_trial}; no waterfall", file=sys.stderr)
+            continue
+        plot_waterfall(w.generation, w.fitness, w.morph_id, out / f"waterfall_{slug(t.label)}.png",
+                       title=f"{t.label}, trial {w.seed}")
+
+    morph_gens = args.morph_generations or args.generations
+    for t, s in summaries.items():
+        champions = read_champions(s.run_dirs)
+        if not champions:
+            print(f"{t.label}: no champions/*.npz; no morphology grid", file=sys.stderr)
+            continue
+        materials, fitness, labels, row_labels = [], [], [], []
+        for gen in morph_gens:
+            try:
+                best = s.best_at(gen)
+            except ValueError as err:
+                print(f"analyze: {err}", file=sys.stderr)
+                continue
+            g = s.resolve(gen)
+            row_m, row_f, row_l = [], [], []
+            for i in np.argsort(-best, kind="stable")[: args.top]:
+                c = champion_at(champions, int(s.seeds[i]), g)
+                if c is None:
+                    continue
+                row_m.append(c.material)
+                row_f.append(c.fitness if np.isfinite(c.fitness) else float(best[i]))
+                row_l.append(f"seed {c.trial} (g{c.generation})")
+            if row_m:
+                materials.append(row_m)
+                fitness.append(row_f)
+                labels.append(row_l)
+                row_labels.append(f"generation {g}")
+        if materials:
+            plot_morphology_grid(materials, fitness, out / f"morphologies_{slug(t.label)}.png",
+                                 row_labels=row_labels, col_labels=labels,
+                                 title=f"{t.label}: best bodies of the top trials")
+        else:
+            print(f"{t.label}: no champion at the chosen generations", file=sys.stderr)
+
+    print((out / "results.md").read_text())
+    print(f"wrote {out} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def slug(label: str) -> str:
+    """A file-name-safe form of a treatment label: ``morph t=0.2 R=5`` -> ``morph_t0.2_R5``."""
+    return re.sub(r"[^A-Za-z0-9.]+", "_", label.replace("=", "")).strip("_")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,89 @@
+"""Analysis of evolution runs: the statistics and figures of Cheney et al. (2018).
+
+Reads only the files a run writes (SPEC section 5): ``history.parquet``, ``run.json``
+(or ``.hydra/config.yaml``) and ``champions/*.npz``. Data flows:
+
+    runs (find, treatment) -> history (columns) -> measures, overtakes (per trial)
+    -> summary (per treatment) -> statistics -> report (tables), figures (PNG)
+
+``scripts/analyze.py`` is the command line over these functions.
+"""
+
+from torchsoft.analysis.champions import Champion, champion_at, read_champion_file, read_champions
+from torchsoft.analysis.figures import (
+    morph_colors,
+    plot_fitness_curves,
+    plot_morphology_grid,
+    plot_waterfall,
+)
+from torchsoft.analysis.history import History, read_history
+from torchsoft.analysis.measures import (
+    age_zero_points,
+    best_per_generation,
+    best_so_far_holders,
+    best_so_far_turnover,
+)
+from torchsoft.analysis.overtakes import (
+    controller_lineage,
+    controller_overtakes,
+    find_overtakes,
+    morphological_overtakes,
+)
+from torchsoft.analysis.report import (
+    fitness_curve,
+    pairwise_rows,
+    results_markdown,
+    results_rows,
+    within_rows,
+    write_csv,
+)
+from torchsoft.analysis.runs import RunInfo, Treatment, find_run_dirs, read_run_info
+from torchsoft.analysis.statistics import MeanCI, Trend, linear_trend, mean_ci, rank_sum_p
+from torchsoft.analysis.summary import (
+    TreatmentSummary,
+    TrialSummary,
+    Waterfall,
+    summarize_runs,
+    summarize_trial,
+)
+
+__all__ = [
+    "Champion",
+    "History",
+    "MeanCI",
+    "RunInfo",
+    "Treatment",
+    "TreatmentSummary",
+    "TrialSummary",
+    "Trend",
+    "Waterfall",
+    "age_zero_points",
+    "best_per_generation",
+    "best_so_far_holders",
+    "best_so_far_turnover",
+    "champion_at",
+    "controller_lineage",
+    "controller_overtakes",
+    "find_overtakes",
+    "find_run_dirs",
+    "fitness_curve",
+    "linear_trend",
+    "mean_ci",
+    "morph_colors",
+    "morphological_overtakes",
+    "pairwise_rows",
+    "plot_fitness_curves",
+    "plot_morphology_grid",
+    "plot_waterfall",
+    "rank_sum_p",
+    "read_champion_file",
+    "read_champions",
+    "read_history",
+    "read_run_info",
+    "results_markdown",
+    "results_rows",
+    "summarize_runs",
+    "summarize_trial",
+    "within_rows",
+    "write_csv",
+]

@@ -1,0 +1,149 @@
+"""Reading a run's history: the per-individual, per-generation Parquet table (SPEC section 5).
+
+``history.parquet`` (a file, or a directory of part files; any number of row groups)
+holds one row per individual per generation that took part in selection, that is that
+generation's parents and children:
+
+    trial          int      the trial's seed
+    generation     int
+    id             int64    unique within a trial
+    parent_id      int64    -1 for the initial population
+    morph_id       int64    a hash of the voxel labels
+    mutation       string   "init" | "body" | "control": what made this individual
+    voxels_changed int      (not read here)
+    age            int
+    fitness        float    -inf when diverged
+    diverged       bool
+    survived       bool     (not read here)
+
+Only the columns analysis needs are read, batch by batch through ``pyarrow.dataset``,
+into compact NumPy arrays; rows are then sorted by (trial, generation), so that each
+trial is one contiguous slice. Diverged rows and NaN fitness read as ``-inf``: they can
+never be a best.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.dataset as ds
+
+MUTATIONS = ("init", "body", "control")
+INIT, BODY, CONTROL = 0, 1, 2
+COLUMNS = ("trial", "generation", "id", "parent_id", "morph_id", "mutation", "age", "fitness")
+
+_DTYPES = {
+    "trial": np.int64,
+    "generation": np.int32,
+    "id": np.int64,
+    "parent_id": np.int64,
+    "morph_id": np.int64,
+    "age": np.int32,
+    "fitness": np.float64,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class History:
+    """A run's history as NumPy columns, sorted by (trial, generation); R rows.
+
+    Fields:
+        trial: [R] int64 seed.
+        generation: [R] int32.
+        id: [R] int64, unique within a trial.
+        parent_id: [R] int64, -1 for the initial population.
+        morph_id: [R] int64 morphology hash.
+        mutation: [R] int8, INIT / BODY / CONTROL (-1 for an unknown string).
+        age: [R] int32.
+        fitness: [R] float64; -inf for diverged individuals.
+    """
+
+    trial: np.ndarray
+    generation: np.ndarray
+    id: np.ndarray
+    parent_id: np.ndarray
+    morph_id: np.ndarray
+    mutation: np.ndarray
+    age: np.ndarray
+    fitness: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.trial)
+
+    @property
+    def trials(self) -> np.ndarray:
+        """[T] the distinct trial seeds, ascending."""
+        return np.unique(self.trial)
+
+    def trial_slices(self) -> Iterator[tuple[int, History]]:
+        """Yield (seed, that trial's rows) for each trial, as views (no copies)."""
+        seeds, starts = np.unique(self.trial, return_index=True)
+        ends = np.append(starts[1:], len(self.trial))
+        for seed, a, b in zip(seeds, starts, ends, strict=True):
+            yield int(seed), self.select(slice(int(a), int(b)))
+
+    def select(self, index: slice | np.ndarray) -> History:
+        return History(**{name: getattr(self, name)[index] for name in COLUMNS})
+
+
+def read_history(path: str | Path, *, batch_size: int = 1 << 20) -> History:
+    """Read the columns analysis needs from ``history.parquet`` (file or directory).
+
+    Args:
+        path: the ``history.parquet`` file or directory, or the run directory holding it.
+        batch_size: rows per streamed record batch.
+    """
+    path = Path(path)
+    if path.is_dir() and (path / "history.parquet").exists():
+        path = path / "history.parquet"
+    if not path.exists():
+        raise ValueError(f"analysis: {str(path)!r} does not exist")
+    dataset = ds.dataset(str(path), format="parquet")
+    names = set(dataset.schema.names)
+    missing = [c for c in COLUMNS if c not in names]
+    if missing:
+        raise ValueError(f"analysis: {str(path)!r} lacks columns {missing}")
+    read = list(COLUMNS) + (["diverged"] if "diverged" in names else [])
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
+    for batch in dataset.to_batches(columns=read, batch_size=batch_size):
+        if batch.num_rows == 0:
+            continue
+        for name in COLUMNS:
+            col = batch.column(name)
+            if name == "mutation":
+                parts[name].append(_mutation_codes(col))
+            elif name == "fitness":
+                fit = _numpy(col, np.float64).copy()
+                if "diverged" in batch.schema.names:
+                    fit[_numpy(batch.column("diverged"), np.bool_)] = -np.inf
+                fit[np.isnan(fit)] = -np.inf
+                parts[name].append(fit)
+            else:
+                parts[name].append(_numpy(col, _DTYPES[name]))
+    if not parts["trial"]:
+        raise ValueError(f"analysis: {str(path)!r} holds no rows")
+    cols = {name: np.concatenate(chunks) for name, chunks in parts.items()}
+    del parts
+    order = np.lexsort((cols["generation"], cols["trial"]))
+    if not np.array_equal(order, np.arange(len(order))):
+        cols = {name: arr[order] for name, arr in cols.items()}
+    return History(**cols)
+
+
+def _numpy(col: pa.Array, dtype: type) -> np.ndarray:
+    if col.null_count:
+        raise ValueError(f"analysis: history column of type {col.type} has nulls")
+    return np.asarray(col.to_numpy(zero_copy_only=False), dtype=dtype)
+
+
+def _mutation_codes(col: pa.Array) -> np.ndarray:
+    if pa.types.is_dictionary(col.type):  # decode the few dictionary words, not every row
+        words = _mutation_codes(col.dictionary)
+        return words[_numpy(col.indices, np.int64)]
+    codes = pc.index_in(col, value_set=pa.array(MUTATIONS, type=col.type))
+    return np.asarray(codes.fill_null(-1).to_numpy(zero_copy_only=False), dtype=np.int8)

@@ -1,0 +1,214 @@
+"""The paper's results tables (Cheney et al. 2018, tables 1-2) as rows, CSV and Markdown.
+
+:func:`results_rows` gives one row per treatment: mean best fitness at a generation with
+its bootstrap CI, mean overtakes (morphological; controller-lineage) and mean
+best-so-far turnover with CIs, and the age-zero fitness trend. :func:`pairwise_rows`
+gives the Wilcoxon rank-sum p-value of the best fitness between every two treatments at
+each chosen generation, and :func:`within_rows` the p-value inside each treatment from
+generation g1 to g2 (the paper's "progress stalls" test). Rows are plain dicts, so the
+CSV and Markdown writers need nothing but the standard library.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from torchsoft.analysis.runs import Treatment
+from torchsoft.analysis.statistics import linear_trend, mean_ci, rank_sum_p
+from torchsoft.analysis.summary import TreatmentSummary
+
+Row = dict[str, Any]
+
+
+def fitness_curve(
+    s: TreatmentSummary, *, ci_points: int = 300, **ci: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Mean best fitness at every generation, and its CI at up to ``ci_points`` evenly
+    spaced generations (always the first and last).
+
+    Returns:
+        (generations [G], mean [G], ci_generations [C], low [C], high [C]).
+    """
+    mean = s.best.mean(axis=0)
+    n = len(s.generations)
+    at = np.unique(np.linspace(0, n - 1, min(n, max(2, ci_points))).round().astype(int))
+    band = mean_ci(s.best[:, at], **ci)
+    return s.generations, mean, s.generations[at], band.low, band.high
+
+
+def results_rows(
+    summaries: Mapping[Treatment, TreatmentSummary], generation: int = -1, **ci: Any
+) -> list[Row]:
+    """One row per treatment, at ``generation`` (negative counts from the end)."""
+    rows = []
+    for t, s in summaries.items():
+        g = s.resolve(generation)
+        best = _maybe_ci(s, generation, **ci)
+        over = mean_ci(s.morph_overtakes.astype(float), **ci)
+        ctrl = mean_ci(s.controller_overtakes.astype(float), **ci)
+        turn = mean_ci(s.turnover.astype(float), **ci)
+        trend = linear_trend(s.age_zero_generation, s.age_zero_fitness)
+        rows.append({
+            "treatment": t.label,
+            "protection": t.protection,
+            "threshold": "" if t.threshold is None else t.threshold,
+            "resolution": t.resolution,
+            "trials": len(s.seeds),
+            "generation": g,
+            "best_fitness": best[0], "best_fitness_low": best[1], "best_fitness_high": best[2],
+            "overtakes": float(over.mean), "overtakes_low": float(over.low),
+            "overtakes_high": float(over.high),
+            "controller_overtakes": float(ctrl.mean),
+            "controller_overtakes_low": float(ctrl.low),
+            "controller_overtakes_high": float(ctrl.high),
+            "best_so_far_morphologies": float(turn.mean),
+            "best_so_far_morphologies_low": float(turn.low),
+            "best_so_far_morphologies_high": float(turn.high),
+            "age0_slope": trend.slope, "age0_p": trend.p, "age0_n": trend.n,
+        })
+    return rows
+
+
+def pairwise_rows(
+    summaries: Mapping[Treatment, TreatmentSummary], generations: Sequence[int]
+) -> list[Row]:
+    """Rank-sum p-values of best fitness between every two treatments, per generation."""
+    rows = []
+    for gen in generations:
+        for a, b in itertools.combinations(summaries.values(), 2):
+            xa, xb = _best_or_none(a, gen), _best_or_none(b, gen)
+            rows.append({
+                "test": "between",
+                "generation": gen,
+                "a": a.treatment.label, "b": b.treatment.label,
+                "a_generation": a.resolve(gen), "b_generation": b.resolve(gen),
+                "a_mean": _mean(xa), "b_mean": _mean(xb),
+                "p": rank_sum_p(xa, xb) if xa is not None and xb is not None else math.nan,
+            })
+    return rows
+
+
+def within_rows(
+    summaries: Mapping[Treatment, TreatmentSummary], g1: int, g2: int
+) -> list[Row]:
+    """Rank-sum p-values of best fitness inside each treatment, generation g1 vs g2."""
+    rows = []
+    for s in summaries.values():
+        x1, x2 = _best_or_none(s, g1), _best_or_none(s, g2)
+        rows.append({
+            "test": "within",
+            "generation": "",
+            "a": s.treatment.label, "b": s.treatment.label,
+            "a_generation": s.resolve(g1), "b_generation": s.resolve(g2),
+            "a_mean": _mean(x1), "b_mean": _mean(x2),
+            "p": rank_sum_p(x1, x2) if x1 is not None and x2 is not None else math.nan,
+        })
+    return rows
+
+
+def write_csv(rows: Iterable[Row], path: str | Path) -> Path:
+    """Write dict rows as CSV (columns from the first row's keys)."""
+    rows = list(rows)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        if rows:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return path
+
+
+def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
+    """The tables as Markdown, laid out like the paper's results tables."""
+    lines = ["# Results", ""]
+    if results:
+        gens = sorted({r["generation"] for r in results})
+        lines += [
+            f"Means over trials at generation {', '.join(map(str, gens))}, "
+            "95% bootstrap CI in brackets.",
+            "",
+            "| treatment | trials | mean best fitness | overtakes | controller overtakes "
+            "| best-so-far morphologies | age-0 fitness slope (p) |",
+            "| --- | ---: | --- | --- | --- | --- | --- |",
+        ]
+        for r in results:
+            lines.append(
+                f"| {r['treatment']} | {r['trials']} "
+                f"| {_ci(r, 'best_fitness')} | {_ci(r, 'overtakes', 1)} "
+                f"| {_ci(r, 'controller_overtakes', 1)} "
+                f"| {_ci(r, 'best_so_far_morphologies', 1)} "
+                f"| {_num(r['age0_slope'], 3, sci=True)} ({_p(r['age0_p'])}, n={r['age0_n']}) |"
+            )
+    between = [r for r in pvalues if r["test"] == "between"]
+    if between:
+        lines += ["", "## Between treatments (Wilcoxon rank-sum on best fitness)", "",
+                  "| generation | A | B | mean A | mean B | p |",
+                  "| ---: | --- | --- | ---: | ---: | ---: |"]
+        for r in between:
+            lines.append(f"| {_gen(r)} | {r['a']} | {r['b']} | {_num(r['a_mean'])} "
+                         f"| {_num(r['b_mean'])} | {_p(r['p'])} |")
+    within = [r for r in pvalues if r["test"] == "within"]
+    if within:
+        lines += ["", "## Within a treatment, generation g1 vs g2 (rank-sum)", "",
+                  "| treatment | g1 | g2 | mean at g1 | mean at g2 | p |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        for r in within:
+            lines.append(f"| {r['a']} | {r['a_generation']} | {r['b_generation']} "
+                         f"| {_num(r['a_mean'])} | {_num(r['b_mean'])} | {_p(r['p'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def _maybe_ci(s: TreatmentSummary, generation: int, **ci: Any) -> tuple[float, float, float]:
+    x = _best_or_none(s, generation)
+    if x is None:
+        return math.nan, math.nan, math.nan
+    res = mean_ci(x, **ci)
+    return float(res.mean), float(res.low), float(res.high)
+
+
+def _best_or_none(s: TreatmentSummary, generation: int) -> np.ndarray | None:
+    try:
+        return s.best_at(generation)
+    except ValueError:
+        return None
+
+
+def _mean(x: np.ndarray | None) -> float:
+    if x is None:
+        return math.nan
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if len(x) else math.nan
+
+
+def _gen(r: Row) -> str:
+    a, b = r["a_generation"], r["b_generation"]
+    return str(a) if a == b else f"{a} / {b}"
+
+
+def _num(x: Any, digits: int = 2, *, sci: bool = False) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return f"{x:.{digits}e}" if sci else f"{x:.{digits}f}"
+
+
+def _p(p: float) -> str:
+    if not math.isfinite(p):
+        return "p n/a"
+    return f"p={p:.2g}"
+
+
+def _ci(r: Row, key: str, digits: int = 2) -> str:
+    mean, low, high = r[key], r[f"{key}_low"], r[f"{key}_high"]
+    if not math.isfinite(mean):
+        return "n/a"
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return _num(mean, digits)
+    return f"{_num(mean, digits)} [{_num(low, digits)}, {_num(high, digits)}]"

@@ -1,0 +1,174 @@
+"""Run directories: find them, and read which treatment each one ran.
+
+A run directory is what one ``scripts/evolve.py`` launch writes (a Hydra run dir, or one
+numbered sub-directory of a Hydra multirun dir). Analysis needs two things from it:
+
+    history.parquet       a Parquet file, or a directory of Parquet part files
+                          (see :mod:`torchsoft.analysis.history` for its columns)
+    run.json              {"protection": str, "threshold": float, "resolution": int,
+                           "seeds": [int, ...], ...}; preferred
+    .hydra/config.yaml    fallback when run.json is missing: keys ``protection`` (a string,
+                          or a group such as ``{name: morph, threshold: 0.2}``),
+                          ``threshold`` and ``resolution`` (an int, ``low``/``high``, or
+                          a group holding one of those)
+
+A *treatment* is the triple (protection, threshold, resolution) that the paper compares
+(Cheney et al. 2018, tables 1-2). The threshold only changes what ``protection=morph``
+does (SPEC section 4), so it is dropped (``None``) for the other protections: runs of
+``none`` that differ only in an unused threshold are one treatment.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+HISTORY_NAME = "history.parquet"
+RUN_JSON = "run.json"
+HYDRA_CONFIG = Path(".hydra") / "config.yaml"
+CHAMPIONS_DIR = "champions"
+
+PROTECTIONS = ("none", "morph", "control")
+RESOLUTION_NAMES = {"low": 5, "high": 10}
+
+
+@dataclass(frozen=True, slots=True, order=True)
+class Treatment:
+    """One experimental condition.
+
+    Fields:
+        protection: ``"none"``, ``"morph"`` or ``"control"``.
+        threshold: the morph-protection threshold (fraction of grid cells); ``None``
+            unless ``protection == "morph"``.
+        resolution: the grid edge R (5 low, 10 high).
+    """
+
+    protection: str
+    threshold: float | None
+    resolution: int
+
+    @property
+    def label(self) -> str:
+        """A short human name, e.g. ``morph t=0.2 R=10`` or ``none R=5``."""
+        thr = "" if self.threshold is None else f" t={self.threshold:g}"
+        return f"{self.protection}{thr} R={self.resolution}"
+
+
+@dataclass(frozen=True, slots=True)
+class RunInfo:
+    """What analysis knows about one run directory.
+
+    Fields:
+        path: the run directory.
+        treatment: its :class:`Treatment`.
+        seeds: the seeds (trials) it declares; empty when only config.yaml was found.
+        source: ``"run.json"`` or ``".hydra/config.yaml"``.
+    """
+
+    path: Path
+    treatment: Treatment
+    seeds: tuple[int, ...] = field(default=())
+    source: str = RUN_JSON
+
+    @property
+    def history(self) -> Path:
+        return self.path / HISTORY_NAME
+
+
+def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
+    """Every run directory at or below ``paths`` (a run dir, or a multirun dir).
+
+    A run directory is a directory holding ``history.parquet`` (file or directory).
+    Raises ValueError if a path does not exist or holds no run directory.
+    """
+    found: list[Path] = []
+    for raw in paths:
+        root = Path(raw)
+        if not root.exists():
+            raise ValueError(f"analysis: path {str(root)!r} does not exist")
+        if (root / HISTORY_NAME).exists():
+            hits = [root]
+        else:
+            hits = sorted(
+                {p.parent for p in root.rglob(HISTORY_NAME) if HISTORY_NAME not in p.parent.parts}
+            )
+        if not hits:
+            raise ValueError(f"analysis: no {HISTORY_NAME} at or below {str(root)!r}")
+        found.extend(h for h in hits if h not in found)
+    return found
+
+
+def read_run_info(run_dir: str | Path) -> RunInfo:
+    """Read a run directory's treatment from run.json, else from .hydra/config.yaml."""
+    run_dir = Path(run_dir)
+    run_json = run_dir / RUN_JSON
+    if run_json.is_file():
+        with open(run_json) as f:
+            cfg = json.load(f)
+        source = RUN_JSON
+    elif (run_dir / HYDRA_CONFIG).is_file():
+        cfg = _read_yaml(run_dir / HYDRA_CONFIG)
+        source = str(HYDRA_CONFIG)
+    else:
+        raise ValueError(f"analysis: {str(run_dir)!r} has neither {RUN_JSON} nor {HYDRA_CONFIG}")
+    if not isinstance(cfg, Mapping):
+        raise ValueError(f"analysis: {str(run_dir / source)!r} is not a mapping")
+    treatment = treatment_from_config(cfg, where=str(run_dir / source))
+    seeds = cfg.get("seeds", cfg.get("seed", ()))
+    if isinstance(seeds, int | str):
+        seeds = [seeds]
+    return RunInfo(run_dir, treatment, tuple(int(s) for s in seeds), source)
+
+
+def treatment_from_config(cfg: Mapping[str, Any], *, where: str = "config") -> Treatment:
+    """The treatment a run.json or Hydra config describes, tolerant of nested groups."""
+    prot_cfg = cfg.get("protection")
+    threshold = cfg.get("threshold")
+    if isinstance(prot_cfg, Mapping):
+        threshold = prot_cfg.get("threshold", threshold)
+        prot_cfg = _first(prot_cfg, ("name", "kind", "type", "protection"))
+    if prot_cfg is None:
+        raise ValueError(f"analysis: {where} has no 'protection'")
+    protection = str(prot_cfg).lower()
+    if protection not in PROTECTIONS:
+        raise ValueError(
+            f"analysis: {where}: protection must be one of {PROTECTIONS}, got {protection!r}"
+        )
+    if protection == "morph":
+        threshold = 0.0 if threshold is None else float(threshold)
+    else:
+        threshold = None
+    return Treatment(protection, threshold, _resolution(cfg.get("resolution"), where))
+
+
+def _resolution(value: Any, where: str) -> int:
+    if isinstance(value, Mapping):
+        value = _first(value, ("size", "R", "r", "edge", "resolution", "value", "name"))
+    if isinstance(value, str):
+        value = RESOLUTION_NAMES.get(value.lower(), value)
+    try:
+        res = int(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"analysis: {where}: cannot read a resolution from {value!r}") from None
+    if res < 2:
+        raise ValueError(f"analysis: {where}: resolution must be >= 2, got {res}")
+    return res
+
+
+def _first(mapping: Mapping[str, Any], keys: tuple[str, ...]) -> Any:
+    for key in keys:
+        if key in mapping:
+            return mapping[key]
+    return None
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        import yaml  # PyYAML, installed with hydra-core; analysis never imports hydra
+    except ImportError as err:  # pragma: no cover - depends on the environment
+        raise ValueError(f"analysis: reading {str(path)!r} needs PyYAML; write run.json") from err
+    with open(path) as f:
+        return yaml.safe_load(f)
