@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{t.label}: no trial {args.waterfall_trial}; no waterfall", file=sys.stderr)
             continue
         plot_waterfall(w.generation, w.fitness, w.morph_id, out / f"waterfall_{slug(t.label)}.png",
-                       title=f"{t.label}, trial {w.seed}")
+                       individual=w.id, title=f"{t.label}, trial {w.seed}")
 
     morph_gens = args.morph_generations or args.generations
     for t, s in summaries.items():

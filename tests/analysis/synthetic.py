@@ -47,7 +47,8 @@ def write_history(path: Path, rows: list[dict], *, parts: int = 1) -> Path:
     """Write hand-made rows (dicts with at least trial, generation, id, parent_id,
     morph_id, mutation, age, fitness) as a file, or as ``parts`` part files in a
     directory named ``history.parquet``."""
-    cols = {name: [r.get(name, _default(name, r)) for r in rows] for name in SCHEMA.names}
+    cols = {name: [r[name] if name in r else _default(name, r) for r in rows]
+            for name in SCHEMA.names}
     table = pa.table({
         name: pa.array(values, type=pa.string() if name == "mutation" else SCHEMA.field(name).type)
         for name, values in cols.items()

@@ -13,7 +13,7 @@ from torchsoft.analysis import (
 )
 from torchsoft.analysis.history import BODY, CONTROL
 
-from .helpers import A, B, C, D, history, overtake_rows
+from .helpers import A, B, C, history, overtake_rows
 from .synthetic import simulate_history
 
 
@@ -79,7 +79,7 @@ def reference_overtakes(h, kind: str) -> set[tuple[int, int]]:
     want = BODY if kind == "morph" else CONTROL
     gens = sorted(set(h.generation.tolist()))
     found = set()
-    for i, row in first.items():
+    for row in first.values():
         if h.mutation[row] != want or int(h.parent_id[row]) not in first:
             continue
         g0 = int(h.generation[row])

@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 from matplotlib import colors as mcolors  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 
 MUSCLE = 2
 _MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -81,6 +82,7 @@ def plot_waterfall(
     morph_id: np.ndarray,
     path: str | Path,
     *,
+    individual: np.ndarray | None = None,
     title: str | None = None,
 ) -> Path:
     """The rainbow waterfall of one trial.
@@ -88,17 +90,31 @@ def plot_waterfall(
     Args:
         generation: [R] int, fitness: [R] float, morph_id: [R] int64: every row.
         path: the PNG to write.
+        individual: [R] int64 ids. With them each individual is one horizontal line over
+            its lifetime (its fitness never changes); without, each row is a point.
     """
     ok = np.isfinite(fitness)
     g, f, m = generation[ok], fitness[ok], morph_id[ok]
     fig, ax = plt.subplots(figsize=(9, 5), dpi=120)
-    ax.scatter(g, f, c=morph_colors(m), s=2.0, marker="s", linewidths=0, rasterized=True)
+    if individual is not None and len(g):
+        ids, first, inverse = np.unique(individual[ok], return_index=True, return_inverse=True)
+        last = np.full(len(ids), -1)
+        np.maximum.at(last, inverse, g)
+        born = g[first]
+        segments = np.stack([np.stack([born, f[first]], 1),
+                             np.stack([last + 1, f[first]], 1)], 1)  # [I, 2, 2]
+        ax.add_collection(LineCollection(segments, colors=morph_colors(m[first]), linewidths=1.0,
+                                         rasterized=True))
+    else:
+        ax.scatter(g, f, c=morph_colors(m), s=2.0, marker="s", linewidths=0, rasterized=True)
     if len(g):
         order = np.argsort(g, kind="stable")
         gens, starts = np.unique(g[order], return_index=True)
         best = np.maximum.accumulate(np.maximum.reduceat(f[order], starts))
-        ax.step(gens, best, where="post", color="k", lw=0.8, label="best so far")
+        ax.step(np.append(gens, gens[-1] + 1), np.append(best, best[-1]), where="post",
+                color="k", lw=0.8, label="best so far")
         ax.legend(frameon=False, loc="lower right")
+        ax.autoscale_view()
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness (voxel lengths)")
     if title:

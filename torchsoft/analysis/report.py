@@ -142,9 +142,9 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
         for r in results:
             lines.append(
                 f"| {r['treatment']} | {r['trials']} "
-                f"| {_ci(r, 'best_fitness')} | {_ci(r, 'overtakes', 1)} "
-                f"| {_ci(r, 'controller_overtakes', 1)} "
-                f"| {_ci(r, 'best_so_far_morphologies', 1)} "
+                f"| {_ci(r, 'best_fitness')} | {_ci(r, 'overtakes')} "
+                f"| {_ci(r, 'controller_overtakes')} "
+                f"| {_ci(r, 'best_so_far_morphologies')} "
                 f"| {_num(r['age0_slope'], 3, sci=True)} ({_p(r['age0_p'])}, n={r['age0_n']}) |"
             )
     between = [r for r in pvalues if r["test"] == "between"]

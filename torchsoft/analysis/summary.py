@@ -55,6 +55,7 @@ class Waterfall:
     generation: np.ndarray
     fitness: np.ndarray
     morph_id: np.ndarray
+    id: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,7 +157,8 @@ def summarize_runs(
             )
             if wanted:
                 falls[run.treatment] = Waterfall(
-                    seed, rows.generation.copy(), rows.fitness.copy(), rows.morph_id.copy()
+                    seed, rows.generation.copy(), rows.fitness.copy(), rows.morph_id.copy(),
+                    rows.id.copy(),
                 )
         del history
     return {

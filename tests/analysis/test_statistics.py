@@ -1,0 +1,64 @@
+"""The statistics wrappers give exactly what SciPy gives on small inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from torchsoft.analysis import linear_trend, mean_ci, rank_sum_p
+
+
+def test_mean_ci_equals_scipy_bootstrap_per_column():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(12, 4))  # [T, G]
+    got = mean_ci(x, n_resamples=999, seed=7)
+    for g in range(4):
+        ref = stats.bootstrap((x[:, g],), np.mean, n_resamples=999, method="BCa",
+                              rng=np.random.default_rng(7))
+        assert got.mean[g] == pytest.approx(x[:, g].mean())
+        # resampling all columns at once draws the same trial indices as one column
+        assert got.low[g] == pytest.approx(ref.confidence_interval.low, rel=1e-12)
+        assert got.high[g] == pytest.approx(ref.confidence_interval.high, rel=1e-12)
+
+
+def test_mean_ci_of_a_vector_is_scalar_and_brackets_the_mean():
+    x = np.arange(10.0)
+    res = mean_ci(x, method="percentile", n_resamples=500)
+    ref = stats.bootstrap((x,), np.mean, n_resamples=500, method="percentile",
+                          rng=np.random.default_rng(0))
+    assert res.mean.shape == ()
+    assert res.low < 4.5 < res.high
+    assert float(res.low) == pytest.approx(ref.confidence_interval.low)
+
+
+def test_mean_ci_degenerate_cases():
+    same = mean_ci(np.full(5, 3.0))
+    assert (same.low, same.high) == (3.0, 3.0)
+    one = mean_ci(np.array([2.0]))
+    assert one.mean == 2.0 and math.isnan(one.low) and math.isnan(one.high)
+    with pytest.raises(ValueError, match="confidence"):
+        mean_ci(np.arange(3.0), confidence=1.5)
+
+
+def test_rank_sum_equals_scipy():
+    rng = np.random.default_rng(2)
+    x, y = rng.normal(size=9), rng.normal(0.8, size=11)
+    assert rank_sum_p(x, y) == pytest.approx(stats.ranksums(x, y).pvalue, rel=1e-12)
+    assert rank_sum_p(np.append(x, -np.inf), y) == pytest.approx(stats.ranksums(x, y).pvalue)
+    assert math.isnan(rank_sum_p(np.array([]), y))
+
+
+def test_linear_trend_equals_scipy_and_is_nan_when_undefined():
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 10, 30)
+    y = 2 * x + rng.normal(size=30)
+    ref = stats.linregress(x, y)
+    t = linear_trend(x, y)
+    assert (t.slope, t.intercept, t.p, t.r) == pytest.approx(
+        (ref.slope, ref.intercept, ref.pvalue, ref.rvalue), rel=1e-12)
+    assert t.n == 30
+    assert math.isnan(linear_trend(np.ones(5), np.arange(5.0)).slope)
+    assert math.isnan(linear_trend(np.arange(2.0), np.arange(2.0)).p)
