@@ -1,0 +1,43 @@
+"""Express genomes as robots the physics can run (SPEC sections 1 and 3).
+
+Both networks of every individual are evaluated over the R^3 grid in one batched
+pass each (`torchsoft.genome.cppn.evaluate`); the output fields become material,
+phase and frequency by `torchsoft.body.morphology`.
+"""
+
+from __future__ import annotations
+
+from torchsoft.body.morphology import (
+    frequency_from_outputs,
+    material_from_outputs,
+    phase_from_outputs,
+)
+from torchsoft.genome.config import N_CONTROL_OUTPUTS, GenomeConfig
+from torchsoft.genome.cppn import evaluate, grid_inputs
+from torchsoft.genome.genomes import Genomes
+from torchsoft.physics.robots import Robots
+from torchsoft.types import Tensor
+
+
+def develop(genomes: Genomes, resolution: int, cfg: GenomeConfig) -> tuple[Tensor, Tensor, Tensor]:
+    """Phenotypes of N genomes on an R^3 grid.
+
+    Returns:
+        material: [N, R, R, R] int64, largest component only.
+        phase: [N, R, R, R] float32, cycles in (-1, 1).
+        frequency: [N] float32, Hz in [base - gain/2, base + gain/2].
+    """
+    inputs = grid_inputs(resolution, genomes.device)
+    body = evaluate(genomes.body, inputs, cfg.n_body_outputs)
+    control = evaluate(genomes.control, inputs, N_CONTROL_OUTPUTS)
+    return (
+        material_from_outputs(body, resolution),
+        phase_from_outputs(control, resolution),
+        frequency_from_outputs(control, cfg.frequency_base, cfg.frequency_gain),
+    )
+
+
+def express(genomes: Genomes, resolution: int, cfg: GenomeConfig) -> Robots:
+    """N genomes -> `ts.Robots` with material [N, R, R, R], phase and frequency [N]."""
+    material, phase, frequency = develop(genomes, resolution, cfg)
+    return Robots(material=material, phase=phase, frequency=frequency)
