@@ -65,6 +65,11 @@ def test_hydra_config_fallback_reads_nested_groups(tmp_path):
     assert info.seeds == (4,)
     assert treatment_from_config({"protection": "Control", "resolution": "low"}) == \
         Treatment("control", None, 5)
+    nested = {"protection": {"name": "morph"}, "evo": {"threshold": 0.3},
+              "body": {"resolution": 7}}
+    assert treatment_from_config(nested) == Treatment("morph", 0.3, 7)
+    with pytest.raises(ValueError, match="resolution"):
+        treatment_from_config({"protection": "none"})
     with pytest.raises(ValueError, match="protection must be"):
         treatment_from_config({"protection": "other", "resolution": 5})
 

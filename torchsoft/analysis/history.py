@@ -109,29 +109,35 @@ def read_history(path: str | Path, *, batch_size: int = 1 << 20) -> History:
     if missing:
         raise ValueError(f"analysis: {str(path)!r} lacks columns {missing}")
     read = list(COLUMNS) + (["diverged"] if "diverged" in names else [])
-    parts: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
-    for batch in dataset.to_batches(columns=read, batch_size=batch_size):
-        if batch.num_rows == 0:
-            continue
+    n = dataset.count_rows()
+    if n == 0:
+        raise ValueError(f"analysis: {str(path)!r} holds no rows")
+    # Filled batch by batch: no list of chunks to concatenate, so no second copy.
+    cols = {c: np.empty(n, dtype=np.int8 if c == "mutation" else _DTYPES[c]) for c in COLUMNS}
+    at = 0
+    # Little read-ahead: it bounds Arrow's buffers (and is no slower on few cores).
+    batches = dataset.to_batches(
+        columns=read, batch_size=batch_size, batch_readahead=2, fragment_readahead=1
+    )
+    for batch in batches:
+        rows = slice(at, at + batch.num_rows)
         for name in COLUMNS:
             col = batch.column(name)
             if name == "mutation":
-                parts[name].append(_mutation_codes(col))
-            elif name == "fitness":
-                fit = _numpy(col, np.float64).copy()
-                if "diverged" in batch.schema.names:
-                    fit[_numpy(batch.column("diverged"), np.bool_)] = -np.inf
-                fit[np.isnan(fit)] = -np.inf
-                parts[name].append(fit)
+                cols[name][rows] = _mutation_codes(col)
             else:
-                parts[name].append(_numpy(col, _DTYPES[name]))
-    if not parts["trial"]:
-        raise ValueError(f"analysis: {str(path)!r} holds no rows")
-    cols = {name: np.concatenate(chunks) for name, chunks in parts.items()}
-    del parts
+                cols[name][rows] = _numpy(col, _DTYPES[name])
+        if "diverged" in batch.schema.names:
+            cols["fitness"][rows][_numpy(batch.column("diverged"), np.bool_)] = -np.inf
+        at += batch.num_rows
+    if at != n:
+        raise ValueError(f"analysis: {str(path)!r} changed while being read")
+    cols["fitness"][np.isnan(cols["fitness"])] = -np.inf
     order = np.lexsort((cols["generation"], cols["trial"]))
-    if not np.array_equal(order, np.arange(len(order))):
-        cols = {name: arr[order] for name, arr in cols.items()}
+    if np.any(order[1:] < order[:-1]):
+        for name in COLUMNS:  # one column at a time bounds the extra memory
+            cols[name] = cols[name][order]
+    del order
     return History(**cols)
 
 

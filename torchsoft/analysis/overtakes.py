@@ -127,10 +127,10 @@ def morphological_overtakes(h: History) -> np.ndarray:
     )
 
 
-def controller_lineage(h: History) -> np.ndarray:
+def controller_lineage(h: History, births=None) -> np.ndarray:
     """Each row's controller lineage: the id of its nearest controller-mutation (or
     initial, or parentless) ancestor-or-self. Returns [R] int64."""
-    ids, first, _, ok = _births(h)
+    ids, first, _, ok = _births(h) if births is None else births
     parent = np.searchsorted(ids, h.parent_id[first])
     root = ~ok | (h.mutation[first] != BODY)
     label = np.where(root, np.arange(len(ids)), np.minimum(parent, len(ids) - 1))
@@ -144,8 +144,9 @@ def controller_lineage(h: History) -> np.ndarray:
 
 def controller_overtakes(h: History) -> np.ndarray:
     """The (P, C) controller-lineage pairs of one trial that overtake: [K, 2] ids."""
-    ids, first, parent_row, ok = _births(h)
-    lineage = controller_lineage(h)
+    births = _births(h)
+    ids, first, parent_row, ok = births
+    lineage = controller_lineage(h, births)
     ctrl = ok & (h.mutation[first] == CONTROL)
     return find_overtakes(
         h.generation,

@@ -130,6 +130,8 @@ def treatment_from_config(cfg: Mapping[str, Any], *, where: str = "config") -> T
     if isinstance(prot_cfg, Mapping):
         threshold = prot_cfg.get("threshold", threshold)
         prot_cfg = _first(prot_cfg, ("name", "kind", "type", "protection"))
+    if threshold is None:
+        threshold = _find_nested(cfg, "threshold")  # e.g. evo.threshold
     if prot_cfg is None:
         raise ValueError(f"analysis: {where} has no 'protection'")
     protection = str(prot_cfg).lower()
@@ -141,7 +143,10 @@ def treatment_from_config(cfg: Mapping[str, Any], *, where: str = "config") -> T
         threshold = 0.0 if threshold is None else float(threshold)
     else:
         threshold = None
-    return Treatment(protection, threshold, _resolution(cfg.get("resolution"), where))
+    resolution = cfg.get("resolution")
+    if resolution is None:
+        resolution = _find_nested(cfg, "resolution")
+    return Treatment(protection, threshold, _resolution(resolution, where))
 
 
 def _resolution(value: Any, where: str) -> int:
@@ -162,6 +167,17 @@ def _first(mapping: Mapping[str, Any], keys: tuple[str, ...]) -> Any:
     for key in keys:
         if key in mapping:
             return mapping[key]
+    return None
+
+
+def _find_nested(cfg: Mapping[str, Any], key: str) -> Any:
+    """The first value of ``key`` in nested mappings, breadth first; None if absent."""
+    level = [cfg]
+    while level:
+        for m in level:
+            if key in m and m[key] is not None:
+                return m[key]
+        level = [v for m in level for v in m.values() if isinstance(v, Mapping)]
     return None
 
 
