@@ -90,3 +90,16 @@ def test_find_run_dirs_in_a_multirun(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         find_run_dirs([tmp_path / "missing"])
     assert json.loads((found[0] / "run.json").read_text())["seeds"] == [0]
+
+
+def test_unmerged_run_reads_committed_parts_and_skips_the_open_one(tmp_path):
+    run = tmp_path / "multi" / "0"
+    write_run_json(run, "morph", [1])
+    rows = as_dicts(overtake_rows())
+    write_history(run / "history", rows, parts=2)
+    (run / "history" / "part-000002.tmp").write_bytes(b"half-written")
+    assert find_run_dirs([tmp_path / "multi"]) == [run]
+    info = read_run_info(run)
+    assert info.history == run / "history"
+    assert len(read_history(info.history)) == len(rows)
+    assert len(read_history(run)) == len(rows)

@@ -95,15 +95,24 @@ def read_history(path: str | Path, *, batch_size: int = 1 << 20) -> History:
     """Read the columns analysis needs from ``history.parquet`` (file or directory).
 
     Args:
-        path: the ``history.parquet`` file or directory, or the run directory holding it.
+        path: the ``history.parquet`` file or directory of ``*.parquet`` parts, or the
+            run directory holding it (or, for an unmerged run, its ``history/`` parts).
         batch_size: rows per streamed record batch.
     """
     path = Path(path)
     if path.is_dir() and (path / "history.parquet").exists():
         path = path / "history.parquet"
+    elif path.is_dir() and (path / "history").is_dir():
+        path = path / "history"
     if not path.exists():
         raise ValueError(f"analysis: {str(path)!r} does not exist")
-    dataset = ds.dataset(str(path), format="parquet")
+    if path.is_dir():  # only finished parts: a writer's open part ends in .tmp
+        files = sorted(str(p) for p in path.glob("*.parquet") if p.is_file())
+        if not files:
+            raise ValueError(f"analysis: {str(path)!r} holds no .parquet files")
+        dataset = ds.dataset(files, format="parquet")
+    else:
+        dataset = ds.dataset(str(path), format="parquet")
     names = set(dataset.schema.names)
     missing = [c for c in COLUMNS if c not in names]
     if missing:

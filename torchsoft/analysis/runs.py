@@ -4,7 +4,9 @@ A run directory is what one ``scripts/evolve.py`` launch writes (a Hydra run dir
 numbered sub-directory of a Hydra multirun dir). Analysis needs two things from it:
 
     history.parquet       a Parquet file, or a directory of Parquet part files
-                          (see :mod:`torchsoft.analysis.history` for its columns)
+                          (see :mod:`torchsoft.analysis.history` for its columns);
+                          if absent, the committed parts ``history/*.parquet`` of a
+                          running or interrupted run (torchsoft.telemetry's layout)
     run.json              {"protection": str, "threshold": float, "resolution": int,
                            "seeds": [int, ...], ...}; preferred
     .hydra/config.yaml    fallback when run.json is missing: keys ``protection`` (a string,
@@ -27,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 HISTORY_NAME = "history.parquet"
+HISTORY_PARTS = "history"  # committed part-*.parquet files of a run not yet merged
 RUN_JSON = "run.json"
 HYDRA_CONFIG = Path(".hydra") / "config.yaml"
 CHAMPIONS_DIR = "champions"
@@ -75,13 +78,27 @@ class RunInfo:
 
     @property
     def history(self) -> Path:
-        return self.path / HISTORY_NAME
+        """``history.parquet`` if the run wrote it, else its part directory ``history/``."""
+        return history_path(self.path)
+
+
+def history_path(run_dir: Path) -> Path:
+    """Where a run directory's history is: the merged file, else its committed parts."""
+    merged = run_dir / HISTORY_NAME
+    if merged.exists() or not _has_parts(run_dir / HISTORY_PARTS):
+        return merged
+    return run_dir / HISTORY_PARTS
+
+
+def _has_parts(path: Path) -> bool:
+    return path.is_dir() and any(path.glob("*.parquet"))
 
 
 def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
     """Every run directory at or below ``paths`` (a run dir, or a multirun dir).
 
-    A run directory is a directory holding ``history.parquet`` (file or directory).
+    A run directory is a directory holding ``history.parquet`` (file or directory), or
+    Parquet parts in ``history/`` next to a run.json or .hydra/config.yaml.
     Raises ValueError if a path does not exist or holds no run directory.
     """
     found: list[Path] = []
@@ -89,16 +106,24 @@ def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
         root = Path(raw)
         if not root.exists():
             raise ValueError(f"analysis: path {str(root)!r} does not exist")
-        if (root / HISTORY_NAME).exists():
+        if _is_run_dir(root):
             hits = [root]
         else:
-            hits = sorted(
-                {p.parent for p in root.rglob(HISTORY_NAME) if HISTORY_NAME not in p.parent.parts}
-            )
+            hits = sorted({
+                p.parent for p in [*root.rglob(HISTORY_NAME), *root.rglob(HISTORY_PARTS)]
+                if HISTORY_NAME not in p.parent.parts and _is_run_dir(p.parent)
+            })
         if not hits:
             raise ValueError(f"analysis: no {HISTORY_NAME} at or below {str(root)!r}")
         found.extend(h for h in hits if h not in found)
     return found
+
+
+def _is_run_dir(path: Path) -> bool:
+    if (path / HISTORY_NAME).exists():
+        return True
+    has_config = (path / RUN_JSON).is_file() or (path / HYDRA_CONFIG).is_file()
+    return has_config and _has_parts(path / HISTORY_PARTS)
 
 
 def read_run_info(run_dir: str | Path) -> RunInfo:
