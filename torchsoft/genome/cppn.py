@@ -73,7 +73,8 @@ def _grid_inputs_cpu(resolution: int) -> Tensor:
     x, y, z = torch.meshgrid(axis, axis, axis, indexing="ij")
     dist = torch.sqrt(x * x + y * y + z * z)
     lo, hi = dist.min(), dist.max()
-    d = 2.0 * (dist - lo) / (hi - lo) - 1.0
+    # As the orig's nan_to_num: at R=2 every cell is equally far and d is -1.
+    d = 2.0 * torch.nan_to_num((dist - lo) / (hi - lo)) - 1.0
     b = torch.ones_like(x)
     return torch.stack([x, y, z, d, b]).reshape(N_INPUTS, r**3).to(torch.float32)
 
