@@ -104,3 +104,22 @@ def test_genomes_index_cat_and_state_dict_round_trip_exactly():
     assert len(g[2]) == 1 and len(g[-1]) == 1
     with pytest.raises(ValueError, match="version"):
         Genomes.from_state_dict({})
+
+
+def test_the_cuda_summation_path_gives_the_same_outputs(monkeypatch):
+    """The padded in-link table (used on CUDA) sums in the same order as index_add_."""
+    import torchsoft.genome.cppn as cppn
+
+    nets = pack(random_nets(19, 40, 3), 3)
+    serial = evaluate(nets, grid_inputs(5), 3)
+    monkeypatch.setattr(cppn, "FORCE_PADDED", True)
+    assert torch.equal(evaluate(nets, grid_inputs(5), 3), serial)
+
+
+@pytest.mark.parametrize("first", ["torchsoft.body", "torchsoft.genome"])
+def test_either_package_imports_first(first):
+    import subprocess
+    import sys
+
+    code = f"import {first}; from torchsoft.body import express; from torchsoft.genome import *"
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -39,6 +39,7 @@ SIGMOID = 0
 EMPTY_SLOT = -1
 INPUT_SLOT = -2
 INPUT_NAMES = ("x", "y", "z", "d", "b")
+FORCE_PADDED = False  # use the CUDA summation path on CPU too (for tests)
 
 
 def squash(x: Tensor) -> Tensor:
@@ -238,7 +239,7 @@ def evaluate(net: CPPN, inputs: Tensor, n_outputs: int) -> Tensor:
     node_bounds = torch.searchsorted(
         key_sorted, torch.arange((n_levels + 1) * N_FUNCTIONS + 1, device=dev)).tolist()
     pre = torch.zeros(k, g, dtype=inputs.dtype, device=dev)  # [K, G] summed inputs
-    padded = None if dev.type == "cpu" else _in_link_table(s, d, w, k)
+    padded = _in_link_table(s, d, w, k) if dev.type != "cpu" or FORCE_PADDED else None
     for level in range(1, n_levels + 1):
         lo, hi = node_bounds[level * N_FUNCTIONS], node_bounds[(level + 1) * N_FUNCTIONS]
         if lo == hi:
