@@ -20,18 +20,16 @@ import torch
 from torchsoft.types import Tensor
 
 
-def _neighbour_min(labels: Tensor) -> Tensor:
-    """[B, X, Y, Z] -> the minimum over each cell and its 6 face neighbours."""
-    out = labels.clone()
-    for dim in (1, 2, 3):
-        n = labels.shape[dim]
-        if n < 2:
-            continue
-        lo = labels.narrow(dim, 0, n - 1)
-        hi = labels.narrow(dim, 1, n - 1)
-        out.narrow(dim, 1, n - 1).copy_(torch.minimum(out.narrow(dim, 1, n - 1), lo))
-        out.narrow(dim, 0, n - 1).copy_(torch.minimum(out.narrow(dim, 0, n - 1), hi))
-    return out
+def _neighbour_min(padded: Tensor) -> Tensor:
+    """[B, X+2, Y+2, Z+2] labels with a border of `empty` -> [B, X, Y, Z] minimum over
+    each cell and its 6 face neighbours."""
+    c = padded[:, 1:-1, 1:-1, 1:-1]
+    out = torch.minimum(c, padded[:, :-2, 1:-1, 1:-1])
+    out = torch.minimum(out, padded[:, 2:, 1:-1, 1:-1])
+    out = torch.minimum(out, padded[:, 1:-1, :-2, 1:-1])
+    out = torch.minimum(out, padded[:, 1:-1, 2:, 1:-1])
+    out = torch.minimum(out, padded[:, 1:-1, 1:-1, :-2])
+    return torch.minimum(out, padded[:, 1:-1, 1:-1, 2:])
 
 
 def component_labels(present: Tensor) -> Tensor:
@@ -44,21 +42,26 @@ def component_labels(present: Tensor) -> Tensor:
         [B, G] int64, per cell (C order) the smallest flat index of its component,
         or G for empty cells.
     """
-    b = present.shape[0]
-    g = present[0].numel() if b > 0 else 0
+    b, x, y, z = present.shape
+    g = x * y * z
     dev = present.device
     empty = g
-    flat_index = torch.arange(g, device=dev).expand(b, g).reshape(present.shape)
-    labels = torch.where(present, flat_index, empty)  # [B, X, Y, Z]
-    sentinel = torch.full((b, 1), empty, dtype=torch.long, device=dev)
+    dtype = torch.int32 if g < 2**31 - 1 else torch.long  # half the memory traffic
+    flat_index = torch.arange(g, device=dev, dtype=dtype).expand(b, g).reshape(present.shape)
+    padded = torch.full((b, x + 2, y + 2, z + 2), empty, dtype=dtype, device=dev)
+    inner = padded[:, 1:-1, 1:-1, 1:-1]
+    inner.copy_(torch.where(present, flat_index, empty))
+    # Labels with a trailing `empty` entry, so that pointer jumping needs no sentinel.
+    jump = torch.full((b, g + 1), empty, dtype=torch.long, device=dev)
     while True:
-        new = torch.where(present, _neighbour_min(labels), empty).reshape(b, g)
-        for _ in range(2):  # pointer jumping; labels only ever decrease
-            new = torch.cat([new, sentinel], 1).gather(1, new)
-        new = new.view(present.shape)
-        if torch.equal(new, labels):
-            return labels.reshape(b, g)
-        labels = new
+        new = torch.where(present, _neighbour_min(padded), empty).reshape(b, g)
+        jump[:, :g] = new
+        for _ in range(2):  # pointer jumping: label <- label of the cell it names
+            jump[:, :g] = jump.gather(1, jump[:, :g])
+        new = jump[:, :g].to(dtype).view(present.shape)
+        if torch.equal(new, inner):
+            return new.reshape(b, g).long()
+        inner.copy_(new)
 
 
 def largest_component(present: Tensor) -> Tensor:
@@ -75,7 +78,7 @@ def largest_component(present: Tensor) -> Tensor:
         raise ValueError(f"present: expected a bool tensor [B, X, Y, Z], got "
                          f"{present.dtype} {list(present.shape)}")
     b = present.shape[0]
-    if b == 0 or present.numel() == 0:
+    if present.numel() == 0:
         return present.clone()
     labels = component_labels(present)  # [B, G]
     g = labels.shape[1]

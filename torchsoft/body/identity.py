@@ -37,7 +37,9 @@ def _powers(cells: int) -> Tensor:
 
 
 def morph_id(material: Tensor) -> Tensor:
-    """Args:
+    """A stable id of each grid of voxel labels (a hash; not cryptographic).
+
+    Args:
         material: [B, X, Y, Z] int, material codes 0..3.
 
     Returns:

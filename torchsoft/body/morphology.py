@@ -23,7 +23,9 @@ from torchsoft.types import EMPTY, HARD, MUSCLE, PASSIVE, Tensor
 
 
 def material_from_outputs(body_out: Tensor, resolution: int) -> Tensor:
-    """Args:
+    """Material codes from body network outputs, largest component only.
+
+    Args:
         body_out: [B, O, G] body network outputs (O = 2, or 3 with hard), G = R^3.
         resolution: R.
 

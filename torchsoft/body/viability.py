@@ -14,7 +14,9 @@ from torchsoft.types import MUSCLE, Tensor
 
 
 def is_viable(material: Tensor, *, min_filled: float = 0.10, min_muscle: float = 0.05) -> Tensor:
-    """Args:
+    """Whether each body is viable.
+
+    Args:
         material: [B, X, Y, Z] int, material codes.
         min_filled: fraction of the grid's cells that must hold a voxel.
         min_muscle: fraction of the grid's cells that must be muscle.
@@ -37,6 +39,5 @@ def viability_counts(material: Tensor) -> tuple[Tensor, Tensor]:
     """[B, X, Y, Z] -> ([B] filled cells, [B] muscle cells), int64."""
     flat = material.flatten(1)
     return (flat > 0).sum(1), (flat == MUSCLE).sum(1)
-
 
 

@@ -214,47 +214,46 @@ def evaluate(net: CPPN, inputs: Tensor, n_outputs: int) -> Tensor:
     func = net.func.flatten()
     active = torch.nonzero(func != EMPTY_SLOT, as_tuple=True)[0]  # [K] flat slots
     k = active.numel()
+    # Rows of `values` are the active nodes sorted by (depth, function), so that the
+    # nodes of one depth and function are one contiguous slice.
+    node_depth = depth[active]
+    key = node_depth * N_FUNCTIONS + func[active].clamp(min=0)
+    key_sorted, node_order = torch.sort(key, stable=True)
+    n_levels = int(node_depth.max()) if k > 0 else 0
+    bounds = torch.searchsorted(
+        key_sorted, torch.arange((n_levels + 1) * N_FUNCTIONS + 1, device=dev)).tolist()
+    sorted_slots = active[node_order]  # [K]
     compact = torch.full((n * c,), -1, dtype=torch.long, device=dev)
-    compact[active] = torch.arange(k, device=dev)
+    compact[sorted_slots] = torch.arange(k, device=dev)
     values = torch.empty(k, g, dtype=inputs.dtype, device=dev)  # [K, G]; set depth by depth
-    is_input = func[active] == INPUT_SLOT
-    input_id = active % c
-    values[is_input] = inputs[input_id[is_input]]
+    n_in = bounds[N_FUNCTIONS]  # depth 0: the inputs
+    values[:n_in] = inputs[sorted_slots[:n_in] % c]
 
     e_n, e_k = torch.nonzero(net.edge_mask, as_tuple=True)  # row-major: link-slot order
     s = compact[e_n * c + net.src[e_n, e_k]]
     d = compact[e_n * c + net.dst[e_n, e_k]]
     w = net.weight[e_n, e_k].to(inputs.dtype)
-    node_depth = depth[active]  # [K]
-    node_func = func[active]  # INPUT_SLOT for inputs, else 0..7
-    # Group links by the depth of their target; a stable sort keeps each network's
-    # links, and so each node's sum, in link-slot order.
-    edge_depth, order = torch.sort(node_depth[d], stable=True)
+    # Group links by their target's depth; the stable sort keeps each network's links,
+    # and so each node's sum, in link-slot order.
+    edge_depth, order = torch.sort(key_sorted[d] // N_FUNCTIONS, stable=True)
     s, d, w = s[order], d[order], w[order]
-    n_levels = int(node_depth.max()) if k > 0 else 0
     edge_bounds = torch.searchsorted(edge_depth, torch.arange(n_levels + 2, device=dev)).tolist()
-    # Nodes sorted by (depth, function): each function runs once per depth on a slice.
-    key = node_depth * N_FUNCTIONS + node_func.clamp(min=0)
-    key_sorted, node_order = torch.sort(key, stable=True)
-    node_bounds = torch.searchsorted(
-        key_sorted, torch.arange((n_levels + 1) * N_FUNCTIONS + 1, device=dev)).tolist()
-    pre = torch.zeros(k, g, dtype=inputs.dtype, device=dev)  # [K, G] summed inputs
     padded = _in_link_table(s, d, w, k) if dev.type != "cpu" or FORCE_PADDED else None
     for level in range(1, n_levels + 1):
-        lo, hi = node_bounds[level * N_FUNCTIONS], node_bounds[(level + 1) * N_FUNCTIONS]
+        lo, hi = bounds[level * N_FUNCTIONS], bounds[(level + 1) * N_FUNCTIONS]
         if lo == hi:
             continue
         if padded is None:
             # CPU index_add_ adds the rows serially in index order: deterministic.
             e_lo, e_hi = edge_bounds[level], edge_bounds[level + 1]
-            pre.index_add_(0, d[e_lo:e_hi], values[s[e_lo:e_hi]] * w[e_lo:e_hi, None])
+            acc = torch.zeros(hi - lo, g, dtype=inputs.dtype, device=dev)
+            acc.index_add_(0, d[e_lo:e_hi] - lo, values[s[e_lo:e_hi]] * w[e_lo:e_hi, None])
+        else:
+            acc = _padded_sum(padded, torch.arange(lo, hi, device=dev), values)
         for f in range(N_FUNCTIONS):
-            f_lo, f_hi = node_bounds[level * N_FUNCTIONS + f : level * N_FUNCTIONS + f + 2]
-            if f_lo == f_hi:
-                continue
-            nodes = node_order[f_lo:f_hi]
-            acc = pre[nodes] if padded is None else _padded_sum(padded, nodes, values)
-            values[nodes] = squash(apply_function(acc, f))
+            f_lo, f_hi = bounds[level * N_FUNCTIONS + f : level * N_FUNCTIONS + f + 2]
+            if f_lo < f_hi:
+                values[f_lo:f_hi] = squash(apply_function(acc[f_lo - lo:f_hi - lo], f))
 
     out_slots = torch.arange(N_INPUTS, N_INPUTS + n_outputs, device=dev)
     rows = compact[(torch.arange(n, device=dev)[:, None] * c + out_slots).flatten()]
