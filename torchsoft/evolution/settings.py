@@ -50,6 +50,8 @@ class EvolveSettings:
         sim: ``torchsoft.SimConfig`` fields (the evaluation).
         genome: ``torchsoft.genome.GenomeConfig`` fields.
         log: outputs besides the history.
+        threads: torch threads for scripts/evolve.py; 0 means automatic (1 per joblib
+            job, else every CPU the process may use). The library ignores it.
     """
 
     protection: str = "morph"
@@ -64,6 +66,7 @@ class EvolveSettings:
     sim: dict[str, Any] = dataclasses.field(default_factory=dict)
     genome: dict[str, Any] = dataclasses.field(default_factory=dict)
     log: LogSettings = dataclasses.field(default_factory=LogSettings)
+    threads: int = 0
 
 
 def resolve_resolution(value: Any) -> int:

@@ -1,0 +1,68 @@
+"""conf/ composes into EvolveSettings; the user-facing keys of issue 4 exist."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from torchsoft.evolution.settings import EvolveSettings, validate
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _evolve_module():
+    spec = importlib.util.spec_from_file_location("evolve_script", ROOT / "scripts" / "evolve.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _compose(overrides):
+    evolve = _evolve_module()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+    return evolve.to_settings(cfg)
+
+
+def test_defaults_are_the_demo_with_morph_protection():
+    s = _compose([])
+    assert isinstance(s, EvolveSettings)
+    assert (s.protection, s.threshold, s.resolution, s.population, s.trials) == \
+        ("morph", 0.0, "low", 25, 1)
+    assert validate(s).resolution == 5
+
+
+@pytest.mark.parametrize("protection", ["none", "morph", "control"])
+def test_protection_group_sets_the_key(protection):
+    assert _compose([f"protection={protection}"]).protection == protection
+
+
+@pytest.mark.parametrize(("value", "r"), [("low", 5), ("high", 10), ("7", 7)])
+def test_resolution_accepts_names_and_ints(value, r):
+    assert validate(_compose([f"resolution={value}"])).resolution == r
+
+
+@pytest.mark.parametrize("name", ["paper_low", "paper_high"])
+def test_experiments_compose(name):
+    s = _compose([f"+experiment={name}"])
+    assert (s.trials, s.generations, s.population) == (30, 5000, 25)
+    assert validate(s).resolution == (5 if name == "paper_low" else 10)
+    assert s.threshold == (0.0 if name == "paper_low" else 0.2)
+    assert s.sim["cycles"] == 20.0
+
+
+@pytest.mark.parametrize(("key", "value", "match"), [
+    ("threshold", 1.5, "threshold: must be a fraction in \\[0, 1\\]"),
+    ("threshold", -0.1, "threshold"),
+    ("population", 0, "population: must be an int >= 1"),
+    ("resolution", 1, "resolution: must be 'low' \\(R=5\\), 'high' \\(R=10\\) or an int >= 2"),
+    ("resolution", "medium", "resolution"),
+    ("device", "tpu", "device:"),
+    ("protection", "both", "protection: must be one of none, morph, control"),
+])
+def test_bad_values_name_the_key(key, value, match):
+    s = _compose([])
+    setattr(s, key, value)
+    with pytest.raises(ValueError, match=match):
+        validate(s)

@@ -1,0 +1,115 @@
+"""A run killed with SIGKILL at arbitrary moments and relaunched equals an uninterrupted run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchsoft.evolution.checkpoint import load_checkpoint
+from torchsoft.evolution.run import run_evolution
+
+CONFTEST = Path(__file__).with_name("conftest.py")
+DRIVER = f"""
+import importlib.util, sys, torch
+torch.set_num_threads(1)
+spec = importlib.util.spec_from_file_location("evo_conftest", {str(CONFTEST)!r})
+m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)
+from torchsoft.evolution.run import run_evolution
+s = m.tiny(trials=2, generations=int(sys.argv[2]), checkpoint_every=3)
+run_evolution(s, sys.argv[1], evaluate=m.toy_fitness)
+"""
+
+
+def _launch(run_dir, generations):
+    return subprocess.Popen([sys.executable, "-c", DRIVER, str(run_dir), str(generations)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _champions(run_dir):
+    return {p.name: np.load(p)["material"].tobytes() for p in (run_dir / "champions").iterdir()}
+
+
+def _checkpoint_generation(run_dir):
+    state = load_checkpoint(run_dir)  # atomic: never a torn file
+    return -1 if state is None else state["generation"]
+
+
+@pytest.mark.slow
+def test_sigkill_at_any_moment_then_resume_equals_uninterrupted(tmp_path, settings, history,
+                                                                toy):
+    generations = 30
+    reference = tmp_path / "reference"
+    run_evolution(settings(trials=2, generations=generations, checkpoint_every=3), reference,
+                  evaluate=toy)
+    killed = tmp_path / "killed"
+    rng = np.random.default_rng(0)
+    kills = 0
+    proc = _launch(killed, generations)
+    time.sleep(rng.uniform(0.5, 2.0))  # the first kill lands during start-up
+    while proc.poll() is None and kills < 6:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        seen = _checkpoint_generation(killed)
+        proc = _launch(killed, generations)
+        # Then kill at a random moment after the next checkpoint: mid-generation, mid-write.
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and _checkpoint_generation(killed) <= seen:
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, 0.5))
+    assert proc.wait(timeout=120) == 0, proc.stderr.read().decode()
+    assert kills >= 3, kills
+    assert history(killed) == history(reference)
+    assert _champions(killed) == _champions(reference)
+
+
+def test_resume_from_a_checkpoint_equals_uninterrupted(tmp_path, settings, history, toy):
+    reference = tmp_path / "reference"
+    run_evolution(settings(generations=6, checkpoint_every=2), reference, evaluate=toy)
+    # Stop after generation 4's checkpoint, as a crash would, with half a part written.
+    part = tmp_path / "part"
+    run_evolution(settings(generations=4, checkpoint_every=2), part, evaluate=toy)
+    state = load_checkpoint(part)
+    assert state["generation"] == 4
+    (part / "history.parquet").unlink()  # not written by a crashed run
+    (part / "history").mkdir()
+    (part / "history" / "part-000009.parquet.tmp").write_bytes(b"torn")
+    # Parts of the first run were merged away; rebuild them from the reference prefix.
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    ref = pq.read_table(reference / "history.parquet")
+    upto4 = ref.filter(pa.compute.less_equal(ref["generation"], 4))
+    pq.write_table(upto4, part / "history" / "part-000000.parquet")
+    state["history_parts"] = 1
+    from torchsoft.evolution.checkpoint import save_checkpoint
+
+    save_checkpoint(part, {k: v for k, v in state.items() if k not in ("format", "version")})
+    summary = run_evolution(settings(generations=6, checkpoint_every=2), part, evaluate=toy)
+    assert summary.resumed_from == 4
+    assert history(part) == history(reference)
+
+
+def test_relaunching_a_finished_run_changes_nothing(tmp_path, settings, history, toy):
+    run_evolution(settings(), tmp_path, evaluate=toy)
+    before = history(tmp_path)
+    summary = run_evolution(settings(), tmp_path, evaluate=toy)
+    assert summary.evaluations == 0 and history(tmp_path) == before
+
+
+def test_resume_with_other_settings_names_the_key(tmp_path, settings, toy):
+    run_evolution(settings(generations=2), tmp_path, evaluate=toy)
+    with pytest.raises(ValueError, match="protection: the checkpoint"):
+        run_evolution(settings(generations=4, protection="none"), tmp_path, evaluate=toy)
+
+
+def test_unreadable_checkpoint_is_a_clear_error(tmp_path, settings, toy):
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="checkpoint: .* is unreadable"):
+        run_evolution(settings(), tmp_path, evaluate=toy)

@@ -1,0 +1,258 @@
+"""A whole run: trials in one batch, history, champions, recordings, checkpoints, resume.
+
+``run_evolution(settings, run_dir)`` either starts a run in ``run_dir`` or resumes the one
+checkpointed there. Relaunching after a crash or SIGKILL at any moment gives the same
+files as an uninterrupted run, bit-identical on the CPU:
+
+* all randomness comes from per-trial generators whose states are checkpointed;
+* history rows reach ``history/`` only as parts committed right before a checkpoint,
+  and parts newer than the checkpoint are deleted on resume;
+* champions and run.json are deterministic and written atomically, so rewriting them
+  is harmless; the ``.rrd`` recordings are rebuilt from the fitness curves kept in the
+  checkpoint.
+
+Outputs in ``run_dir``: ``run.json``, ``history.parquet``, ``champions/``,
+``trial-<seed>.rrd``, ``checkpoint.pt``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import torchsoft as ts
+from torchsoft.evolution.checkpoint import load_checkpoint, save_checkpoint
+from torchsoft.evolution.population import Population
+from torchsoft.evolution.settings import EvolveSettings, validate
+from torchsoft.evolution.step import (
+    Evaluator,
+    GenerationRecord,
+    Rules,
+    generation_step,
+    initial_population,
+    simulate_evaluator,
+)
+from torchsoft.evolution.streams import TrialStreams
+from torchsoft.genome import GenomeConfig
+from torchsoft.telemetry import FitnessRecordings, HistoryWriter, Progress
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSummary:
+    """What a finished run reports.
+
+    Attributes:
+        run_dir: where its files are.
+        seeds: [T] trial seeds.
+        best: [T] final best fitness per trial.
+        generations: the last generation.
+        seconds: wall time of this launch.
+        evaluations: robots evaluated in this launch.
+        physics_seconds: time spent inside the evaluator in this launch.
+        resumed_from: the generation this launch started from (-1 for a fresh run).
+    """
+
+    run_dir: Path
+    seeds: tuple[int, ...]
+    best: tuple[float, ...]
+    generations: int
+    seconds: float
+    evaluations: int
+    physics_seconds: float
+    resumed_from: int
+
+
+def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
+    try:
+        genome = GenomeConfig(**s.genome)
+    except TypeError as err:
+        raise ValueError(f"genome: {err}") from err
+    fields = {f.name for f in dataclasses.fields(ts.SimConfig)}
+    unknown = sorted(set(s.sim) - fields)
+    if unknown:
+        raise ValueError(f"sim.{unknown[0]}: unknown setting; allowed: {', '.join(sorted(fields))}")
+    try:
+        sim = ts.SimConfig(**{**s.sim, "device": s.device})
+    except ValueError as err:
+        raise ValueError(f"sim.{err}") from err
+    rules = Rules(protection=s.protection, threshold=s.threshold, resolution=s.resolution,
+                  population=s.population, genome=genome)
+    return rules, sim
+
+
+def _identity(s: EvolveSettings, rules: Rules, sim: ts.SimConfig) -> dict:
+    """The settings a resumed run must share with its checkpoint."""
+    sim_fields = {k: v for k, v in dataclasses.asdict(sim).items() if k != "device"}
+    return {"protection": s.protection, "threshold": s.threshold, "resolution": s.resolution,
+            "seed": s.seed, "trials": s.trials, "population": s.population,
+            "sim": sim_fields, "genome": repr(rules.genome)}
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=list) + "\n")
+    os.replace(tmp, path)
+
+
+def _curve_point(pop: Population) -> tuple[np.ndarray, np.ndarray]:
+    """[T] best and median fitness of the valid survivors (NaN where none is valid)."""
+    f = torch.where(pop.valid, pop.fitness, torch.full_like(pop.fitness, torch.nan))
+    f = f.cpu().numpy()
+    with np.errstate(all="ignore"):
+        empty = np.isnan(f).all(axis=1)
+        filled = np.where(empty[:, None], 0.0, f)
+        best = np.where(empty, np.nan, np.nanmax(filled, axis=1))
+        median = np.where(empty, np.nan, np.nanmedian(filled, axis=1))
+    return best, median
+
+
+def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, sim: ts.SimConfig,
+                   tag: str) -> None:
+    """Each trial's fittest robot as ``champions/trial-<seed>-<tag>.npz`` (ts.save_robots)."""
+    from torchsoft.body import express
+
+    best = pop.best()  # [T]
+    index = best + torch.arange(pop.trials, device=best.device) * pop.size
+    robots = express(pop.genomes[index], rules.resolution, rules.genome)
+    sim_fields = {k: v for k, v in dataclasses.asdict(sim).items()}
+    for t, seed in enumerate(seeds):
+        j = int(best[t])
+        ts.save_robots(
+            run_dir / "champions" / f"trial-{seed}-{tag}.npz", robots[t],
+            metadata={"seed": seed, "generation": pop.generation, "id": int(pop.ids[t, j]),
+                      "morph_id": int(pop.morph[t, j]), "fitness": float(pop.fitness[t, j]),
+                      "age": int(pop.age()[t, j]), "protection": rules.protection,
+                      "threshold": rules.threshold, "resolution": rules.resolution,
+                      "sim": sim_fields},
+        )
+
+
+def run_evolution(
+    settings: EvolveSettings, run_dir: str | os.PathLike, *, evaluate: Evaluator | None = None
+) -> RunSummary:
+    """Run (or resume) evolution in ``run_dir``.
+
+    Args:
+        settings: the run settings; validated here.
+        run_dir: the output directory; a checkpoint there is resumed.
+        evaluate: robots -> (fitness [B], diverged [B]); defaults to ``ts.simulate`` with
+            ``settings.sim``.
+
+    Raises:
+        ValueError: a bad setting, an unreadable checkpoint, or a checkpoint of a
+            different run; the message names the key.
+    """
+    launch = time.perf_counter()
+    s = validate(settings)
+    rules, sim = _build(s)
+    evaluate = evaluate or simulate_evaluator(sim)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    seeds = tuple(range(s.seed, s.seed + s.trials))
+    identity = _identity(s, rules, sim)
+    device = torch.device(s.device)
+
+    ckpt = load_checkpoint(run_dir)
+    if ckpt is not None:
+        old = json.loads(ckpt["identity"])
+        for key, value in identity.items():
+            if old.get(key) != json.loads(json.dumps(value, default=list)):
+                raise ValueError(
+                    f"{key}: the checkpoint in {str(run_dir)!r} was made with "
+                    f"{key}={old.get(key)!r}, not {value!r}; relaunch with the same settings "
+                    "or choose another hydra.run.dir")
+        if ckpt["generation"] > s.generations:
+            raise ValueError(f"generations: the run in {str(run_dir)!r} is already at generation "
+                             f"{ckpt['generation']} > {s.generations}")
+    _write_json(run_dir / "run.json", {
+        "protection": s.protection, "threshold": s.threshold, "resolution": s.resolution,
+        "seeds": list(seeds), "seed": s.seed, "trials": s.trials, "generations": s.generations,
+        "population": s.population, "device": s.device, "sim": identity["sim"],
+        "genome": dict(s.genome),
+    })
+
+    history = HistoryWriter(run_dir)
+    streams = TrialStreams.from_seeds(seeds)
+    stats = {"evaluations": 0, "physics": 0.0}
+
+    def account(record: GenerationRecord) -> None:
+        history.append(record.columns())
+        stats["evaluations"] += record.evaluations
+        stats["physics"] += record.physics_seconds
+
+    if ckpt is not None and ckpt["generation"] == s.generations and history.path.is_file():
+        pop = Population.from_state_dict(ckpt["population"], device)
+        return RunSummary(run_dir, seeds, tuple(_curve_point(pop)[0].tolist()), s.generations,
+                          time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
+    if ckpt is not None:
+        if not (run_dir / "history").is_dir():
+            raise ValueError(f"generations: the run in {str(run_dir)!r} already finished at "
+                             f"generation {ckpt['generation']}; choose another hydra.run.dir")
+        pop = Population.from_state_dict(ckpt["population"], device)
+        streams.load_state_dict(ckpt["streams"])
+        history.resume(int(ckpt["history_parts"]))
+        best_curve = list(ckpt["best"].numpy())
+        median_curve = list(ckpt["median"].numpy())
+        resumed_from = pop.generation
+    else:
+        history.resume(0)
+        pop, record = initial_population(streams, rules, evaluate, device)
+        account(record)
+        b, m = _curve_point(pop)
+        best_curve, median_curve = [b], [m]
+        resumed_from = -1
+
+    recordings = FitnessRecordings(run_dir, seeds) if s.log.rerun else None
+    if recordings is not None:
+        for g, (b, m) in enumerate(zip(best_curve, median_curve, strict=True)):
+            recordings.log_fitness(g, b, m)
+    progress = Progress(s.generations, pop.generation, s.log.progress, s.log.line_every_s)
+    champion_every = s.log.champion_every or s.checkpoint_every
+
+    def checkpoint() -> None:
+        parts = history.commit()
+        save_checkpoint(run_dir, {
+            "identity": json.dumps(identity, default=list), "generation": pop.generation,
+            "population": pop.state_dict(), "streams": streams.state_dict(),
+            "history_parts": parts,
+            "best": torch.from_numpy(np.stack(best_curve)),
+            "median": torch.from_numpy(np.stack(median_curve)),
+        })
+
+    try:
+        if ckpt is None:
+            save_champions(pop, rules, run_dir, seeds, sim, "gen-000000")
+        last_checkpoint = pop.generation if ckpt is not None else -1
+        while pop.generation < s.generations:
+            pop, record = generation_step(pop, streams, rules, evaluate)
+            account(record)
+            b, m = _curve_point(pop)
+            best_curve.append(b)
+            median_curve.append(m)
+            if recordings is not None:
+                recordings.log_fitness(pop.generation, b, m)
+            progress.update(pop.generation, float(np.nanmax(b)) if np.isfinite(b).any()
+                            else float("nan"), record.evaluations)
+            if pop.generation % champion_every == 0:
+                save_champions(pop, rules, run_dir, seeds, sim, f"gen-{pop.generation:06d}")
+            if pop.generation % s.checkpoint_every == 0:
+                checkpoint()
+                last_checkpoint = pop.generation
+        if last_checkpoint != pop.generation:
+            checkpoint()
+        save_champions(pop, rules, run_dir, seeds, sim, "final")
+        history.merge()
+    finally:
+        history.close()
+        progress.close()
+        if recordings is not None:
+            recordings.close()
+    return RunSummary(run_dir, seeds, tuple(best_curve[-1].tolist()), s.generations,
+                      time.perf_counter() - launch, stats["evaluations"], stats["physics"],
+                      resumed_from)
