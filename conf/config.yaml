@@ -21,6 +21,7 @@ threads: 0                 # torch threads; 0: 1 per joblib job, else all allowe
 sim:
   settle_time: 0.1
   cycles: 4.0
+  backend: eager           # the demo is too short to repay torch.compile; paper runs use auto
 
 # torchsoft.genome.GenomeConfig fields (defaults: the authors' code).
 genome: {}

@@ -63,8 +63,9 @@ def main(cfg: DictConfig) -> float:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     best = max(summary.best)
-    log.info("done: %s  best fitness %.4g  (%d evaluations, %.1fs)", run_dir, best,
-             summary.evaluations, summary.seconds)
+    log.info("done: %s  best fitness %.4g  (%d evaluations, %.1fs, %.0f%% in physics)",
+             run_dir, best, summary.evaluations, summary.seconds,
+             100 * summary.physics_seconds / max(summary.seconds, 1e-9))
     return best
 
 

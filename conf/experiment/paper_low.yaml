@@ -12,6 +12,7 @@ checkpoint_every: 100
 sim:
   settle_time: 0.5
   cycles: 20.0
+  backend: auto
 log:
   champion_every: 500
 hydra:

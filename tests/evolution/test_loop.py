@@ -114,3 +114,15 @@ def test_batched_trials_equal_single_runs(tmp_path, toy, settings, history):
         single = history(tmp_path / f"s{seed}")
         rows = [i for i, t in enumerate(batch["trial"]) if t == seed]
         assert {k: [v[i] for i in rows] for k, v in batch.items()} == single
+
+
+def test_batched_trials_equal_single_runs_with_the_physics(tmp_path, settings, history):
+    sim = {"settle_time": 0.02, "cycles": 1.0, "backend": "eager"}
+    run_evolution(settings(seed=1, trials=2, resolution=3, population=3, generations=2, sim=sim),
+                  tmp_path / "batch")
+    batch = history(tmp_path / "batch")
+    run_evolution(settings(seed=2, resolution=3, population=3, generations=2, sim=sim),
+                  tmp_path / "single")
+    single = history(tmp_path / "single")
+    rows = [i for i, t in enumerate(batch["trial"]) if t == 2]
+    assert {k: [v[i] for i in rows] for k, v in batch.items()} == single
