@@ -10,7 +10,7 @@ import torch
 from torchsoft.physics.robots import resolve_device
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
-BACKENDS = ("auto", "eager", "compiled")
+BACKENDS = ("auto", "eager", "native")
 
 
 def _positive(name: str, value: float) -> None:
@@ -50,8 +50,9 @@ class SimConfig:
         check_every: steps between divergence checks.
         device: 'cpu', 'cuda' or 'cuda:N'.
         dtype: 'float32' or 'float64'.
-        backend: 'eager' (reference), 'compiled' (torch.compile), or 'auto'.
-        chunk_size: robots per compiled call; larger batches are split.
+        backend: 'eager' (tensor ops, the reference, any device), 'native' (the fused
+            C++ CPU kernel), or 'auto' (native on CPU when it builds, else eager).
+        chunk_size: robots simulated together; larger batches are split to bound memory.
     """
 
     voxel_size: float = 0.01
@@ -76,7 +77,7 @@ class SimConfig:
     device: str = "cpu"
     dtype: str = "float32"
     backend: str = "auto"
-    chunk_size: int = 384
+    chunk_size: int = 4096
 
     def __post_init__(self) -> None:
         for name in ("voxel_size", "youngs_modulus", "hard_modulus", "density", "dt_fraction",

@@ -59,7 +59,7 @@ def spring_slices(grid: tuple[int, int, int]) -> list[tuple[tuple[slice, ...], t
 
 
 def pair_sum(field: Tensor, axis: int) -> Tensor:
-    """Sum of the two cells either side of each node along ``axis`` ([.., X, ..] -> [.., X+1, ..])."""
+    """Sum of the two cells either side of each node along ``axis`` (X cells -> X+1 nodes)."""
     padded = F.pad(field, _pad_spec(field.dim(), axis))
     n = field.shape[axis]
     return padded.narrow(axis, 0, n + 1) + padded.narrow(axis, 1, n + 1)

@@ -31,7 +31,8 @@ FORMAT = "torchsoft-robots"
 VERSION = 1
 
 
-def save_robots(path: str | os.PathLike, robots: Robots, metadata: dict[str, Any] | None = None) -> Path:
+def save_robots(path: str | os.PathLike, robots: Robots,
+                metadata: dict[str, Any] | None = None) -> Path:
     """Write robots (and optional JSON-serialisable metadata) atomically to ``path``."""
     path = Path(path)
     arrays: dict[str, np.ndarray] = {
@@ -76,7 +77,8 @@ def load_robots_with_metadata(
         with np.load(path, allow_pickle=False) as z:
             fields = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
-        raise ValueError(f"robot file: {str(path)!r} is not a torchsoft robot file ({err})") from err
+        raise ValueError(
+            f"robot file: {str(path)!r} is not a torchsoft robot file ({err})") from err
     if str(fields.get("format", "")) != FORMAT:
         raise ValueError(f"robot file: {str(path)!r} lacks format={FORMAT!r}")
     version = int(fields.get("version", -1))

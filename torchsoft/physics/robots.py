@@ -14,21 +14,24 @@ import torch
 
 from torchsoft.types import HARD, MATERIAL_CODES, MUSCLE, Tensor
 
+ALLOWED_DEVICES = "'cpu', 'cuda', 'cuda:N'"
+
 
 def resolve_device(device: str | torch.device) -> torch.device:
     """Parse a device name, raising ValueError for unknown or unavailable devices."""
     try:
         dev = torch.device(device)
     except (RuntimeError, TypeError) as err:
-        raise ValueError(f"device: unknown device {device!r}; allowed: 'cpu', 'cuda', 'cuda:N'") from err
+        raise ValueError(f"device: unknown device {device!r}; allowed: {ALLOWED_DEVICES}") from err
     if dev.type not in ("cpu", "cuda"):
-        raise ValueError(f"device: unsupported device {device!r}; allowed: 'cpu', 'cuda', 'cuda:N'")
+        raise ValueError(f"device: unsupported device {device!r}; allowed: {ALLOWED_DEVICES}")
     if dev.type == "cuda":
         if not torch.cuda.is_available():
             raise ValueError(f"device: {device!r} requested but CUDA is not available; use 'cpu'")
         if dev.index is not None and dev.index >= torch.cuda.device_count():
             raise ValueError(
-                f"device: {device!r} does not exist; {torch.cuda.device_count()} CUDA device(s) found"
+                f"device: {device!r} does not exist; "
+                f"{torch.cuda.device_count()} CUDA device(s) found"
             )
     return dev
 
@@ -64,14 +67,17 @@ class Robots:
         if bool(bad.any()):
             code = int(m[bad][0])
             raise ValueError(
-                f"material: unknown material code {code}; allowed: 0 empty, 1 passive, 2 muscle, 3 hard"
+                f"material: unknown material code {code}; "
+                "allowed: 0 empty, 1 passive, 2 muscle, 3 hard"
             )
         if p.shape != m.shape:
-            raise ValueError(f"phase: expected shape {list(m.shape)} (as material), got {list(p.shape)}")
+            raise ValueError(
+                f"phase: expected shape {list(m.shape)} (as material), got {list(p.shape)}")
         if not p.dtype.is_floating_point or not bool(torch.isfinite(p).all()):
             raise ValueError("phase: expected a finite floating-point tensor (cycles)")
         if f.shape != (m.shape[0],):
-            raise ValueError(f"frequency: expected shape [{m.shape[0]}] (one per robot), got {list(f.shape)}")
+            raise ValueError(
+                f"frequency: expected shape [{m.shape[0]}] (one per robot), got {list(f.shape)}")
         if not f.dtype.is_floating_point or not bool((torch.isfinite(f) & (f > 0)).all()):
             raise ValueError("frequency: every value must be a finite number of Hz > 0")
         if fx is not None:

@@ -3,21 +3,24 @@
 Each robot runs with its own time step and its own duration (settle_time + cycles/f),
 so its result does not depend on what else is in the batch: the batch steps in
 lockstep, and a robot whose evaluation is over (or that diverged) is frozen with a
-zero time step. Large batches are split into equal chunks (padded with empty robots)
-so that one compiled step serves them all.
+zero time step. Two backends run the same physics: 'eager' (step.py, plain tensor
+ops on any device, the reference) and 'native' (native_step.cpp, a fused CPU kernel
+that runs many steps per call). Between events (the settle's end, divergence checks,
+trace frames) the backend advances the state; the events themselves run here.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
+from collections.abc import Callable
 
 import torch
 
+from torchsoft.physics import native
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import Lattice, build_lattice
+from torchsoft.physics.lattice import Lattice, build_lattice, spring_slices, spring_sums
 from torchsoft.physics.robots import Robots
-from torchsoft.physics.step import StepFn, make_step
+from torchsoft.physics.step import make_step
 from torchsoft.types import Tensor
 
 
@@ -83,18 +86,14 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
         raise ValueError(f"record_every: must be an int >= 1 or None, got {record_every!r}")
     robots = robots.to(cfg.torch_device)
     B = robots.batch_size
-    compiled = _use_compiled(cfg, B)
-    n_chunks = -(-B // cfg.chunk_size)
-    chunk = -(-B // n_chunks)
-    lattices = [build_lattice(_pad(robots[i:i + chunk], chunk if compiled else 0), cfg)
-                for i in range(0, B, chunk)]
+    backend = resolve_backend(cfg)
+    lattices = [build_lattice(robots[i:i + cfg.chunk_size], cfg)
+                for i in range(0, B, cfg.chunk_size)]
     frames = None
     if record_every is not None:
         frames = max(int(lat.end_steps.max()) for lat in lattices) // record_every + 1
-    step = _step_fn(robots.grid, cfg, compiled)
-    parts = [_run(lat, cfg, step, record_every, frames) for lat in lattices]
-    parts = [{k: v[..., : min(chunk, B - i * chunk)] for k, v in p.items()}
-             for i, p in enumerate(parts)]
+    parts = [_run(lat, cfg, _stepper(lat, cfg, backend), record_every, frames)
+             for lat in lattices]
     out = {k: torch.cat([p[k] for p in parts], -1) for k in parts[0]}
     trace = None
     if record_every is not None:
@@ -111,44 +110,62 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
     )
 
 
-def _use_compiled(cfg: SimConfig, batch: int) -> bool:
-    return cfg.backend == "compiled"
+def resolve_backend(cfg: SimConfig) -> str:
+    """'native' (the fused C++ kernel) on CPU where it builds, else 'eager'."""
+    if cfg.backend == "native":
+        if cfg.torch_device.type != "cpu":
+            raise ValueError("backend: 'native' runs on the CPU; use 'eager' or 'auto' on CUDA")
+        if not native.available():
+            raise ValueError("backend: 'native' needs a C++ compiler (g++); use 'eager'")
+        return "native"
+    if cfg.backend == "auto" and cfg.torch_device.type == "cpu" and native.available():
+        return "native"
+    return "eager"
 
 
-def _pad(robots: Robots, size: int) -> Robots:
-    """Pad a batch with empty robots up to ``size`` (no-op when already that big)."""
-    missing = size - robots.batch_size
-    if missing <= 0:
-        return robots
-    empty = Robots(
-        material=torch.zeros((missing, *robots.grid), dtype=robots.material.dtype,
-                             device=robots.device),
-        phase=torch.zeros((missing, *robots.grid), dtype=robots.phase.dtype, device=robots.device),
-        frequency=torch.ones(missing, dtype=robots.frequency.dtype, device=robots.device),
-        fixed=None if robots.fixed is None else torch.zeros(
-            (missing, *robots.grid), dtype=torch.bool, device=robots.device),
-    )
-    return Robots.cat([robots, empty])
+Advance = Callable[[Tensor, Tensor, Tensor, int, int], tuple[Tensor, Tensor]]
 
 
-@functools.lru_cache(maxsize=32)
-def _step_fn(grid: tuple[int, int, int], cfg: SimConfig, compiled: bool) -> StepFn:
-    step = make_step(grid, cfg)
-    if compiled:
-        step = torch.compile(step, dynamic=False, fullgraph=True)
-    return step
+def _stepper(lat: Lattice, cfg: SimConfig, backend: str) -> Advance:
+    """A function that advances (x, v) from step k0 by n steps, given frozen robots."""
+    if backend == "native":
+        kernel = native.NativeStepper(lat, cfg)
+
+        def advance_native(x, v, frozen, k0, n):
+            kernel.advance(x, v, frozen, k0, n)
+            return x, v
+
+        return advance_native
+
+    step = make_step(lat.grid, cfg)
+    dt64, f64 = lat.dt.double(), lat.frequency.double()
+
+    def advance_eager(x, v, frozen, k0, n):
+        for k in range(k0, k0 + n):
+            t = k * dt64
+            running = (k < lat.end_steps) & ~frozen
+            angle = (2 * torch.pi) * torch.frac(f64 * t)
+            actuating = (t >= cfg.settle_time - 1e-12).to(x.dtype)
+            x, v = step(lat, x, v, torch.sin(angle).to(x.dtype), torch.cos(angle).to(x.dtype),
+                        actuating, (lat.dt * running).to(x.dtype))
+        return x, v
+
+    return advance_eager
 
 
 def center_of_mass(lat: Lattice, x: Tensor) -> Tensor:
-    """[3, B] mass-weighted mean node position."""
-    total = lat.mass.flatten(0, 2).sum(0).clamp_min(1e-30)
-    return (x * lat.mass).flatten(1, 3).sum(1) / total
+    """[3, B] mass-weighted mean node position, in float64.
+
+    Summed with a running (sequential) sum over the nodes, so that a robot's result is
+    bit-identical however many robots share the batch.
+    """
+    mass = lat.mass.flatten(0, 2).double()  # [N, B]
+    total = mass.cumsum(0)[-1].clamp_min(1e-30)
+    return (x.flatten(1, 3).double() * mass).cumsum(1)[:, -1] / total
 
 
 def edge_strain(lat: Lattice, x: Tensor) -> Tensor:
     """[B] the largest |length / rest - 1| over the axis-aligned springs of each robot."""
-    from torchsoft.physics.lattice import spring_slices, spring_sums
-
     worst = torch.zeros(lat.batch_size, dtype=x.dtype, device=x.device)
     k_all = spring_sums(lat.cell_k)
     for (a, b), k in list(zip(spring_slices(lat.grid), k_all, strict=True))[:3]:
@@ -162,55 +179,45 @@ def _voxel_size(lat: Lattice) -> float:
     return float(lat.rest_x[0, 1, 0, 0, 0] - lat.rest_x[0, 0, 0, 0, 0])
 
 
-def _run(lat: Lattice, cfg: SimConfig, step: StepFn, record_every: int | None,
+def _run(lat: Lattice, cfg: SimConfig, advance: Advance, record_every: int | None,
          frames: int | None) -> dict[str, Tensor]:
-    """Run one chunk to the end of its longest evaluation."""
+    """Run one chunk to the end of its longest evaluation (or of the trace)."""
     x = lat.rest_x.clone()
     v = torch.zeros_like(x)
     B = lat.batch_size
-    dev, dtype = x.device, x.dtype
-    dt64 = lat.dt.double()
-    f64 = lat.frequency.double()
-    diverged = torch.zeros(B, dtype=torch.bool, device=dev)
+    diverged = torch.zeros(B, dtype=torch.bool, device=x.device)
     com_settle = center_of_mass(lat, x)
     settle_marks = set(lat.settle_steps.tolist())
-    n_steps = int(lat.end_steps.max()) if frames is None else (frames - 1) * record_every
-    n_steps = max(n_steps, int(lat.end_steps.max()))
+    last = int(lat.end_steps.max()) if B else 0
+    if record_every is not None:
+        last = max(last, (frames - 1) * record_every)
+    events = settle_marks | set(range(0, last + 1, cfg.check_every)) | {last}
+    if record_every is not None:
+        events |= set(range(0, last + 1, record_every))
     nodes, times = [], []
-
-    def record(k: int) -> None:
-        nodes.append(x.clone())
-        times.append(torch.minimum(torch.full_like(dt64, k), lat.end_steps.double()) * dt64)
-
-    for k in range(n_steps + 1):
+    k = 0
+    for event in sorted(e for e in events if 0 <= e <= last):
+        x, v = advance(x, v, diverged, k, event - k)
+        k = event
+        if k > 0 and (k % cfg.check_every == 0 or k == last):
+            x, v, diverged = _contain(lat, x, v, diverged, cfg)
         if k in settle_marks:
             com_settle = torch.where(lat.settle_steps == k, center_of_mass(lat, x), com_settle)
         if record_every is not None and k % record_every == 0 and len(nodes) < frames:
-            record(k)
-        if k == n_steps:
-            break
-        if k % cfg.check_every == 0 and k > 0:
-            x, v, diverged = _contain(lat, x, v, diverged, cfg)
-        t = k * dt64
-        running = (k < lat.end_steps) & ~diverged
-        angle = (2 * torch.pi) * torch.frac(f64 * t)
-        actuating = (t >= cfg.settle_time - 1e-12).to(dtype)
-        x, v = step(lat, x, v, torch.sin(angle).to(dtype), torch.cos(angle).to(dtype), actuating,
-                    (lat.dt * running).to(dtype))
-    x, v, diverged = _contain(lat, x, v, diverged, cfg)
+            nodes.append(x.clone())
+            times.append(torch.clamp(lat.end_steps, max=k).double() * lat.dt.double())
 
     com_end = center_of_mass(lat, x)
-    disp = (com_end - com_settle) / cfg.voxel_size  # [3, B]
-    fit = disp[:2].norm(dim=0) if cfg.fitness == "xy" else disp[0]
+    disp = ((com_end - com_settle) / cfg.voxel_size).to(x.dtype)  # [3, B]
+    fit = torch.sqrt(disp[0] * disp[0] + disp[1] * disp[1]) if cfg.fitness == "xy" else disp[0]
     fit = torch.where(diverged, -torch.inf, torch.where(lat.exists, fit, 0.0))
     disp = torch.where(diverged, torch.nan, disp)
-    centers = _voxel_centers(lat, x)
-    centers = torch.where(diverged, torch.nan, centers)
+    centers = torch.where(diverged, torch.nan, _voxel_centers(lat, x))
     out = {"fitness": fit, "displacement": disp, "centers": centers, "diverged": diverged,
            "dt": lat.dt, "steps": lat.end_steps}
     if record_every is not None:
         out["nodes"] = torch.stack(nodes)  # [F, 3, NX, NY, NZ, B]
-        out["time"] = torch.stack(times).to(dtype)  # [F, B]
+        out["time"] = torch.stack(times).to(x.dtype)  # [F, B]
     return out
 
 

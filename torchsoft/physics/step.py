@@ -76,7 +76,8 @@ def make_step(grid: tuple[int, int, int], cfg: SimConfig) -> StepFn:
         if floor:
             depth = torch.relu(-x[2])
             normal = torch.relu(lat.contact_k * depth - lat.contact_c * v[2]) * (depth > 0)
-            force = force + torch.stack([torch.zeros_like(normal), torch.zeros_like(normal), normal])
+            zero = torch.zeros_like(normal)
+            force = force + torch.stack([zero, zero, normal])
         gravity = torch.tensor([gx, gy, gz], dtype=x.dtype, device=x.device).view(3, 1, 1, 1, 1)
         v_new = v + dt * (force * lat.inv_mass + gravity * lat.movable)
         if floor:

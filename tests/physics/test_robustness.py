@@ -1,0 +1,159 @@
+"""Divergence is contained; bad input gets an error that names the field."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import torchsoft as ts
+from tests.physics.helpers import block, random_robots, robots
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("backend", ["eager", "native"])
+def test_an_unstable_robot_is_marked_diverged_and_the_others_are_untouched(backend):
+    soft = random_robots(3, (3, 3, 3), seed=6, fill=0.9)
+    hard = soft[1].material.clone()
+    hard[hard > 0] = 3  # 100x stiffer: the soft robots' time step is 10x too long for it
+    batch = ts.Robots.cat([soft[0], ts.Robots(material=hard, phase=soft[1].phase,
+                                              frequency=soft[1].frequency), soft[2]])
+    base = ts.SimConfig(cycles=2.0, settle_time=0.1, backend=backend)
+    dt = float(ts.simulate(soft[0], base).dt[0])
+    cfg = base.replace(dt=dt)
+    res = ts.simulate(batch, cfg)
+    assert res.diverged.tolist() == [False, True, False]
+    assert res.fitness[1] == -torch.inf
+    assert torch.isfinite(res.fitness[[0, 2]]).all()
+    alone = ts.simulate(ts.Robots.cat([soft[0], soft[2]]), cfg)
+    assert torch.equal(res.fitness[[0, 2]], alone.fitness)
+
+
+def test_every_robot_gets_a_stable_step_of_its_own():
+    soft = random_robots(1, (3, 3, 3), seed=6, fill=0.9)
+    hard = ts.Robots(material=torch.where(soft.material > 0, 3, 0), phase=soft.phase,
+                     frequency=soft.frequency)
+    res = ts.simulate(ts.Robots.cat([soft, hard]), ts.SimConfig(cycles=1.0, settle_time=0.1))
+    assert not res.diverged.any()
+    assert float(res.dt[0] / res.dt[1]) == pytest.approx(10.0, rel=0.05)  # dt ~ 1/sqrt(E)
+
+
+def test_an_empty_robot_is_harmless():
+    material = torch.stack([block(2, 2, 2), torch.zeros(2, 2, 2, dtype=torch.long)])
+    res = ts.simulate(robots(material), ts.SimConfig(cycles=1.0, settle_time=0.05))
+    assert res.fitness[1] == 0 and not res.diverged.any()
+    assert torch.isnan(res.voxel_centers[1]).all()
+
+
+@pytest.mark.parametrize("change, field", [
+    (dict(material=torch.full((1, 2, 2, 2), 7)), "material"),
+    (dict(material=torch.ones(2, 2, 2, dtype=torch.long)), "material"),
+    (dict(material=torch.ones(1, 2, 2, 2)), "material"),
+    (dict(phase=torch.zeros(1, 2, 2, 3)), "phase"),
+    (dict(phase=torch.full((1, 2, 2, 2), float("nan"))), "phase"),
+    (dict(frequency=torch.zeros(1)), "frequency"),
+    (dict(frequency=torch.tensor([-2.0])), "frequency"),
+    (dict(frequency=torch.ones(2)), "frequency"),
+    (dict(fixed=torch.zeros(1, 2, 2, 2)), "fixed"),
+])
+def test_bad_robots_raise_errors_naming_the_field(change, field):
+    args = dict(material=torch.ones(1, 2, 2, 2, dtype=torch.long), phase=torch.zeros(1, 2, 2, 2),
+                frequency=torch.ones(1))
+    args.update(change)
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        ts.Robots(**args)
+
+
+@pytest.mark.parametrize("change, field", [
+    (dict(youngs_modulus=-1.0), "youngs_modulus"),
+    (dict(density=0.0), "density"),
+    (dict(gravity=(0.0, -9.81)), "gravity"),
+    (dict(gravity=(0.0, 0.0, float("inf"))), "gravity"),
+    (dict(kinetic_friction=2.0), "kinetic_friction"),
+    (dict(internal_damping=-0.1), "internal_damping"),
+    (dict(dt_fraction=0.0), "dt_fraction"),
+    (dict(dt=-1e-4), "dt"),
+    (dict(amplitude=1.5), "amplitude"),
+    (dict(fitness="z"), "fitness"),
+    (dict(dtype="float16"), "dtype"),
+    (dict(device="tpu"), "device"),
+    (dict(device="banana"), "device"),
+    (dict(backend="fast"), "backend"),
+    (dict(check_every=0), "check_every"),
+])
+def test_bad_settings_raise_errors_naming_the_field(change, field):
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        ts.SimConfig(**change)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message without CUDA")
+def test_cuda_without_a_gpu_is_a_clear_error():
+    with pytest.raises(ValueError, match="^device: 'cuda' requested but CUDA is not available"):
+        ts.SimConfig(device="cuda")
+
+
+def test_record_every_must_be_positive():
+    with pytest.raises(ValueError, match="^record_every:"):
+        ts.simulate(robots(block(1, 1, 1)), ts.SimConfig(), record_every=0)
+
+
+def test_robot_file_round_trip(tmp_path):
+    bots = random_robots(3, (3, 4, 2), seed=9)
+    fixed = torch.zeros_like(bots.material, dtype=torch.bool)
+    fixed[0, 0] = True
+    bots = ts.Robots(material=bots.material, phase=bots.phase, frequency=bots.frequency,
+                     fixed=fixed)
+    path = ts.save_robots(tmp_path / "r.npz", bots, metadata={"fitness": [1.5, 2.0, 3.0]})
+    back, meta = ts.load_robots_with_metadata(path)
+    assert torch.equal(back.material, bots.material)
+    assert torch.equal(back.phase, bots.phase)
+    assert torch.equal(back.frequency, bots.frequency)
+    assert torch.equal(back.fixed, bots.fixed)
+    assert meta == {"fitness": [1.5, 2.0, 3.0]}
+    with np.load(path) as z:  # readable without torchsoft
+        assert z["material"].dtype == np.uint8 and str(z["format"]) == "torchsoft-robots"
+
+
+def test_bad_robot_files_raise_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="^robot file: .* does not exist"):
+        ts.load_robots(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="^robot file: .* is not a torchsoft robot file"):
+        ts.load_robots(junk)
+    wrong = tmp_path / "wrong.npz"
+    np.savez(wrong, format=np.array("torchsoft-robots"), version=np.array(1),
+             material=np.full((1, 2, 2, 2), 9, np.uint8), phase=np.zeros((1, 2, 2, 2)),
+             frequency=np.ones(1))
+    with pytest.raises(ValueError, match="^material: unknown material code 9"):
+        ts.load_robots(wrong)
+
+
+def test_simulate_script_prints_each_robots_result_as_json(tmp_path):
+    bots = random_robots(2, (3, 3, 3), seed=1)
+    path = ts.save_robots(tmp_path / "r.npz", bots)
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path),
+                          "settle_time=0.05", "cycles=1"],
+                         capture_output=True, text=True, check=True, cwd=ROOT)
+    rows = [json.loads(line) for line in out.stdout.splitlines()]
+    expected = ts.simulate(bots, ts.SimConfig(settle_time=0.05, cycles=1.0))
+    assert [r["robot"] for r in rows] == [0, 1]
+    assert [r["fitness"] for r in rows] == pytest.approx(expected.fitness.tolist(), rel=1e-6)
+    assert all(r["diverged"] is False and len(r["displacement"]) == 3 for r in rows)
+
+
+def test_simulate_script_reports_bad_input_without_a_traceback(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"),
+                          str(tmp_path / "nope.npz")], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 2
+    assert "does not exist" in out.stderr and "Traceback" not in out.stderr
+    path = ts.save_robots(tmp_path / "r.npz", random_robots(1, (2, 2, 2)))
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path),
+                          "dt_fraction=-1"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 2 and "dt_fraction:" in out.stderr

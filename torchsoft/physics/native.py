@@ -1,0 +1,130 @@
+"""The fused CPU kernel: build it once with the system C++ compiler, call it via ctypes.
+
+``native_step.cpp`` is compiled on first use (a few seconds) into a per-machine cache
+(``$TORCHSOFT_CACHE`` or ``~/.cache/torchsoft``) keyed by the source, the flags and the
+CPU. The kernel needs no PyTorch headers. ctypes releases the GIL during a call, so
+tiles of robots run in parallel on ``torch.get_num_threads()`` Python threads.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from torchsoft.physics.config import SimConfig
+from torchsoft.physics.lattice import Lattice
+
+SOURCE = Path(__file__).with_name("native_step.cpp")
+FLAGS = ["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared",
+         "-std=c++17"]
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("TORCHSOFT_CACHE") or Path.home() / ".cache" / "torchsoft"
+    return Path(root)
+
+
+def _cpu_id() -> str:
+    try:
+        flags = [ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                 if ln.startswith(("flags", "model name"))][:2]
+    except OSError:
+        flags = []
+    return platform.machine() + "|".join(flags)
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> ctypes.CDLL | None:
+    """The compiled kernel, or None when no C++ compiler is available."""
+    compiler = shutil.which(os.environ.get("CXX", "g++")) or shutil.which("c++")
+    if compiler is None:
+        return None
+    key = hashlib.sha256(
+        SOURCE.read_bytes() + " ".join(FLAGS).encode() + compiler.encode() + _cpu_id().encode()
+    ).hexdigest()[:16]
+    target = _cache_dir() / f"native_step-{key}.so"
+    if not target.exists():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so")
+        os.close(fd)
+        try:
+            subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", tmp], check=True,
+                           capture_output=True, text=True)
+            os.replace(tmp, target)  # atomic: concurrent builders race harmlessly
+        except (subprocess.CalledProcessError, OSError):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            return None
+    lib = ctypes.CDLL(str(target))
+    for name in ("torchsoft_steps_f32", "torchsoft_steps_f64"):
+        fn = getattr(lib, name)
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64,
+                       ctypes.c_int64, ctypes.c_int64, ctypes.c_int64]
+        fn.restype = None
+    return lib
+
+
+def available() -> bool:
+    return library() is not None
+
+
+class NativeStepper:
+    """Advances a chunk's state in place, many steps per call, tile by tile."""
+
+    def __init__(self, lat: Lattice, cfg: SimConfig, tile: int = 64):
+        lib = library()
+        if lib is None:
+            raise RuntimeError("backend: 'native' needs a C++ compiler (g++); use 'eager'")
+        dtype = lat.rest_x.dtype
+        self._fn = lib.torchsoft_steps_f64 if dtype == torch.float64 else lib.torchsoft_steps_f32
+        X, Y, Z = lat.grid
+        B = lat.batch_size
+
+        def padded(cell: torch.Tensor) -> torch.Tensor:
+            return F.pad(cell, (0, 0, 1, 1, 1, 1, 1, 1)).contiguous()
+
+        self._keep = [
+            padded(lat.cell_k), padded(lat.cell_c), padded(lat.actuation),
+            padded(lat.sin_phase), padded(lat.cos_phase),
+            lat.inv_mass.contiguous(), lat.movable.contiguous(), lat.global_c.contiguous(),
+            lat.contact_k.contiguous(), lat.contact_c.contiguous(),
+            lat.dt.double().contiguous(), lat.frequency.double().contiguous(),
+            lat.end_steps.long().contiguous(),
+        ]
+        self._dims = (ctypes.c_int64 * 4)(X, Y, Z, B)
+        gx, gy, gz = cfg.gravity
+        self._scal = (ctypes.c_double * 8)(cfg.settle_time, cfg.voxel_size, gx, gy, gz,
+                                           cfg.static_friction, cfg.kinetic_friction,
+                                           1.0 if cfg.floor else 0.0)
+        self._tiles = [(b0, min(tile, B - b0)) for b0 in range(0, B, tile)]
+        self._workers = max(1, min(torch.get_num_threads(), len(self._tiles)))
+
+    def advance(self, x: torch.Tensor, v: torch.Tensor, frozen: torch.Tensor, k0: int,
+                n: int) -> None:
+        """Step x and v (contiguous [3, NX, NY, NZ, B]) in place from step k0 by n steps."""
+        if n <= 0:
+            return
+        frozen_u8 = frozen.to(torch.uint8).contiguous()
+        ptrs = (ctypes.c_void_p * 16)(x.data_ptr(), v.data_ptr(),
+                                      *[t.data_ptr() for t in self._keep], frozen_u8.data_ptr())
+
+        def run(tile: tuple[int, int]) -> None:
+            self._fn(self._dims, ptrs, self._scal, k0, n, tile[0], tile[1])
+
+        if self._workers == 1:
+            for t in self._tiles:
+                run(t)
+        else:
+            with ThreadPoolExecutor(self._workers) as pool:
+                list(pool.map(run, self._tiles))
