@@ -26,8 +26,10 @@ from torchsoft.physics.config import SimConfig
 from torchsoft.physics.lattice import Lattice
 
 SOURCE = Path(__file__).with_name("native_step.cpp")
-FLAGS = ["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared",
-         "-std=c++17"]
+# -fopenmp-simd honours the kernel's `omp simd` loops without an OpenMP runtime;
+# -ffp-contract=off keeps SIMD lanes and scalar tails bit-identical (no FMA contraction).
+FLAGS = ["-O3", "-march=native", "-mprefer-vector-width=512", "-fopenmp-simd",
+         "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-std=c++17"]
 
 
 def _cache_dir() -> Path:
@@ -107,8 +109,12 @@ class NativeStepper:
         self._scal = (ctypes.c_double * 8)(cfg.settle_time, cfg.voxel_size, gx, gy, gz,
                                            cfg.static_friction, cfg.kinetic_friction,
                                            1.0 if cfg.floor else 0.0)
+        threads = max(1, torch.get_num_threads())
+        # Small batches are cut so that every thread has a tile (in multiples of 16 lanes).
+        per_thread = -(-B // threads)
+        tile = min(tile, 16 * -(-per_thread // 16))
         self._tiles = [(b0, min(tile, B - b0)) for b0 in range(0, B, tile)]
-        self._workers = max(1, min(torch.get_num_threads(), len(self._tiles)))
+        self._workers = min(threads, len(self._tiles))
 
     def advance(self, x: torch.Tensor, v: torch.Tensor, frozen: torch.Tensor, k0: int,
                 n: int) -> None:

@@ -1,0 +1,129 @@
+#!/usr/bin/env python
+"""Physics (and genome) throughput at the paper's settings, printed as JSON.
+
+    python scripts/bench.py [--quick] [--threads N] [--backend auto|eager|native]
+                            [--device cpu|cuda] [--dtype float32|float64] [--no-genome]
+
+Bodies are random viable CPPN bodies (the initial population of the evolution), with
+random controllers. An evaluation is the paper's: 0.5 s settle, then 20 cycles at each
+robot's own frequency. ``--quick`` runs 2 cycles and scales evaluations/s by the
+step count, so the figure stays an estimate of full evaluations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import torchsoft as ts  # noqa: E402
+from torchsoft.body import express  # noqa: E402
+from torchsoft.genome import GenomeConfig, init_population  # noqa: E402
+from torchsoft.physics.lattice import build_lattice  # noqa: E402
+
+CASES = ((5, 25), (5, 750), (10, 25))
+
+
+def random_bodies(resolution: int, count: int, seed: int = 0) -> ts.Robots:
+    per_trial = 25
+    trials = -(-count // per_trial)
+    gens = [torch.Generator().manual_seed(seed * 1000 + t) for t in range(trials)]
+    cfg = GenomeConfig()
+    return express(init_population(gens, per_trial, resolution, cfg), resolution, cfg)[:count]
+
+
+def bench_physics(resolution: int, count: int, cfg: ts.SimConfig, repeats: int) -> dict:
+    robots = random_bodies(resolution, count)
+    full = ts.SimConfig(**{**cfg.__dict__, "cycles": 20.0})
+    lat = build_lattice(robots, full.replace(device="cpu"))
+    nodes = (lat.mass > 0).flatten(0, 2).sum(0).double()  # [B]
+    ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
+    times, res = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = ts.simulate(robots, cfg)
+        if cfg.torch_device.type == "cuda":
+            torch.cuda.synchronize()
+        times.append(time.perf_counter() - t0)
+    wall = statistics.median(times)
+    steps = res.steps.double().cpu()
+    full_steps = lat.end_steps.double()
+    scale = float(full_steps.sum() / steps.sum())  # quick runs -> full evaluations
+    node_steps = float((nodes * steps).sum())
+    return {
+        "R": resolution,
+        "B": count,
+        "evaluations_per_s": round(count / (wall * scale), 3),
+        "node_steps_per_s": round(node_steps / wall, 1),
+        "robot_steps_per_s": round(float(steps.sum()) / wall, 1),
+        "wall_s": [round(t, 3) for t in times],
+        "dt_s": float(res.dt.double().mean()),
+        "steps_per_evaluation": round(float(full_steps.mean()), 1),
+        "nodes_per_robot": round(float(nodes.mean()), 1),
+        "diverged": int(res.diverged.sum()),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="2 cycles instead of 20")
+    ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    ap.add_argument("--backend", default="auto")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--dtype", default="float32")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cases", default=",".join(f"{r}x{b}" for r, b in CASES),
+                    help="comma-separated RxB, e.g. 5x25,5x750,10x25")
+    ap.add_argument("--no-genome", action="store_true", help="skip the genome figures")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    cfg = ts.SimConfig(backend=args.backend, device=args.device, dtype=args.dtype,
+                       cycles=2.0 if args.quick else 20.0)
+    out = {
+        "machine": {"cpu": _cpu_name(), "cores": _cores(), "torch_threads": args.threads,
+                    "torch": torch.__version__, "python": platform.python_version()},
+        "settings": {"backend": args.backend, "device": args.device, "dtype": args.dtype,
+                     "quick": args.quick, "cycles": cfg.cycles, "settle_time": cfg.settle_time},
+        "physics": [],
+    }
+    for case in args.cases.split(","):
+        r, b = (int(v) for v in case.split("x"))
+        out["physics"].append(bench_physics(r, b, cfg, args.repeats))
+    if not args.no_genome:
+        from bench_genome import bench_genome
+
+        out["genome"] = bench_genome(resolutions=(5, 10), children=750, repeats=2)
+        torch.set_num_threads(args.threads)
+    out["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    if args.device.startswith("cuda"):
+        out["peak_cuda_mb"] = round(torch.cuda.max_memory_allocated() / 2**20, 1)
+    print(json.dumps(out, indent=2))
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+if __name__ == "__main__":
+    main()
