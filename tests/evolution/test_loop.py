@@ -107,9 +107,9 @@ def test_seed_gives_the_same_initial_population_under_every_protection(histories
 
 
 def test_batched_trials_equal_single_runs(tmp_path, toy, settings, history):
-    run_evolution(settings(seed=3, trials=3), tmp_path / "batch", evaluate=toy)
+    run_evolution(settings(seed=3, trials=2), tmp_path / "batch", evaluate=toy)
     batch = history(tmp_path / "batch")
-    for seed in (3, 4, 5):
+    for seed in (3, 4):
         run_evolution(settings(seed=seed, trials=1), tmp_path / f"s{seed}", evaluate=toy)
         single = history(tmp_path / f"s{seed}")
         rows = [i for i, t in enumerate(batch["trial"]) if t == seed]

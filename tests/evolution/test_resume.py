@@ -67,6 +67,7 @@ def test_sigkill_at_any_moment_then_resume_equals_uninterrupted(tmp_path, settin
     assert kills >= 3, kills
     assert history(killed) == history(reference)
     assert _champions(killed) == _champions(reference)
+    assert not list(killed.rglob("*.tmp"))
 
 
 def test_resume_from_a_checkpoint_equals_uninterrupted(tmp_path, settings, history, toy):

@@ -100,6 +100,14 @@ def _write_json(path: Path, obj: dict) -> None:
     os.replace(tmp, path)
 
 
+def _remove_temporaries(run_dir: Path) -> None:
+    """Temp files a killed launch left behind (their atomic renames never happened)."""
+    for pattern in ("checkpoint.pt*.tmp", "*.json.tmp", "history.parquet.tmp",
+                    "champions/*.tmp"):
+        for path in run_dir.glob(pattern):
+            path.unlink(missing_ok=True)
+
+
 def _curve_point(pop: Population) -> tuple[np.ndarray, np.ndarray]:
     """[T] best and median fitness of the valid survivors (NaN where none is valid)."""
     f = torch.where(pop.valid, pop.fitness, torch.full_like(pop.fitness, torch.nan))
@@ -158,6 +166,7 @@ def run_evolution(
     identity = _identity(s, rules, sim)
     device = torch.device(s.device)
 
+    _remove_temporaries(run_dir)
     ckpt = load_checkpoint(run_dir)
     if ckpt is not None:
         old = json.loads(ckpt["identity"])
