@@ -5,8 +5,8 @@ import random
 import numpy as np
 import pytest
 import torch
-from genome_reference import generators, reference_outputs
 
+from tests.genome.genome_reference import generators, reference_outputs
 from torchsoft.genome import CPPN, GenomeConfig, Genomes, evaluate, grid_inputs, init_population
 from torchsoft.genome.mutation import _Rows, random_network
 from torchsoft.genome.operators import OPERATORS

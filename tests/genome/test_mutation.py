@@ -4,8 +4,8 @@ import dataclasses
 
 import pytest
 import torch
-from genome_reference import generators
 
+from tests.genome.genome_reference import generators
 from torchsoft.body import develop, express, is_viable
 from torchsoft.genome import (
     KIND_BODY,

@@ -3,8 +3,8 @@
 import random
 
 import pytest
-from genome_reference import has_cycle
 
+from tests.genome.genome_reference import has_cycle
 from torchsoft.genome import GenomeConfig
 from torchsoft.genome.cppn import EMPTY_SLOT, INPUT_SLOT, N_FUNCTIONS, SIGMOID
 from torchsoft.genome.mutation import random_network
