@@ -84,7 +84,7 @@ def available() -> bool:
 class NativeStepper:
     """Advances a chunk's state in place, many steps per call, tile by tile."""
 
-    def __init__(self, lat: Lattice, cfg: SimConfig, tile: int = 64):
+    def __init__(self, lat: Lattice, cfg: SimConfig, tile: int = 32):
         lib = library()
         if lib is None:
             raise RuntimeError("backend: 'native' needs a C++ compiler (g++); use 'eager'")

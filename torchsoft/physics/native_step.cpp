@@ -1,12 +1,15 @@
-// Fused multi-step kernel of the corner-node lattice (the same physics as step.py).
+// Fused multi-step kernel of the corner-node lattice: the same physics as step.py.
 //
-// Layout is batch-innermost: node vectors [3][NX][NY][NZ][B], cell fields padded with
-// a zero border [X+2][Y+2][Z+2][B]. Robots are independent, so the batch is cut into
-// tiles that are each stepped on their own, many steps at a time, while the tile's
-// state stays in cache (threads come from the caller, one tile per call, with the
-// GIL released). Every robot runs the same scalar arithmetic in the same order
-// whatever tile or SIMD lane it lands in (no fast-math, no FMA contraction), so a
-// robot's result does not depend on the rest of the batch.
+// The batch is cut into tiles of robots. A call copies one tile's state and fields
+// into local buffers laid out [field][node][robot], steps it many times while it
+// stays in cache, and copies the state back. In that layout a row of nodes along z,
+// for all of the tile's robots, is one contiguous run, and so is the matching row of
+// cells: each spring family is one long vector loop per (x, y) row, with no gathers.
+//
+// Threads come from the caller (one tile per call; ctypes releases the GIL). Every
+// robot runs the same IEEE arithmetic in the same order whatever tile or SIMD lane it
+// lands in (no fast-math, no FMA contraction), so its result does not depend on the
+// rest of the batch.
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -21,10 +24,9 @@ constexpr int kDir[kDirs][3] = {
 
 struct Dims {
   int64_t X, Y, Z, NX, NY, NZ, B;
-  int64_t node(int64_t i, int64_t j, int64_t k) const { return ((i * NY) + j) * NZ + k; }
-  int64_t cell(int64_t i, int64_t j, int64_t k) const {  // padded cell index
-    return ((i * (Y + 2)) + j) * (Z + 2) + k;
-  }
+  int64_t node(int64_t i, int64_t j, int64_t k) const { return (i * NY + j) * NZ + k; }
+  // Padded cell (i, j, k) is cell (i-1, j-1, k-1); the border holds zeros.
+  int64_t cell(int64_t i, int64_t j, int64_t k) const { return (i * (Y + 2) + j) * (Z + 2) + k; }
   int64_t nodes() const { return NX * NY * NZ; }
   int64_t cells() const { return (X + 2) * (Y + 2) * (Z + 2); }
 };
@@ -32,205 +34,199 @@ struct Dims {
 template <typename T>
 struct Args {
   Dims d;
-  T* x;                // [3][N][B]
-  T* v;                // [3][N][B]
-  const T* cell_k;     // padded [C][B]
-  const T* cell_c;
-  const T* amp;        // actuation amplitude per cell
-  const T* sin_phase;
-  const T* cos_phase;
-  const T* inv_mass;   // [N][B]
-  const T* movable;
-  const T* global_c;
-  const T* contact_k;
-  const T* contact_c;
-  const double* dt64;  // [B]
-  const double* freq;  // [B]
-  const int64_t* end_steps;  // [B]
-  const uint8_t* frozen;     // [B] diverged robots
+  T* x;  // [3][N][B]
+  T* v;  // [3][N][B]
+  const T *cell_k, *cell_c, *amp, *sin_phase, *cos_phase;               // padded [C][B]
+  const T *inv_mass, *movable, *global_c, *contact_k, *contact_c;      // [N][B]
+  const double *dt64, *freq;  // [B]
+  const int64_t* end_steps;   // [B]
+  const uint8_t* frozen;      // [B] diverged robots
   double settle;
   T L, gx, gy, gz, mu_s, mu_d;
-  int floor;
+  bool floor;
 };
+
+// Copy rows [rows][B] -> [rows][nb] for robots b0..b0+nb (and back).
+template <typename T>
+void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * nb, src + r * B + b0, sizeof(T) * nb);
+}
+template <typename T>
+void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * nb, sizeof(T) * nb);
+}
+
+// One spring family along one contiguous run of n elements: nodes a, b = a + off.
+// The force is computed into p first and applied to a and b in two further loops: the
+// run's b nodes may be its own a nodes (off < n), which one fused loop could not vectorise.
+template <typename T, int NC>
+inline void springs(int64_t n, const T* __restrict x, const T* __restrict v, T* __restrict f,
+                    T* __restrict p, int64_t N, int64_t a, int64_t off,
+                    const T* __restrict k, const T* __restrict c, const T* __restrict ks,
+                    const int64_t* cells, T r, T tiny) {
+  const T *xa0 = x + a, *xa1 = x + N + a, *xa2 = x + 2 * N + a;
+  const T *va0 = v + a, *va1 = v + N + a, *va2 = v + 2 * N + a;
+  T *fa0 = f + a, *fa1 = f + N + a, *fa2 = f + 2 * N + a;
+  const T *k0 = k + cells[0], *k1 = k + cells[NC > 1 ? 1 : 0], *k2 = k + cells[NC > 2 ? 2 : 0],
+          *k3 = k + cells[NC > 3 ? 3 : 0];
+  const T *c0 = c + cells[0], *c1 = c + cells[NC > 1 ? 1 : 0], *c2 = c + cells[NC > 2 ? 2 : 0],
+          *c3 = c + cells[NC > 3 ? 3 : 0];
+  const T *s0 = ks + cells[0], *s1 = ks + cells[NC > 1 ? 1 : 0],
+          *s2 = ks + cells[NC > 2 ? 2 : 0], *s3 = ks + cells[NC > 3 ? 3 : 0];
+#pragma omp simd
+  for (int64_t e = 0; e < n; ++e) {
+    T kd = k0[e], cd = c0[e], sd = s0[e];
+    if (NC > 1) { kd = kd + k1[e]; cd = cd + c1[e]; sd = sd + s1[e]; }
+    if (NC > 2) { kd = (kd + k2[e]) + k3[e]; cd = (cd + c2[e]) + c3[e]; sd = (sd + s2[e]) + s3[e]; }
+    const T dx = xa0[e + off] - xa0[e], dy = xa1[e + off] - xa1[e], dz = xa2[e + off] - xa2[e];
+    const T ux = va0[e + off] - va0[e], uy = va1[e + off] - va1[e], uz = va2[e + off] - va2[e];
+    T len2 = (dx * dx + dy * dy) + dz * dz;
+    len2 = len2 > tiny ? len2 : tiny;
+    const T inv = (T)1 / std::sqrt(len2);
+    const T rate = ((dx * ux + dy * uy) + dz * uz) * inv;
+    const T coef = kd - (r * sd - cd * rate) * inv;
+    p[e] = coef * dx; p[n + e] = coef * dy; p[2 * n + e] = coef * dz;
+  }
+#pragma omp simd
+  for (int64_t e = 0; e < n; ++e) {
+    fa0[e] += p[e]; fa1[e] += p[n + e]; fa2[e] += p[2 * n + e];
+  }
+  T *fb0 = fa0 + off, *fb1 = fa1 + off, *fb2 = fa2 + off;
+#pragma omp simd
+  for (int64_t e = 0; e < n; ++e) {
+    fb0[e] -= p[e]; fb1[e] -= p[n + e]; fb2[e] -= p[2 * n + e];
+  }
+}
 
 template <typename T>
 void run_tile(const Args<T>& a, int64_t b0, int64_t nb, int64_t k0, int64_t nsteps) {
   const Dims& d = a.d;
-  const int64_t B = d.B, N = d.nodes(), C = d.cells();
-  std::vector<T> force(3 * N * nb), ks(C * nb), sc(nb), cc(nb), act(nb), dt(nb);
-  // Up to 4 padded-cell offsets per direction (cells sharing the spring).
+  const int64_t B = d.B, N = d.nodes(), C = d.cells(), NN = N * nb;
+  std::vector<T> x(3 * NN), v(3 * NN), f(3 * NN);
+  std::vector<T> ck(C * nb), cc(C * nb), amp(C * nb), sp(C * nb), cp(C * nb), ks(C * nb);
+  std::vector<T> im(NN), mv(NN), gc(NN), kc(NN), fc(NN);
+  std::vector<T> sinc(nb), cosc(nb), act(nb), dt(nb), pull(3 * d.NZ * nb);
+  gather(a.x, x.data(), 3 * N, B, b0, nb);
+  gather(a.v, v.data(), 3 * N, B, b0, nb);
+  gather(a.cell_k, ck.data(), C, B, b0, nb);
+  gather(a.cell_c, cc.data(), C, B, b0, nb);
+  gather(a.amp, amp.data(), C, B, b0, nb);
+  gather(a.sin_phase, sp.data(), C, B, b0, nb);
+  gather(a.cos_phase, cp.data(), C, B, b0, nb);
+  gather(a.inv_mass, im.data(), N, B, b0, nb);
+  gather(a.movable, mv.data(), N, B, b0, nb);
+  gather(a.global_c, gc.data(), N, B, b0, nb);
+  gather(a.contact_k, kc.data(), N, B, b0, nb);
+  gather(a.contact_c, fc.data(), N, B, b0, nb);
+
+  // Per direction: the padded-cell offsets (relative to node (i, j, k)) of the up to 4
+  // voxels that share the spring, and the rest length.
   int64_t cell_off[kDirs][4];
   int ncell[kDirs];
   T rest[kDirs];
   for (int q = 0; q < kDirs; ++q) {
     int lo[3], hi[3];
     for (int ax = 0; ax < 3; ++ax) {
-      if (kDir[q][ax] == 0) { lo[ax] = 0; hi[ax] = 1; }
-      else if (kDir[q][ax] == 1) { lo[ax] = 1; hi[ax] = 1; }
-      else { lo[ax] = 0; hi[ax] = 0; }
+      lo[ax] = kDir[q][ax] == 1 ? 1 : 0;   // d=0: cells n-1, n; d=+1: cell n; d=-1: cell n-1
+      hi[ax] = kDir[q][ax] == -1 ? 0 : 1;
     }
     ncell[q] = 0;
     for (int i = lo[0]; i <= hi[0]; ++i)
       for (int j = lo[1]; j <= hi[1]; ++j)
         for (int k = lo[2]; k <= hi[2]; ++k) cell_off[q][ncell[q]++] = d.cell(i, j, k);
-    rest[q] = a.L * (T)std::sqrt((double)(kDir[q][0] * kDir[q][0] + kDir[q][1] * kDir[q][1] +
-                                           kDir[q][2] * kDir[q][2]));
+    const int n2 = kDir[q][0] * kDir[q][0] + kDir[q][1] * kDir[q][1] + kDir[q][2] * kDir[q][2];
+    rest[q] = a.L * (T)std::sqrt((double)n2);
   }
-  const T tiny = (T)(1e-12) * a.L * a.L;
-  T* __restrict x = a.x;
-  T* __restrict v = a.v;
+  const T tiny = (T)1e-12 * a.L * a.L;
+
   for (int64_t s = 0; s < nsteps; ++s) {
-    const int64_t k = k0 + s;
+    const int64_t step = k0 + s;
     for (int64_t b = 0; b < nb; ++b) {
       const int64_t g = b0 + b;
-      const double t = (double)k * a.dt64[g];
-      const bool running = k < a.end_steps[g] && !a.frozen[g];
-      const double f = a.freq[g] * t;
-      const double ang = 2.0 * M_PI * (f - std::floor(f));
-      sc[b] = (T)std::sin(ang);
-      cc[b] = (T)std::cos(ang);
+      const double t = (double)step * a.dt64[g];
+      const double cyc = a.freq[g] * t;
+      const double ang = 2.0 * M_PI * (cyc - std::floor(cyc));
+      sinc[b] = (T)std::sin(ang);
+      cosc[b] = (T)std::cos(ang);
       act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
-      dt[b] = running ? (T)a.dt64[g] : (T)0;
+      dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
     }
-    // k_v * s_v per padded cell (0 on the border, since cell_k is 0 there).
-    for (int64_t c = 0; c < C; ++c) {
-      const T* kk = a.cell_k + c * B + b0;
-      const T* am = a.amp + c * B + b0;
-      const T* sp = a.sin_phase + c * B + b0;
-      const T* cp = a.cos_phase + c * B + b0;
+    for (int64_t c = 0; c < C; ++c) {  // k_v * s_v: the k-weighted rest-length numerator
       T* out = ks.data() + c * nb;
+      const T *kk = ck.data() + c * nb, *am = amp.data() + c * nb, *sv = sp.data() + c * nb,
+              *cv = cp.data() + c * nb;
 #pragma omp simd
       for (int64_t b = 0; b < nb; ++b)
-        out[b] = kk[b] * ((T)1 + am[b] * act[b] * (sp[b] * cc[b] + cp[b] * sc[b]));
+        out[b] = kk[b] * ((T)1 + am[b] * act[b] * (sv[b] * cosc[b] + cv[b] * sinc[b]));
     }
-    std::memset(force.data(), 0, sizeof(T) * force.size());
-    T* __restrict fx = force.data();
-    T* __restrict fy = fx + N * nb;
-    T* __restrict fz = fy + N * nb;
+    std::fill(f.begin(), f.end(), (T)0);
+    const T *xs = x.data(), *vs = v.data(), *kcell = ck.data(), *ccell = cc.data(),
+            *kscell = ks.data();
+    T *fs = f.data(), *ps = pull.data();
     for (int64_t i = 0; i < d.NX; ++i)
       for (int64_t j = 0; j < d.NY; ++j)
-        for (int64_t kk = 0; kk < d.NZ; ++kk) {
-          const int64_t na = d.node(i, j, kk);
-          for (int q = 0; q < kDirs; ++q) {
-            const int64_t i2 = i + kDir[q][0], j2 = j + kDir[q][1], k2 = kk + kDir[q][2];
-            if (i2 < 0 || i2 >= d.NX || j2 < 0 || j2 >= d.NY || k2 < 0 || k2 >= d.NZ) continue;
-            const int64_t nbn = d.node(i2, j2, k2);
-            // Padded cell (i, j, k) is unpadded cell (i-1, j-1, k-1), the node's lower corner.
-            const int64_t base = d.cell(i, j, kk);
-            const int nc = ncell[q];
-            const T* kp[4]; const T* cp[4]; const T* sp[4];
-            for (int u = 0; u < 4; ++u) {
-              const int64_t off = (base + cell_off[q][u < nc ? u : 0]) ;
-              kp[u] = a.cell_k + off * B + b0;
-              cp[u] = a.cell_c + off * B + b0;
-              sp[u] = ks.data() + off * nb;
-            }
-            const T r = rest[q];
-            const T* xa0 = x + (0 * N + na) * B + b0; const T* xb0 = x + (0 * N + nbn) * B + b0;
-            const T* xa1 = x + (1 * N + na) * B + b0; const T* xb1 = x + (1 * N + nbn) * B + b0;
-            const T* xa2 = x + (2 * N + na) * B + b0; const T* xb2 = x + (2 * N + nbn) * B + b0;
-            const T* va0 = v + (0 * N + na) * B + b0; const T* vb0 = v + (0 * N + nbn) * B + b0;
-            const T* va1 = v + (1 * N + na) * B + b0; const T* vb1 = v + (1 * N + nbn) * B + b0;
-            const T* va2 = v + (2 * N + na) * B + b0; const T* vb2 = v + (2 * N + nbn) * B + b0;
-            T* fa0 = fx + na * nb; T* fb0 = fx + nbn * nb;
-            T* fa1 = fy + na * nb; T* fb1 = fy + nbn * nb;
-            T* fa2 = fz + na * nb; T* fb2 = fz + nbn * nb;
-            if (nc == 4) {
-#pragma omp simd
-              for (int64_t b = 0; b < nb; ++b) {
-                const T kd = ((kp[0][b] + kp[1][b]) + kp[2][b]) + kp[3][b];
-                const T cd = ((cp[0][b] + cp[1][b]) + cp[2][b]) + cp[3][b];
-                const T sd = ((sp[0][b] + sp[1][b]) + sp[2][b]) + sp[3][b];
-                const T dx = xb0[b] - xa0[b], dy = xb1[b] - xa1[b], dz = xb2[b] - xa2[b];
-                const T ux = vb0[b] - va0[b], uy = vb1[b] - va1[b], uz = vb2[b] - va2[b];
-                T len2 = (dx * dx + dy * dy) + dz * dz;
-                len2 = len2 > tiny ? len2 : tiny;
-                const T inv = (T)1 / std::sqrt(len2);
-                const T rate = ((dx * ux + dy * uy) + dz * uz) * inv;
-                const T coef = kd - (r * sd - cd * rate) * inv;
-                fa0[b] += coef * dx; fa1[b] += coef * dy; fa2[b] += coef * dz;
-                fb0[b] -= coef * dx; fb1[b] -= coef * dy; fb2[b] -= coef * dz;
-              }
-            } else if (nc == 2) {
-#pragma omp simd
-              for (int64_t b = 0; b < nb; ++b) {
-                const T kd = kp[0][b] + kp[1][b];
-                const T cd = cp[0][b] + cp[1][b];
-                const T sd = sp[0][b] + sp[1][b];
-                const T dx = xb0[b] - xa0[b], dy = xb1[b] - xa1[b], dz = xb2[b] - xa2[b];
-                const T ux = vb0[b] - va0[b], uy = vb1[b] - va1[b], uz = vb2[b] - va2[b];
-                T len2 = (dx * dx + dy * dy) + dz * dz;
-                len2 = len2 > tiny ? len2 : tiny;
-                const T inv = (T)1 / std::sqrt(len2);
-                const T rate = ((dx * ux + dy * uy) + dz * uz) * inv;
-                const T coef = kd - (r * sd - cd * rate) * inv;
-                fa0[b] += coef * dx; fa1[b] += coef * dy; fa2[b] += coef * dz;
-                fb0[b] -= coef * dx; fb1[b] -= coef * dy; fb2[b] -= coef * dz;
-              }
-            } else {
-#pragma omp simd
-              for (int64_t b = 0; b < nb; ++b) {
-                const T kd = kp[0][b];
-                const T cd = cp[0][b];
-                const T sd = sp[0][b];
-                const T dx = xb0[b] - xa0[b], dy = xb1[b] - xa1[b], dz = xb2[b] - xa2[b];
-                const T ux = vb0[b] - va0[b], uy = vb1[b] - va1[b], uz = vb2[b] - va2[b];
-                T len2 = (dx * dx + dy * dy) + dz * dz;
-                len2 = len2 > tiny ? len2 : tiny;
-                const T inv = (T)1 / std::sqrt(len2);
-                const T rate = ((dx * ux + dy * uy) + dz * uz) * inv;
-                const T coef = kd - (r * sd - cd * rate) * inv;
-                fa0[b] += coef * dx; fa1[b] += coef * dy; fa2[b] += coef * dz;
-                fb0[b] -= coef * dx; fb1[b] -= coef * dy; fb2[b] -= coef * dz;
-              }
-            }
+        for (int q = 0; q < kDirs; ++q) {
+          const int di = kDir[q][0], dj = kDir[q][1], dk = kDir[q][2];
+          if (i + di >= d.NX || j + dj < 0 || j + dj >= d.NY) continue;
+          const int64_t klo = dk < 0 ? 1 : 0, khi = dk > 0 ? d.NZ - 1 : d.NZ;
+          const int64_t na = d.node(i, j, klo) * nb;
+          const int64_t off = (di * d.NY * d.NZ + dj * d.NZ + dk) * nb;
+          const int64_t base = d.cell(i, j, klo);
+          int64_t cells[4];
+          for (int u = 0; u < ncell[q]; ++u) cells[u] = (base + cell_off[q][u]) * nb;
+          const int64_t n = (khi - klo) * nb;
+          switch (ncell[q]) {
+            case 4: springs<T, 4>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells,
+                                  rest[q], tiny); break;
+            case 2: springs<T, 2>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells,
+                                  rest[q], tiny); break;
+            default: springs<T, 1>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells,
+                                   rest[q], tiny);
           }
         }
-    // Nodes: floor, damping, gravity, symplectic Euler, friction.
+    // Nodes: global damping, floor, gravity, symplectic Euler, Coulomb friction.
     for (int64_t n = 0; n < N; ++n) {
-      const T* im = a.inv_mass + n * B + b0;
-      const T* mv = a.movable + n * B + b0;
-      const T* gc = a.global_c + n * B + b0;
-      const T* kc = a.contact_k + n * B + b0;
-      const T* ccn = a.contact_c + n * B + b0;
-      T* x0 = x + (0 * N + n) * B + b0; T* x1 = x + (1 * N + n) * B + b0;
-      T* x2 = x + (2 * N + n) * B + b0;
-      T* v0 = v + (0 * N + n) * B + b0; T* v1 = v + (1 * N + n) * B + b0;
-      T* v2 = v + (2 * N + n) * B + b0;
-      const T* f0 = fx + n * nb; const T* f1 = fy + n * nb; const T* f2 = fz + n * nb;
+      const int64_t o = n * nb;
+      T *x0 = x.data() + o, *x1 = x0 + NN, *x2 = x1 + NN;
+      T *v0 = v.data() + o, *v1 = v0 + NN, *v2 = v1 + NN;
+      const T *f0 = f.data() + o, *f1 = f0 + NN, *f2 = f1 + NN;
+      const T *imn = im.data() + o, *mvn = mv.data() + o, *gcn = gc.data() + o,
+              *kcn = kc.data() + o, *fcn = fc.data() + o;
 #pragma omp simd
       for (int64_t b = 0; b < nb; ++b) {
-        T Fx = f0[b] - gc[b] * v0[b];
-        T Fy = f1[b] - gc[b] * v1[b];
-        T Fz = f2[b] - gc[b] * v2[b];
+        const T Fx = f0[b] - gcn[b] * v0[b];
+        const T Fy = f1[b] - gcn[b] * v1[b];
+        T Fz = f2[b] - gcn[b] * v2[b];
         T normal = 0;
         if (a.floor) {
           const T depth = x2[b] < (T)0 ? -x2[b] : (T)0;
-          const T nrm = kc[b] * depth - ccn[b] * v2[b];
+          const T nrm = kcn[b] * depth - fcn[b] * v2[b];
           normal = (depth > (T)0 && nrm > (T)0) ? nrm : (T)0;
-          Fz += normal;
+          Fz = Fz + normal;
         }
         const T h = dt[b];
-        T nvx = v0[b] + h * (Fx * im[b] + a.gx * mv[b]);
-        T nvy = v1[b] + h * (Fy * im[b] + a.gy * mv[b]);
-        const T nvz = v2[b] + h * (Fz * im[b] + a.gz * mv[b]);
+        T nvx = v0[b] + h * (Fx * imn[b] + a.gx * mvn[b]);
+        T nvy = v1[b] + h * (Fy * imn[b] + a.gy * mvn[b]);
+        const T nvz = v2[b] + h * (Fz * imn[b] + a.gz * mvn[b]);
         if (a.floor) {
-          const bool touching = (x2[b] + h * nvz <= (T)0) && (im[b] > (T)0);
-          const T pen = normal * h * im[b];
+          const bool touching = (x2[b] + h * nvz <= (T)0) && (imn[b] > (T)0);
+          const T pen = normal * h * imn[b];
           const T app = nvz < (T)0 ? -nvz : (T)0;
           const T imp = touching ? (pen > app ? pen : app) : (T)0;
           const T speed = std::sqrt(nvx * nvx + nvy * nvy);
           const T keep = speed <= a.mu_s * imp
                              ? (T)0
                              : (T)1 - a.mu_d * imp / (speed > (T)1e-30 ? speed : (T)1e-30);
-          nvx *= keep;
-          nvy *= keep;
+          nvx = nvx * keep;
+          nvy = nvy * keep;
         }
         v0[b] = nvx; v1[b] = nvy; v2[b] = nvz;
-        x0[b] += h * nvx; x1[b] += h * nvy; x2[b] += h * nvz;
+        x0[b] = x0[b] + h * nvx; x1[b] = x1[b] + h * nvy; x2[b] = x2[b] + h * nvz;
       }
     }
   }
+  scatter(x.data(), a.x, 3 * N, B, b0, nb);
+  scatter(v.data(), a.v, 3 * N, B, b0, nb);
 }
 
 template <typename T>
