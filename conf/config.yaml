@@ -1,5 +1,5 @@
 # torchsoft evolution (scripts/evolve.py). The defaults are a demo that runs in a few
-# minutes on 2 CPU cores: R=5, 25 parents, 40 generations, a short evaluation.
+# minutes on 2 CPU cores: R=5, 25 parents, 150 generations, a short evaluation.
 # The paper's setups: +experiment=paper_low, +experiment=paper_high (with -m).
 defaults:
   - evolve_schema          # torchsoft.evolution.settings.EvolveSettings
@@ -10,18 +10,17 @@ threshold: 0.0             # fraction of R^3 cells a body mutation must change t
 resolution: low            # low (R=5) | high (R=10) | an int >= 2
 seed: 1
 trials: 1                  # consecutive seeds from `seed`, one tensor batch
-generations: 40
+generations: 150
 population: 25
-checkpoint_every: 10
+checkpoint_every: 25
 device: cpu
 threads: 0                 # torch threads; 0: 1 per joblib job, else all allowed CPUs
 
 # torchsoft.SimConfig fields. The demo evaluates for a short time; the paper used
 # settle_time 0.5 s and 20 cycles (the SimConfig defaults, see experiment/paper_*.yaml).
 sim:
-  settle_time: 0.1
-  cycles: 4.0
-  backend: eager           # the demo is too short to repay torch.compile; paper runs use auto
+  settle_time: 0.2
+  cycles: 8.0
 
 # torchsoft.genome.GenomeConfig fields (defaults: the authors' code).
 genome: {}

@@ -114,3 +114,40 @@ def test_unreadable_checkpoint_is_a_clear_error(tmp_path, settings, toy):
     (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="checkpoint: .* is unreadable"):
         run_evolution(settings(), tmp_path, evaluate=toy)
+
+
+SCRIPT_ARGS = ["resolution=4", "population=6", "trials=2", "generations=24", "checkpoint_every=3",
+               "sim.settle_time=0.05", "sim.cycles=2", "log.progress=lines"]
+
+
+def _script(run_dir):
+    script = Path(__file__).resolve().parents[2] / "scripts" / "evolve.py"
+    return subprocess.Popen([sys.executable, str(script), *SCRIPT_ARGS, f"hydra.run.dir={run_dir}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+@pytest.mark.slow
+def test_sigkilled_script_relaunched_with_the_same_run_dir_equals_uninterrupted(tmp_path, history):
+    reference = tmp_path / "reference"
+    assert _script(reference).wait(timeout=300) == 0
+    killed = tmp_path / "killed"
+    rng = np.random.default_rng(1)
+    kills = 0
+    proc = _script(killed)
+    while kills < 3:
+        seen = _checkpoint_generation(killed)
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and _checkpoint_generation(killed) <= seen:
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        if proc.poll() is not None:
+            break
+        time.sleep(rng.uniform(0.0, 0.3))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        proc = _script(killed)
+    assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()
+    assert kills >= 1
+    assert history(killed) == history(reference)
+    assert _champions(killed) == _champions(reference)
