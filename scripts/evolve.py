@@ -57,6 +57,8 @@ def main(cfg: DictConfig) -> float:
 
     torch.set_num_threads(_threads(cfg))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    log.info("run dir %s, protection=%s, seeds %d..%d, torch threads %d", run_dir,
+             cfg.protection, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
     try:
         summary = run_evolution(to_settings(cfg), run_dir)
     except ValueError as err:

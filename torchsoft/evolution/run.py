@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 import torchsoft as ts
+from torchsoft.body import express
 from torchsoft.evolution.checkpoint import load_checkpoint, save_checkpoint
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.settings import EvolveSettings, validate
@@ -123,8 +124,6 @@ def _curve_point(pop: Population) -> tuple[np.ndarray, np.ndarray]:
 def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, sim: ts.SimConfig,
                    tag: str) -> None:
     """Each trial's fittest robot as ``champions/trial-<seed>-<tag>.npz`` (ts.save_robots)."""
-    from torchsoft.body import express
-
     best = pop.best()  # [T]
     index = best + torch.arange(pop.trials, device=best.device) * pop.size
     robots = express(pop.genomes[index], rules.resolution, rules.genome)

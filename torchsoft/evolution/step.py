@@ -14,6 +14,7 @@ individuals that took part, for telemetry.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -21,7 +22,7 @@ import torch
 
 import torchsoft as ts
 from torchsoft.body import express, is_viable, morph_id
-from torchsoft.evolution.ages import KIND_INIT, child_births
+from torchsoft.evolution.ages import KIND_INIT, MorphologyTable, child_births
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.selection import select_survivors
 from torchsoft.evolution.streams import TrialStreams
@@ -119,8 +120,6 @@ class GenerationRecord:
 
 def _evaluate(genomes: Genomes, rules: Rules, evaluate: Evaluator, t: int, p: int):
     """Express and evaluate genomes; returns [T, P] morph, fitness, diverged, valid, seconds."""
-    import time
-
     robots = express(genomes, rules.resolution, rules.genome)
     viable = is_viable(robots.material, min_filled=rules.genome.min_filled,
                        min_muscle=rules.genome.min_muscle)  # [B]
@@ -145,8 +144,6 @@ def initial_population(
     streams: TrialStreams, rules: Rules, evaluate: Evaluator, device: torch.device | str = "cpu"
 ) -> tuple[Population, GenerationRecord]:
     """Generation 0: P random viable genomes per trial, all evaluated."""
-    from torchsoft.evolution.ages import MorphologyTable
-
     t, p = len(streams.seeds), rules.population
     genomes = init_population(list(streams.init), p, rules.resolution, rules.genome).to(device)
     morph, fitness, diverged, valid, evals, seconds = _evaluate(genomes, rules, evaluate, t, p)
