@@ -73,7 +73,7 @@ class SimConfig:
     amplitude: float = 0.14
     fitness: str = "xy"
     max_strain: float = 2.0
-    check_every: int = 64
+    check_every: int = 256
     device: str = "cpu"
     dtype: str = "float32"
     backend: str = "auto"

@@ -140,6 +140,11 @@ class Lattice:
     def batch_size(self) -> int:
         return self.dt.shape[0]
 
+    def take(self, index: Tensor) -> Lattice:
+        """The robots ``index`` ([B'] long), in that order (every field's last axis)."""
+        return Lattice(**{f.name: getattr(self, f.name)[..., index].contiguous()
+                          for f in dataclasses.fields(self)})
+
     @property
     def grid(self) -> tuple[int, int, int]:
         return tuple(self.cell_k.shape[:3])  # type: ignore[return-value]

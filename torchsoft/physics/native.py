@@ -110,10 +110,12 @@ class NativeStepper:
                                            cfg.static_friction, cfg.kinetic_friction,
                                            1.0 if cfg.floor else 0.0)
         threads = max(1, torch.get_num_threads())
-        # Small batches are cut so that every thread has a tile (in multiples of 16 lanes).
-        per_thread = -(-B // threads)
-        tile = min(tile, 16 * -(-per_thread // 16))
-        self._tiles = [(b0, min(tile, B - b0)) for b0 in range(0, B, tile)]
+        # Balanced tiles of at most `tile` robots, a multiple of `threads` of them.
+        count = threads * -(-B // (tile * threads))
+        size = -(-B // count)
+        self._tiles = [(b0, min(size, B - b0)) for b0 in range(0, B, size)]
+        # A tile stops at its longest robot (callers sort robots by duration).
+        self._tile_end = [int(lat.end_steps[b0:b0 + n].max()) for b0, n in self._tiles]
         self._workers = min(threads, len(self._tiles))
 
     def advance(self, x: torch.Tensor, v: torch.Tensor, frozen: torch.Tensor, k0: int,
@@ -125,12 +127,20 @@ class NativeStepper:
         ptrs = (ctypes.c_void_p * 16)(x.data_ptr(), v.data_ptr(),
                                       *[t.data_ptr() for t in self._keep], frozen_u8.data_ptr())
 
-        def run(tile: tuple[int, int]) -> None:
-            self._fn(self._dims, ptrs, self._scal, k0, n, tile[0], tile[1])
+        def run(tile: int) -> None:
+            steps = min(n, self._tile_end[tile] - k0)
+            if steps > 0:
+                b0, nb = self._tiles[tile]
+                self._fn(self._dims, ptrs, self._scal, k0, steps, b0, nb)
 
         if self._workers == 1:
-            for t in self._tiles:
+            for t in range(len(self._tiles)):
                 run(t)
         else:
-            with ThreadPoolExecutor(self._workers) as pool:
-                list(pool.map(run, self._tiles))
+            list(_pool(self._workers).map(run, range(len(self._tiles))))
+
+
+@functools.lru_cache(maxsize=4)
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A long-lived pool per thread count (threads idle between calls)."""
+    return ThreadPoolExecutor(workers, thread_name_prefix="torchsoft-native")

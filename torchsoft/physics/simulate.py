@@ -92,8 +92,7 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
     frames = None
     if record_every is not None:
         frames = max(int(lat.end_steps.max()) for lat in lattices) // record_every + 1
-    parts = [_run(lat, cfg, _stepper(lat, cfg, backend), record_every, frames)
-             for lat in lattices]
+    parts = [_run_sorted(lat, cfg, backend, record_every, frames) for lat in lattices]
     out = {k: torch.cat([p[k] for p in parts], -1) for k in parts[0]}
     trace = None
     if record_every is not None:
@@ -177,6 +176,17 @@ def edge_strain(lat: Lattice, x: Tensor) -> Tensor:
 
 def _voxel_size(lat: Lattice) -> float:
     return float(lat.rest_x[0, 1, 0, 0, 0] - lat.rest_x[0, 0, 0, 0, 0])
+
+
+def _run_sorted(lat: Lattice, cfg: SimConfig, backend: str, record_every: int | None,
+                frames: int | None) -> dict[str, Tensor]:
+    """Run a chunk with its robots ordered by duration, so that tiles of the native
+    kernel hold robots that finish together; results come back in the input order."""
+    order = torch.argsort(lat.end_steps, stable=True)
+    inverse = torch.argsort(order)
+    lat = lat.take(order)
+    out = _run(lat, cfg, _stepper(lat, cfg, backend), record_every, frames)
+    return {k: v[..., inverse] for k, v in out.items()}
 
 
 def _run(lat: Lattice, cfg: SimConfig, advance: Advance, record_every: int | None,
