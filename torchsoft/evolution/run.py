@@ -41,7 +41,7 @@ from torchsoft.evolution.step import (
 )
 from torchsoft.evolution.streams import TrialStreams
 from torchsoft.genome import GenomeConfig
-from torchsoft.telemetry import FitnessRecordings, HistoryWriter, Progress
+from torchsoft.telemetry import HistoryWriter, Progress, RecordingSettings, TrialRecordings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,12 +121,23 @@ def _curve_point(pop: Population) -> tuple[np.ndarray, np.ndarray]:
     return best, median
 
 
+def champions(pop: Population, rules: Rules) -> ts.Robots:
+    """[T] each trial's fittest robot."""
+    best = pop.best()  # [T]
+    index = best + torch.arange(pop.trials, device=best.device) * pop.size
+    return express(pop.genomes[index], rules.resolution, rules.genome)
+
+
+def best_ids(pop: Population) -> np.ndarray:
+    """[T] id of each trial's fittest robot."""
+    return torch.gather(pop.ids, 1, pop.best()[:, None])[:, 0].cpu().numpy()
+
+
 def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, sim: ts.SimConfig,
                    tag: str) -> None:
     """Each trial's fittest robot as ``champions/trial-<seed>-<tag>.npz`` (ts.save_robots)."""
     best = pop.best()  # [T]
-    index = best + torch.arange(pop.trials, device=best.device) * pop.size
-    robots = express(pop.genomes[index], rules.resolution, rules.genome)
+    robots = champions(pop, rules)
     sim_fields = {k: v for k, v in dataclasses.asdict(sim).items()}
     for t, seed in enumerate(seeds):
         j = int(best[t])
@@ -189,37 +200,45 @@ def run_evolution(
     streams = TrialStreams.from_seeds(seeds)
     stats = {"evaluations": 0, "physics": 0.0}
 
-    def account(record: GenerationRecord) -> None:
-        history.append(record.columns())
+    recordings: TrialRecordings | None = None  # opened below, unless the run is finished
+
+    def account(record: GenerationRecord, pop: Population) -> None:
+        columns = record.columns()
+        history.append(columns)
         stats["evaluations"] += record.evaluations
         stats["physics"] += record.physics_seconds
+        if recordings is not None:
+            recordings.log_generation(columns, best_ids=best_ids(pop),
+                                      champions=lambda: champions(pop, rules))
 
     if ckpt is not None and ckpt["generation"] == s.generations and history.path.is_file():
         pop = Population.from_state_dict(ckpt["population"], device)
         return RunSummary(run_dir, seeds, tuple(_curve_point(pop)[0].tolist()), s.generations,
                           time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
+    if ckpt is not None and not (run_dir / "history").is_dir():
+        raise ValueError(f"generations: the run in {str(run_dir)!r} already finished at "
+                         f"generation {ckpt['generation']}; choose another hydra.run.dir")
+    if s.log.rerun:
+        recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
+            waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
+            gait_frames=s.log.gait_frames), viewer=s.log.viewer)
     if ckpt is not None:
-        if not (run_dir / "history").is_dir():
-            raise ValueError(f"generations: the run in {str(run_dir)!r} already finished at "
-                             f"generation {ckpt['generation']}; choose another hydra.run.dir")
         pop = Population.from_state_dict(ckpt["population"], device)
         streams.load_state_dict(ckpt["streams"])
         history.resume(int(ckpt["history_parts"]))
+        if recordings is not None:
+            recordings.resume(ckpt.get("recording"), history.committed_parts())
         best_curve = list(ckpt["best"].numpy())
         median_curve = list(ckpt["median"].numpy())
         resumed_from = pop.generation
     else:
         history.resume(0)
         pop, record = initial_population(streams, rules, evaluate, device)
-        account(record)
+        account(record, pop)
         b, m = _curve_point(pop)
         best_curve, median_curve = [b], [m]
         resumed_from = -1
 
-    recordings = FitnessRecordings(run_dir, seeds) if s.log.rerun else None
-    if recordings is not None:
-        for g, (b, m) in enumerate(zip(best_curve, median_curve, strict=True)):
-            recordings.log_fitness(g, b, m)
     progress = Progress(s.generations, pop.generation, s.log.progress, s.log.line_every_s)
     champion_every = s.log.champion_every or s.checkpoint_every
 
@@ -231,6 +250,7 @@ def run_evolution(
             "history_parts": parts,
             "best": torch.from_numpy(np.stack(best_curve)),
             "median": torch.from_numpy(np.stack(median_curve)),
+            "recording": None if recordings is None else recordings.state_dict(),
         })
 
     try:
@@ -239,12 +259,10 @@ def run_evolution(
         last_checkpoint = pop.generation if ckpt is not None else -1
         while pop.generation < s.generations:
             pop, record = generation_step(pop, streams, rules, evaluate)
-            account(record)
+            account(record, pop)
             b, m = _curve_point(pop)
             best_curve.append(b)
             median_curve.append(m)
-            if recordings is not None:
-                recordings.log_fitness(pop.generation, b, m)
             progress.update(pop.generation, float(np.nanmax(b)) if np.isfinite(b).any()
                             else float("nan"), record.evaluations)
             if pop.generation % champion_every == 0:
@@ -255,6 +273,8 @@ def run_evolution(
         if last_checkpoint != pop.generation:
             checkpoint()
         save_champions(pop, rules, run_dir, seeds, sim, "final")
+        if recordings is not None:
+            recordings.finish(pop.generation, lambda: champions(pop, rules))
         history.merge()
     finally:
         history.close()

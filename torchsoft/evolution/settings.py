@@ -24,12 +24,21 @@ class LogSettings:
         line_every_s: seconds between plain progress lines.
         champion_every: generations between champion files; 0 means at every checkpoint.
         rerun: write a ``trial-<seed>.rrd`` recording per trial.
+        viewer: 'none' (headless), 'spawn' (a desktop viewer) or 'web' (serve the web
+            viewer on localhost and print its URL).
+        waterfall_every: generations between rainbow-waterfall and Pareto snapshots; 0: none.
+        gait_every: generations between champion gaits (from 0); 0: only the final gait.
+        gait_frames: frames per gait; 0: no gaits.
     """
 
     progress: str = "auto"
     line_every_s: float = 10.0
     champion_every: int = 0
     rerun: bool = True
+    viewer: str = "none"
+    waterfall_every: int = 1
+    gait_every: int = 100
+    gait_frames: int = 100
 
 
 @dataclasses.dataclass
@@ -110,6 +119,11 @@ def validate(s: EvolveSettings) -> EvolveSettings:
     _int_at_least("population", s.population, 1)
     _int_at_least("checkpoint_every", s.checkpoint_every, 1)
     _int_at_least("log.champion_every", s.log.champion_every, 0)
+    _int_at_least("log.waterfall_every", s.log.waterfall_every, 0)
+    _int_at_least("log.gait_every", s.log.gait_every, 0)
+    _int_at_least("log.gait_frames", s.log.gait_frames, 0)
+    if s.log.viewer not in ("none", "spawn", "web"):
+        raise ValueError(f"log.viewer: must be one of none, spawn, web, got {s.log.viewer!r}")
     if s.log.progress not in ("auto", "bar", "lines", "off"):
         raise ValueError(f"log.progress: must be one of auto, bar, lines, off, "
                          f"got {s.log.progress!r}")

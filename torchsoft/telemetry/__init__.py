@@ -2,6 +2,8 @@
 
 from torchsoft.telemetry.history import SCHEMA, HistoryWriter
 from torchsoft.telemetry.progress import Progress
-from torchsoft.telemetry.recording import FitnessRecordings
+from torchsoft.telemetry.recording import RecordingSettings, TrialRecordings, blueprint
+from torchsoft.telemetry.viewer import VIEWERS, check_viewer, open_streams
 
-__all__ = ["SCHEMA", "FitnessRecordings", "HistoryWriter", "Progress"]
+__all__ = ["SCHEMA", "VIEWERS", "HistoryWriter", "Progress", "RecordingSettings",
+           "TrialRecordings", "blueprint", "check_viewer", "open_streams"]

@@ -74,6 +74,10 @@ class HistoryWriter:
                              f"{self.parts_dir}; the run directory cannot be resumed")
         self.parts = parts
 
+    def committed_parts(self) -> list[Path]:
+        """The committed part files, in generation order."""
+        return [self._part(k) for k in range(self.parts)]
+
     def append(self, columns: dict[str, np.ndarray]) -> None:
         batch = pa.RecordBatch.from_arrays([pa.array(columns[f.name], f.type) for f in SCHEMA],
                                            schema=SCHEMA)

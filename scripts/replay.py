@@ -1,0 +1,107 @@
+"""Re-simulate a saved champion into a Rerun recording and print its fitness.
+
+    python scripts/replay.py RUN_DIR [trial=S] [generation=G] [--viewer spawn|web]
+                             [--out PATH] [--frames N]
+
+``trial`` defaults to the run's first seed and ``generation`` to the final champion
+(``champions/trial-<S>-final.npz``; else ``trial-<S>-gen-<G>.npz``). The recording goes to
+``RUN_DIR/replay-trial-<S>-<tag>.rrd`` unless ``--out`` says otherwise. The printed fitness
+is re-simulated with the run's own settings and must equal the recorded one; the script
+exits with status 1 when it does not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+import torchsoft as ts
+from torchsoft.telemetry import open_streams
+from torchsoft.telemetry.voxels import morphology_boxes, send_gait, simulate_gaits
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("overrides", nargs="*", help="trial=S generation=G")
+    p.add_argument("--viewer", choices=["none", "spawn", "web"], default="none")
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--frames", type=int, default=200)
+    p.add_argument("--device", default=None, help="override the run's device")
+    args = p.parse_args(argv)
+    args.trial = args.generation = None
+    for item in args.overrides:
+        key, _, value = item.partition("=")
+        if key not in ("trial", "generation") or not value.lstrip("-").isdigit():
+            p.error(f"{item!r}: expected trial=S or generation=G")
+        setattr(args, key, int(value))
+    return args
+
+
+def champion_path(run_dir: Path, trial: int | None, generation: int | None) -> Path:
+    if not (run_dir / "run.json").is_file():
+        raise ValueError(f"run_dir: {str(run_dir)!r} has no run.json; is it a torchsoft run?")
+    seeds = json.loads((run_dir / "run.json").read_text())["seeds"]
+    seed = seeds[0] if trial is None else trial
+    if seed not in seeds:
+        raise ValueError(f"trial={seed}: the run has trials {seeds}")
+    tag = "final" if generation is None else f"gen-{generation:06d}"
+    path = run_dir / "champions" / f"trial-{seed}-{tag}.npz"
+    if not path.is_file():
+        saved = sorted(p.name for p in (run_dir / "champions").glob(f"trial-{seed}-*.npz"))
+        raise ValueError(f"generation={generation}: no {path.name}; saved: {', '.join(saved)}")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        path = champion_path(args.run_dir, args.trial, args.generation)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    robot, meta = ts.load_robots_with_metadata(path)
+    sim_fields = {f.name for f in dataclasses.fields(ts.SimConfig)}
+    sim_meta = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["sim"].items()
+                if k in sim_fields}
+    if args.device is not None:
+        sim_meta["device"] = args.device
+    sim = ts.SimConfig(**sim_meta)
+    res = simulate_gaits(robot, sim, args.frames)
+    fitness = float(res.fitness[0])
+
+    out = args.out or args.run_dir / f"replay-{path.stem}.rrd"
+    layout = rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial3DView(origin="/gait", name="gait (sim_time)"),
+        rrb.Spatial3DView(origin="/morphology", name="morphology"),
+        column_shares=[3, 1]), collapse_panels=True)
+    (stream,) = open_streams([out], [f"replay-{path.stem}"], layout, args.viewer)
+    material = robot.material[0].cpu().numpy().astype(np.uint8)
+    centers, half_sizes, colors = morphology_boxes(material, sim.voxel_size)
+    stream.log("morphology", rr.Boxes3D(centers=centers, half_sizes=half_sizes, colors=colors,
+                                        fill_mode="solid"), static=True)
+    stream.log("info", rr.TextDocument(json.dumps(meta, indent=2)), static=True)
+    send_gait(stream, "gait", res, 0, material, sim.voxel_size)
+    stream.flush()
+    stream.disconnect()
+
+    recorded = float(meta["fitness"])
+    print(json.dumps({"champion": str(path), "trial": meta["seed"],
+                      "generation": meta["generation"], "id": meta["id"],
+                      "fitness": fitness, "recorded_fitness": recorded,
+                      "equal": fitness == recorded, "recording": str(out)}))
+    if fitness != recorded:
+        print(f"error: replayed fitness {fitness!r} != recorded {recorded!r}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
