@@ -17,7 +17,13 @@ The evolution loop hands over the same columns it gives the history writer, plus
 best ids and a lazy way to express the champions. Per-generation values are buffered and
 sent as columns (one chunk per entity and flush), and nothing is logged with wall-clock
 time, so two runs with the same seed give equal files (``rerun rrd compare``). On resume
-the recording is rebuilt from the committed history parts and :meth:`state_dict`.
+the recording is rebuilt from the committed history parts and :meth:`state_dict` (same
+rows; chunk boundaries differ, so compare a resumed file entity by entity).
+
+Cost (shared 2-core CPU, R=5, P=25, 200 generations, settle 0.05 s, 1 cycle, defaults):
+2.3-2.5 ms of logging per generation, 2.8% of the run (less with longer evaluations);
+~2.1 KB per generation plus ~74 KB per 100-frame gait. A 5000-generation trial thus
+gives about 10 MB + 51 gaits x 74 KB, roughly 14 MB, and ~12 s of logging.
 """
 
 from __future__ import annotations
