@@ -16,9 +16,11 @@ from torchsoft.genome.config import N_CONTROL_OUTPUTS, GenomeConfig
 from torchsoft.genome.cppn import evaluate, grid_inputs
 from torchsoft.genome.genomes import Genomes
 from torchsoft.physics.robots import Robots
+from torchsoft.threads import single_threaded
 from torchsoft.types import Tensor
 
 
+@single_threaded
 def develop(genomes: Genomes, resolution: int, cfg: GenomeConfig) -> tuple[Tensor, Tensor, Tensor]:
     """Phenotypes of N genomes on an R^3 grid.
 
@@ -37,6 +39,7 @@ def develop(genomes: Genomes, resolution: int, cfg: GenomeConfig) -> tuple[Tenso
     )
 
 
+@single_threaded
 def express(genomes: Genomes, resolution: int, cfg: GenomeConfig) -> Robots:
     """N genomes -> `ts.Robots` with material [N, R, R, R], phase and frequency [N]."""
     material, phase, frequency = develop(genomes, resolution, cfg)

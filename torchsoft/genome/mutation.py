@@ -48,6 +48,7 @@ from torchsoft.genome.operators import (
     choose_operator,
     prune,
 )
+from torchsoft.threads import single_threaded
 from torchsoft.types import MUSCLE, Tensor
 
 KIND_INIT, KIND_BODY, KIND_CONTROL = 0, 1, 2
@@ -208,6 +209,7 @@ def _draw_networks(rows: list[int], per_trial: int, generators: list[torch.Gener
     return out
 
 
+@single_threaded
 def init_population(generators: list[torch.Generator], per_trial: int, resolution: int,
                     cfg: GenomeConfig, *, device: torch.device | str = "cpu") -> Genomes:
     """Initial genomes of len(generators) trials, per_trial individuals each, trial-major.
@@ -250,6 +252,7 @@ def _body_phenotype(net: CPPN, inputs: Tensor, resolution: int, cfg: GenomeConfi
     return material_from_outputs(evaluate(net, inputs, cfg.n_body_outputs), resolution)
 
 
+@single_threaded
 def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
            resolution: int, cfg: GenomeConfig) -> tuple[Genomes, MutationReport]:
     """One mutant child per parent row, retried until its phenotype changes.
