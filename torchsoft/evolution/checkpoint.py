@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import os
 import pickle
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from torchsoft.durable import write_atomically
 
 CHECKPOINT = "checkpoint.pt"
 FORMAT = "torchsoft-evolution-checkpoint"
@@ -23,25 +24,8 @@ VERSION = 1
 
 def save_checkpoint(run_dir: str | os.PathLike, state: dict[str, Any]) -> Path:
     """Write ``state`` (tensors, numbers, strings, nested dicts) to ``run_dir/checkpoint.pt``."""
-    run_dir = Path(run_dir)
-    path = run_dir / CHECKPOINT
-    fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=CHECKPOINT, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save({"format": FORMAT, "version": VERSION, **state}, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    dfd = os.open(run_dir, os.O_RDONLY)
-    try:
-        os.fsync(dfd)
-    finally:
-        os.close(dfd)
-    return path
+    payload = {"format": FORMAT, "version": VERSION, **state}
+    return write_atomically(Path(run_dir) / CHECKPOINT, lambda f: torch.save(payload, f))
 
 
 def load_checkpoint(run_dir: str | os.PathLike) -> dict[str, Any] | None:

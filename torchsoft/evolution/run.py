@@ -28,6 +28,7 @@ import torch
 
 import torchsoft as ts
 from torchsoft.body import express
+from torchsoft.durable import write_atomically
 from torchsoft.evolution.checkpoint import load_checkpoint, save_checkpoint
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.settings import EvolveSettings, validate
@@ -96,14 +97,13 @@ def _identity(s: EvolveSettings, rules: Rules, sim: ts.SimConfig) -> dict:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=list) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps(obj, indent=2, default=list) + "\n"
+    write_atomically(path, lambda f: f.write(text.encode()))
 
 
 def _remove_temporaries(run_dir: Path) -> None:
     """Temp files a killed launch left behind (their atomic renames never happened)."""
-    for pattern in ("checkpoint.pt*.tmp", "*.json.tmp", "history.parquet.tmp",
+    for pattern in ("checkpoint.pt*.tmp", "*.json*.tmp", "history.parquet.tmp",
                     "champions/*.tmp"):
         for path in run_dir.glob(pattern):
             path.unlink(missing_ok=True)

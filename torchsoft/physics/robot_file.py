@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from torchsoft.durable import write_atomically
 from torchsoft.physics.robots import Robots
 
 FORMAT = "torchsoft-robots"
@@ -46,19 +46,7 @@ def save_robots(path: str | os.PathLike, robots: Robots,
         arrays["fixed"] = robots.fixed.detach().cpu().numpy()
     if metadata is not None:
         arrays["metadata"] = np.array(json.dumps(metadata))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_atomically(path, lambda f: np.savez(f, **arrays))
 
 
 def load_robots(path: str | os.PathLike, device: str | torch.device = "cpu") -> Robots:

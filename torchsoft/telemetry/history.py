@@ -17,6 +17,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from torchsoft.durable import seal
+
 SCHEMA = pa.schema([
     ("trial", pa.int64()),
     ("generation", pa.int64()),
@@ -30,14 +32,6 @@ SCHEMA = pa.schema([
     ("diverged", pa.bool_()),
     ("survived", pa.bool_()),
 ])
-
-
-def fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class HistoryWriter:
@@ -102,11 +96,7 @@ class HistoryWriter:
             return self.parts
         self._writer.close()
         self._writer = None
-        tmp = self._part(self.parts).with_suffix(".tmp")
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, self._part(self.parts))
-        fsync_dir(self.parts_dir)
+        seal(self._part(self.parts).with_suffix(".tmp"), self._part(self.parts))
         self.parts += 1
         return self.parts
 
@@ -119,10 +109,7 @@ class HistoryWriter:
                 part = pq.ParquetFile(self._part(k))
                 for i in range(part.num_row_groups):
                     writer.write_table(part.read_row_group(i))
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
-        fsync_dir(self.run_dir)
+        seal(tmp, self.path)
         for k in range(self.parts):
             self._part(k).unlink()
         self.parts_dir.rmdir()
