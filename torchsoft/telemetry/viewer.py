@@ -43,7 +43,10 @@ def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blu
     if viewer == "spawn":
         rr.spawn(port=GRPC_PORT, connect=False)
     for k, (path, rid) in enumerate(zip(paths, recording_ids, strict=True)):
-        stream = rr.RecordingStream("torchsoft", recording_id=rid)
+        # Headless files are chunked only where we flush, never by the SDK's 200 ms tick,
+        # so two runs of one seed write the same chunks (`rerun rrd compare` passes).
+        batching = rr.ChunkBatcherConfig.NEVER() if viewer == "none" else None
+        stream = rr.RecordingStream("torchsoft", recording_id=rid, batcher_config=batching)
         path.parent.mkdir(parents=True, exist_ok=True)
         if viewer == "none":
             stream.save(path, default_blueprint=blueprint)
