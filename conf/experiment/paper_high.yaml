@@ -1,9 +1,12 @@
 # @package _global_
 # Cheney et al. 2018, R=10: morphological protection with a 20% threshold against
-# no threshold, controller protection and none (30 seeds each, 5000 generations).
-# Run with:
+# morphological protection with no threshold, controller protection and none (seeds
+# 1..30 in one batch per treatment, 5000 generations). Run with:
 #   python scripts/evolve.py -m +experiment=paper_high
-# which sweeps the four treatments of SPEC section 5 (morph at threshold 0.2 and 0).
+# The four treatments of SPEC section 5 are not a grid of protection x threshold (the
+# threshold only matters to morph), so the sweep is over the config group
+# experiment/high_treatment: morph_t0.2, morph_t0, control, none. One of them alone:
+#   python scripts/evolve.py +experiment=paper_high +experiment/high_treatment=morph_t0
 resolution: high
 threshold: 0.2
 seed: 1
@@ -20,4 +23,4 @@ log:
 hydra:
   sweeper:
     params:
-      protection: morph,control,none
+      +experiment/high_treatment: morph_t0.2,morph_t0,control,none

@@ -62,3 +62,11 @@ def test_linear_trend_equals_scipy_and_is_nan_when_undefined():
     assert t.n == 30
     assert math.isnan(linear_trend(np.ones(5), np.arange(5.0)).slope)
     assert math.isnan(linear_trend(np.arange(2.0), np.arange(2.0)).p)
+
+
+def test_a_p_value_that_underflows_reads_as_a_bound():
+    from torchsoft.analysis.report import _p
+
+    assert _p(0.0) == "p<1e-300"
+    assert _p(0.013) == "p=0.013"
+    assert _p(float("nan")) == "p n/a"

@@ -202,6 +202,8 @@ def _num(x: Any, digits: int = 2, *, sci: bool = False) -> str:
 def _p(p: float) -> str:
     if not math.isfinite(p):
         return "p n/a"
+    if p < 1e-300:  # below float64's range: scipy reports 0, which is not a p-value
+        return "p<1e-300"
     return f"p={p:.2g}"
 
 
