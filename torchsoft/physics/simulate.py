@@ -163,19 +163,15 @@ def center_of_mass(lat: Lattice, x: Tensor) -> Tensor:
     return (x.flatten(1, 3).double() * mass).cumsum(1)[:, -1] / total
 
 
-def edge_strain(lat: Lattice, x: Tensor) -> Tensor:
+def edge_strain(lat: Lattice, x: Tensor, voxel_size: float) -> Tensor:
     """[B] the largest |length / rest - 1| over the axis-aligned springs of each robot."""
     worst = torch.zeros(lat.batch_size, dtype=x.dtype, device=x.device)
     k_all = spring_sums(lat.cell_k)
     for (a, b), k in list(zip(spring_slices(lat.grid), k_all, strict=True))[:3]:
         d = x[(slice(None),) + b] - x[(slice(None),) + a]
-        strain = ((d * d).sum(0).sqrt() / _voxel_size(lat) - 1).abs() * (k > 0)
+        strain = ((d * d).sum(0).sqrt() / voxel_size - 1).abs() * (k > 0)
         worst = torch.maximum(worst, strain.flatten(0, 2).amax(0))
     return worst
-
-
-def _voxel_size(lat: Lattice) -> float:
-    return float(lat.rest_x[0, 1, 0, 0, 0] - lat.rest_x[0, 0, 0, 0, 0])
 
 
 def _run_sorted(lat: Lattice, cfg: SimConfig, backend: str, record_every: int | None,
@@ -248,7 +244,7 @@ def _contain(lat: Lattice, x: Tensor, v: Tensor, diverged: Tensor,
     finite = torch.isfinite(x).flatten(0, 3).all(0) & torch.isfinite(v).flatten(0, 3).all(0)
     bad = ~finite
     safe_x = torch.where(finite, x, lat.rest_x)
-    bad |= edge_strain(lat, safe_x) > cfg.max_strain
+    bad |= edge_strain(lat, safe_x, cfg.voxel_size) > cfg.max_strain
     diverged = diverged | bad
     x = torch.where(diverged, lat.rest_x, x)
     v = torch.where(diverged, torch.zeros_like(v), v)
