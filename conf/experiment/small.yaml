@@ -1,10 +1,10 @@
 # @package _global_
 # A reduced reproduction of Cheney et al. 2018 at R=5 that finishes in under 45 minutes
 # on a 2-core CPU (REPRODUCTION.md): 10 trials per treatment (seeds 1..10, one tensor
-# batch), 200 generations, all three protections, a short evaluation. Run with:
+# batch), 700 generations, all three protections, a short evaluation. Run with:
 #   python scripts/evolve.py -m +experiment=small threads=2
-#   python scripts/analyze.py multirun/<date>/<time> --generations 50 100 200
-#       --within 50 200 --morph-generations 50 100 200
+#   python scripts/analyze.py multirun/<date>/<time> --generations 100 350 700
+#       --within 100 700 --morph-generations 100 350 700
 # Why these numbers: trials and generations cost the same per evaluation, and the
 # protection effect needs generations (the paper's no-protection runs stalled only after
 # ~1000 of 5000), so trials stay at the minimum of 10 and the evaluation is cut to a
@@ -15,7 +15,7 @@ resolution: low
 threshold: 0.0
 seed: 1
 trials: 10
-generations: 200
+generations: 700
 population: 25
 checkpoint_every: 25
 sim:
