@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
+from tests.evolution.conftest import toy_fitness  # the physics stand-in of the evolution tests
 from torchsoft.analysis import (
     champion_at,
     find_run_dirs,
@@ -32,16 +32,6 @@ from torchsoft.evolution.settings import EvolveSettings, LogSettings
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = (4, 5, 6)
 GENERATIONS, POPULATION, CHECKPOINT = 6, 6, 3
-
-
-def toy_fitness(robots):
-    """A per-robot function of the phenotype standing in for the physics."""
-    present = (robots.material > 0).flatten(1).double()
-    muscle = (robots.material == 2).flatten(1).double()
-    z = torch.arange(present.shape[1], dtype=torch.float64) % 7
-    f = (present * z).mean(1) + (muscle * robots.phase.double().flatten(1)).mean(1) \
-        + 0.01 * robots.frequency.double()
-    return f, torch.zeros(len(robots), dtype=torch.bool)
 
 
 @pytest.fixture(scope="module")
