@@ -56,8 +56,12 @@ def library() -> ctypes.CDLL | None:
         SOURCE.read_bytes() + " ".join(FLAGS).encode() + compiler.encode() + _cpu_id().encode()
     ).hexdigest()[:16]
     target = _cache_dir() / f"native_step-{key}.so"
-    if not target.exists():
+    try:
         target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError:  # e.g. a read-only home: build into the temp folder instead
+        target = Path(tempfile.gettempdir()) / "torchsoft" / target.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+    if not target.exists():
         fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so")
         os.close(fd)
         try:
