@@ -59,7 +59,7 @@ def library() -> ctypes.CDLL | None:
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError:  # e.g. a read-only home: build into the temp folder instead
-        target = Path(tempfile.gettempdir()) / "torchsoft" / target.name
+        target = Path(tempfile.gettempdir()) / "torchsoft-native-cache" / target.name
         target.parent.mkdir(parents=True, exist_ok=True)
     if not target.exists():
         fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so")
