@@ -8,12 +8,10 @@
 
 from __future__ import annotations
 
-import math
-
 import torch
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import DIRECTIONS, Lattice, spring_slices, spring_sums
+from torchsoft.physics.lattice import DIRECTION_LENGTHS, Lattice, spring_slices, spring_sums
 from torchsoft.types import Tensor
 
 
@@ -21,10 +19,10 @@ def energy(lat: Lattice, x: Tensor, v: Tensor, cfg: SimConfig) -> Tensor:
     """[B] total mechanical energy in joules, with every muscle at rest length."""
     kinetic = 0.5 * (lat.mass * (v * v).sum(0)).flatten(0, 2).sum(0)
     elastic = torch.zeros_like(kinetic)
-    for (a, b), k, d in zip(spring_slices(lat.grid), spring_sums(lat.cell_k), DIRECTIONS,
-                            strict=True):
+    for (a, b), k, length in zip(spring_slices(lat.grid), spring_sums(lat.cell_k),
+                                 DIRECTION_LENGTHS, strict=True):
         dx = x[(slice(None),) + b] - x[(slice(None),) + a]
-        stretch = dx.norm(dim=0) - cfg.voxel_size * math.sqrt(sum(c * c for c in d))
+        stretch = dx.norm(dim=0) - cfg.voxel_size * length
         elastic = elastic + 0.5 * (k * stretch * stretch).flatten(0, 2).sum(0)
     g = torch.tensor(cfg.gravity, dtype=x.dtype, device=x.device).view(3, 1, 1, 1, 1)
     potential = -(lat.mass * lat.movable * (g * x).sum(0)).flatten(0, 2).sum(0)

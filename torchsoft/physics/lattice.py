@@ -37,6 +37,8 @@ DIRECTIONS: tuple[tuple[int, int, int], ...] = (
     (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1),
     (1, 1, 1), (1, 1, -1), (1, -1, 1), (1, -1, -1),
 )
+# Rest length of each direction's springs, in voxel lengths: 1, sqrt(2) or sqrt(3).
+DIRECTION_LENGTHS: tuple[float, ...] = tuple(math.sqrt(sum(c * c for c in d)) for d in DIRECTIONS)
 
 
 def _axis_slices(d: int, n: int) -> tuple[slice, slice]:
@@ -72,6 +74,14 @@ def _pad_spec(ndim: int, axis: int) -> list[int]:
     spec[2 * k] = 1
     spec[2 * k + 1] = 1
     return spec
+
+
+def corner_mean(nodes: Tensor, axis: int) -> Tensor:
+    """Mean of each cell's 8 corners: node axes ``axis..axis+2`` (N+1 nodes) -> N cells."""
+    n = [nodes.shape[axis + a] - 1 for a in range(3)]
+    total = sum(nodes.narrow(axis, i, n[0]).narrow(axis + 1, j, n[1]).narrow(axis + 2, k, n[2])
+                for i in (0, 1) for j in (0, 1) for k in (0, 1))
+    return total / 8.0
 
 
 def node_sum(cell_field: Tensor) -> Tensor:

@@ -18,7 +18,13 @@ import torch
 
 from torchsoft.physics import native
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import Lattice, build_lattice, spring_slices, spring_sums
+from torchsoft.physics.lattice import (
+    Lattice,
+    build_lattice,
+    corner_mean,
+    spring_slices,
+    spring_sums,
+)
 from torchsoft.physics.robots import Robots
 from torchsoft.physics.step import make_step
 from torchsoft.types import Tensor
@@ -40,9 +46,7 @@ class Trace:
 
     def voxel_centers(self) -> Tensor:
         """[F, B, X, Y, Z, 3] voxel centres (mean of 8 corners), NaN where empty."""
-        n = self.nodes
-        c = sum(n[:, :, i:n.shape[2] - 1 + i, j:n.shape[3] - 1 + j, k:n.shape[4] - 1 + k]
-                for i in (0, 1) for j in (0, 1) for k in (0, 1)) / 8.0
+        c = corner_mean(self.nodes, 2)
         return torch.where(self.present[None, ..., None], c, torch.nan)
 
 
@@ -87,10 +91,11 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
     robots = robots.to(cfg.torch_device)
     B = robots.batch_size
     backend = resolve_backend(cfg)
-    lattices = [build_lattice(robots[i:i + cfg.chunk_size], cfg)
-                for i in range(0, B, cfg.chunk_size)]
+    lattices = (build_lattice(robots[i:i + cfg.chunk_size], cfg)
+                for i in range(0, B, cfg.chunk_size))  # built one chunk at a time
     frames = None
-    if record_every is not None:
+    if record_every is not None:  # every chunk's trace needs the longest robot's frames
+        lattices = list(lattices)
         frames = max(int(lat.end_steps.max()) for lat in lattices) // record_every + 1
     parts = [_run_sorted(lat, cfg, backend, record_every, frames) for lat in lattices]
     out = {k: torch.cat([p[k] for p in parts], -1) for k in parts[0]}
@@ -229,9 +234,7 @@ def _run(lat: Lattice, cfg: SimConfig, advance: Advance, record_every: int | Non
 
 def _voxel_centers(lat: Lattice, x: Tensor) -> Tensor:
     """[3, X, Y, Z, B] centres of the voxels, NaN where empty."""
-    X, Y, Z = lat.grid
-    c = sum(x[:, i:X + i, j:Y + j, k:Z + k] for i in (0, 1) for j in (0, 1) for k in (0, 1)) / 8
-    return torch.where(lat.cell_k > 0, c, torch.nan)
+    return torch.where(lat.cell_k > 0, corner_mean(x, 1), torch.nan)
 
 
 def _contain(lat: Lattice, x: Tensor, v: Tensor, diverged: Tensor,

@@ -11,13 +11,12 @@ per step until it stops.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import torch
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import DIRECTIONS, Lattice, spring_slices, spring_sums
+from torchsoft.physics.lattice import DIRECTION_LENGTHS, Lattice, spring_slices, spring_sums
 from torchsoft.types import Tensor
 
 StepFn = Callable[[Lattice, Tensor, Tensor, Tensor, Tensor, Tensor, Tensor],
@@ -43,12 +42,13 @@ def make_step(grid: tuple[int, int, int], cfg: SimConfig) -> StepFn:
     """Build the step function for one grid; static settings are closed over."""
     slices = spring_slices(grid)
     L = cfg.voxel_size
-    rest = [L * math.sqrt(sum(c * c for c in d)) for d in DIRECTIONS]
+    rest = [L * length for length in DIRECTION_LENGTHS]
     tiny = (1e-6 * L) ** 2
     gx, gy, gz = cfg.gravity
     mu_s, mu_d = cfg.static_friction, cfg.kinetic_friction
     floor = cfg.floor
     full = (slice(None),)
+    gravity_of: dict[tuple[torch.dtype, torch.device], Tensor] = {}  # made once, not per step
 
     def spring_forces(lat: Lattice, x: Tensor, v: Tensor, scale: Tensor) -> Tensor:
         """[3, NX, NY, NZ, B] force of every spring and axial dashpot on the nodes."""
@@ -78,7 +78,10 @@ def make_step(grid: tuple[int, int, int], cfg: SimConfig) -> StepFn:
             normal = torch.relu(lat.contact_k * depth - lat.contact_c * v[2]) * (depth > 0)
             zero = torch.zeros_like(normal)
             force = force + torch.stack([zero, zero, normal])
-        gravity = torch.tensor([gx, gy, gz], dtype=x.dtype, device=x.device).view(3, 1, 1, 1, 1)
+        gravity = gravity_of.get((x.dtype, x.device))
+        if gravity is None:
+            gravity = torch.tensor([gx, gy, gz], dtype=x.dtype, device=x.device).view(3, 1, 1, 1, 1)
+            gravity_of[(x.dtype, x.device)] = gravity
         v_new = v + dt * (force * lat.inv_mass + gravity * lat.movable)
         if floor:
             v_new = friction(x, v_new, normal, lat.inv_mass, dt, mu_s, mu_d)
