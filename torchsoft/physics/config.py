@@ -10,7 +10,7 @@ import torch
 from torchsoft.physics.robots import resolve_device
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
-BACKENDS = ("auto", "eager", "native")
+BACKENDS = ("auto", "eager", "native", "triton")
 
 
 def _positive(name: str, value: float) -> None:
@@ -51,7 +51,9 @@ class SimConfig:
         device: 'cpu', 'cuda' or 'cuda:N'.
         dtype: 'float32' or 'float64'.
         backend: 'eager' (tensor ops, the reference, any device), 'native' (the fused
-            C++ CPU kernel), or 'auto' (native on CPU when it builds, else eager).
+            C++ CPU kernel), 'triton' (the fused GPU kernel; on CPU only under
+            TRITON_INTERPRET=1, for testing), or 'auto' (native on CPU when it builds,
+            triton on CUDA when triton is installed, else eager).
         chunk_size: robots simulated together; larger batches are split to bound memory.
     """
 

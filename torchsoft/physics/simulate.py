@@ -3,15 +3,18 @@
 Each robot runs with its own time step and its own duration (settle_time + cycles/f),
 so its result does not depend on what else is in the batch: the batch steps in
 lockstep, and a robot whose evaluation is over (or that diverged) is frozen with a
-zero time step. Two backends run the same physics: 'eager' (step.py, plain tensor
-ops on any device, the reference) and 'native' (native_step.cpp, a fused CPU kernel
-that runs many steps per call). Between events (the settle's end, divergence checks,
-trace frames) the backend advances the state; the events themselves run here.
+zero time step. Three backends run the same physics: 'eager' (step.py, plain tensor
+ops on any device, the reference), 'native' (native_step.cpp, a fused CPU kernel that
+runs many steps per call) and 'triton' (triton_step.py, the fused GPU kernel). Between
+events (the settle's end, divergence checks, trace frames) the backend advances the
+state; the events themselves run here.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import os
 from collections.abc import Callable
 
 import torch
@@ -115,16 +118,33 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
 
 
 def resolve_backend(cfg: SimConfig) -> str:
-    """'native' (the fused C++ kernel) on CPU where it builds, else 'eager'."""
+    """The backend that runs: 'auto' picks the fused kernel of the device when it can."""
+    on_cpu = cfg.torch_device.type == "cpu"
     if cfg.backend == "native":
-        if cfg.torch_device.type != "cpu":
-            raise ValueError("backend: 'native' runs on the CPU; use 'eager' or 'auto' on CUDA")
+        if not on_cpu:
+            raise ValueError("backend: 'native' runs on the CPU; use 'triton', 'eager' or "
+                             "'auto' on CUDA")
         if not native.available():
             raise ValueError("backend: 'native' needs a C++ compiler (g++); use 'eager'")
         return "native"
-    if cfg.backend == "auto" and cfg.torch_device.type == "cpu" and native.available():
-        return "native"
+    if cfg.backend == "triton":
+        if not _triton_installed():
+            raise ValueError("backend: 'triton' needs the triton package (installed with "
+                             "CUDA builds of torch); use 'eager'")
+        if on_cpu and os.environ.get("TRITON_INTERPRET") != "1":
+            raise ValueError("backend: 'triton' runs on CUDA; on the CPU only in Triton's "
+                             "interpreter (TRITON_INTERPRET=1, slow); use 'native' or 'auto'")
+        return "triton"
+    if cfg.backend == "auto":
+        if on_cpu and native.available():
+            return "native"
+        if not on_cpu and _triton_installed():
+            return "triton"
     return "eager"
+
+
+def _triton_installed() -> bool:
+    return importlib.util.find_spec("triton") is not None
 
 
 Advance = Callable[[Tensor, Tensor, Tensor, int, int], tuple[Tensor, Tensor]]
@@ -140,6 +160,17 @@ def _stepper(lat: Lattice, cfg: SimConfig, backend: str) -> Advance:
             return x, v
 
         return advance_native
+
+    if backend == "triton":
+        from torchsoft.physics.triton_step import TritonStepper  # imports triton
+
+        gpu_kernel = TritonStepper(lat, cfg)
+
+        def advance_triton(x, v, frozen, k0, n):
+            gpu_kernel.advance(x, v, frozen, k0, n)
+            return x, v
+
+        return advance_triton
 
     step = make_step(lat.grid, cfg)
     dt64, f64 = lat.dt.double(), lat.frequency.double()

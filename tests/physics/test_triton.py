@@ -1,0 +1,131 @@
+"""The fused Triton kernel equals the eager reference.
+
+On a machine with a GPU these run the compiled kernel on CUDA; without one, the same
+kernel runs in Triton's CPU interpreter (see tests/conftest.py), which is slow, so the
+runs here are a few dozen to a hundred steps.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+import torchsoft as ts
+from tests.physics.helpers import L, block, random_robots, robots
+from torchsoft.physics import simulate as sim
+from torchsoft.physics.lattice import build_lattice
+from torchsoft.physics.simulate import _stepper
+
+pytest.importorskip("triton")
+DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def _mixed_robots() -> ts.Robots:
+    """A body with hard voxels and a muscle layer, plus three random bodies, one grid."""
+    material = torch.zeros(4, 4, 3, dtype=torch.long)
+    material[:3, :3, :2] = block(3, 3, 2)
+    material[1, 1, 1] = 3
+    material[0, :3, 1] = 2
+    first = robots(material, frequency=6.0)
+    rest = random_robots(3, (4, 4, 3), seed=11)
+    return ts.Robots(material=torch.cat([first.material, rest.material]),
+                     phase=torch.cat([first.phase, rest.phase]),
+                     frequency=torch.cat([first.frequency, rest.frequency]))
+
+
+def _lattice(bots: ts.Robots, cfg: ts.SimConfig, backend: str):
+    cfg = cfg.replace(backend=backend, device=DEVICE if backend == "triton" else "cpu")
+    return build_lattice(bots, cfg), cfg
+
+
+def _disturbed(lat) -> tuple[torch.Tensor, torch.Tensor]:
+    """Rest positions and zero velocities plus random noise on every node with mass."""
+    g = torch.Generator().manual_seed(5)
+    shape, dtype = lat.rest_x.shape, lat.rest_x.dtype
+    has_mass = (lat.mass > 0).cpu()
+    x = lat.rest_x.cpu() + 0.03 * L * torch.randn(shape, generator=g, dtype=torch.float64).to(dtype)
+    v = 0.02 * torch.randn(shape, generator=g, dtype=torch.float64).to(dtype)
+    return torch.where(has_mass, x, lat.rest_x.cpu()), v * has_mass
+
+
+def _advance(lat, cfg, x, v, frozen, n):
+    """x, v (on the CPU) advanced by n steps from step 0 with cfg's backend."""
+    dev = cfg.torch_device
+    x, v = _stepper(lat, cfg, cfg.backend)(x.to(dev).clone(), v.to(dev).clone(),
+                                           frozen.to(dev), 0, n)
+    return x.cpu(), v.cpu()
+
+
+def test_triton_kernel_equals_the_eager_reference():
+    bots = random_robots(4, (5, 4, 3), seed=8)
+    cfg = ts.SimConfig(cycles=0.2, settle_time=0.02, dtype="float64", check_every=32)
+    eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=25)
+    fast = ts.simulate(bots, cfg.replace(backend="triton", device=DEVICE), record_every=25)
+    assert int(eager.steps.max()) > 64  # several launches (check_every), across the settle
+    torch.testing.assert_close(fast.fitness.cpu(), eager.fitness, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(fast.trace.nodes.cpu(), eager.trace.nodes, rtol=1e-10,
+                               atol=1e-10 * L)
+    assert (eager.fitness.abs() > 1e-3).all()  # the robots really moved
+
+
+@pytest.mark.parametrize("dtype, tol", [("float64", 1e-10), ("float32", 2e-4)])
+def test_triton_kernel_on_a_slope_with_hard_voxels_and_frozen_and_finished_robots(dtype, tol):
+    # Every settle ends within the 48 steps, the random robots end within them too (the
+    # hard one, with its shorter time step, does not), and robot 2 is frozen.
+    cfg = ts.SimConfig(dtype=dtype, settle_time=0.003, cycles=0.1, gravity=(7.0, 2.0, -6.5))
+    bots = _mixed_robots()
+    frozen = torch.tensor([False, False, True, False])
+    lat, ref_cfg = _lattice(bots, cfg, "eager")
+    x0, v0 = _disturbed(lat)
+    x_ref, v_ref = _advance(lat, ref_cfg, x0, v0, frozen, 48)
+    x, v = _advance(*_lattice(bots, cfg, "triton"), x0, v0, frozen, 48)
+    ends = lat.end_steps.tolist()
+    assert int(lat.settle_steps.max()) < 48 and max(ends[1:]) < 48 < ends[0]
+    torch.testing.assert_close(x, x_ref, rtol=tol, atol=tol * L)
+    # Velocities only of the robot still running: at a zero time step the reference
+    # still lets friction act on v (never on x), a kernel that stops early does not.
+    torch.testing.assert_close(v[..., 0], v_ref[..., 0], rtol=tol, atol=tol)
+    assert torch.equal(x[..., 2], x0[..., 2])  # frozen: not moved at all
+    assert not torch.equal(x[..., 0], x0[..., 0])
+
+
+def test_a_robot_alone_equals_the_same_robot_in_a_triton_batch():
+    bots = random_robots(5, (4, 3, 3), seed=2)
+    cfg = ts.SimConfig(settle_time=0.005, cycles=1.0)
+    lat, tcfg = _lattice(bots, cfg, "triton")
+    x0, v0 = _disturbed(lat)
+    frozen = torch.zeros(5, dtype=torch.bool)
+    together, _ = _advance(lat, tcfg, x0, v0, frozen, 30)
+    one = torch.tensor([3], device=lat.dt.device)
+    alone, _ = _advance(lat.take(one), tcfg, x0[..., 3:4], v0[..., 3:4], frozen[:1], 30)
+    assert torch.equal(alone, together[..., 3:4])
+    assert not torch.equal(alone, x0[..., 3:4])
+
+
+def test_triton_on_the_cpu_needs_the_interpreter(monkeypatch):
+    monkeypatch.delenv("TRITON_INTERPRET", raising=False)
+    with pytest.raises(ValueError, match="^backend: 'triton' runs on CUDA"):
+        sim.resolve_backend(ts.SimConfig(backend="triton"))
+    monkeypatch.setattr(sim, "_triton_installed", lambda: False)
+    with pytest.raises(ValueError, match="^backend: 'triton' needs the triton package"):
+        sim.resolve_backend(ts.SimConfig(backend="triton"))
+
+
+def test_the_kernel_compiles_for_an_h100_in_registers():
+    # Ahead-of-time compilation needs no GPU; the interpreter must be off for it.
+    env = {k: v for k, v in os.environ.items() if k != "TRITON_INTERPRET"}
+    script = Path(__file__).resolve().parents[2] / "scripts" / "triton_compile.py"
+    out = subprocess.run([sys.executable, str(script), "--cases", "5:float32,10:float32"],
+                         env=env, capture_output=True, text=True, check=True).stdout
+    report = json.loads(out)
+    assert [r["R"] for r in report] == [5, 10]
+    for case in report:
+        # One lane per thread, 256 threads: at most 128 registers lets two programs
+        # share an SM's 64 K registers; spills would go through local memory.
+        assert case["registers"] <= 128 and case["spill_stores_bytes"] == 0, case
