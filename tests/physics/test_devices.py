@@ -1,4 +1,5 @@
-"""Device plumbing: dtypes, no host syncs in the stepping loop, CUDA equals CPU."""
+"""Device plumbing: dtypes, no host syncs in the stepping loop, CUDA equals CPU (both
+the Triton kernel and the eager tensor ops)."""
 
 from __future__ import annotations
 
@@ -41,11 +42,12 @@ def test_eager_stepping_never_waits_for_the_device(monkeypatch):
 
 
 @cuda
-def test_cuda_matches_the_cpu_kernel():
+@pytest.mark.parametrize("backend", ["triton", "eager"])
+def test_cuda_matches_the_cpu_kernel(backend):
     bots = random_robots(40, (5, 5, 5), seed=3)
     cfg = ts.SimConfig(cycles=2.0, settle_time=0.2, dtype="float64")
     cpu = ts.simulate(bots, cfg)
-    gpu = ts.simulate(bots, cfg.replace(device="cuda"))
+    gpu = ts.simulate(bots, cfg.replace(device="cuda", backend=backend))
     assert gpu.fitness.device.type == "cuda"
     torch.testing.assert_close(gpu.fitness.cpu(), cpu.fitness, rtol=1e-8, atol=1e-10)
     torch.testing.assert_close(gpu.voxel_centers.cpu(), cpu.voxel_centers, rtol=1e-8,
@@ -53,9 +55,10 @@ def test_cuda_matches_the_cpu_kernel():
 
 
 @cuda
-def test_cuda_float32_batch_invariance_within_tolerance():
+@pytest.mark.parametrize("backend", ["triton", "eager"])
+def test_cuda_float32_batch_invariance_within_tolerance(backend):
     bots = random_robots(30, (4, 4, 4), seed=4)
-    cfg = ts.SimConfig(cycles=2.0, settle_time=0.1, device="cuda")
+    cfg = ts.SimConfig(cycles=2.0, settle_time=0.1, device="cuda", backend=backend)
     together = ts.simulate(bots, cfg)
     alone = ts.simulate(bots[7], cfg)
     torch.testing.assert_close(alone.fitness, together.fitness[7:8], rtol=1e-4, atol=1e-5)

@@ -1,10 +1,11 @@
 """The fused GPU kernel (Triton): the same physics as step.py, many steps per launch.
 
-One program owns G whole robots, every node of each, so the nodes of a step only ever
-wait for each other inside the program (a block barrier), never across the grid, and
-one launch advances the state by hundreds of steps. The program keeps its own nodes'
-x and v in registers and publishes them to a double-buffered scratch copy each step,
-from which its threads read their neighbours.
+One program owns G whole robots (G = 1 at R=5), so the nodes of a step only ever wait
+for each other inside the program (a block barrier), never across the grid, and one
+launch advances the state by hundreds of steps. Each step, the program sweeps its
+nodes in chunks of BLOCK lanes, one node per lane, reading the current state from one
+half of a double-buffered copy and writing the next into the other half; with the
+voxels' actuated k * s written first, that is two barriers per step.
 
 Each node gathers the forces of its 26 springs itself: for direction d it computes the
 spring (n, n+d) and, again, the spring (n-d, n) with the same operands in the same
@@ -13,7 +14,9 @@ spring arithmetic but needs no scatter and no atomics, so results do not depend 
 thread timing: a robot's result is deterministic and independent of the batch.
 
 Layout inside the kernel is robot-major ([B, 3, N] state, [B, C] padded cells, [B, N]
-node fields): the threads of a program sweep a robot's nodes, so loads coalesce.
+node fields): the threads of a program sweep a robot's nodes, so loads coalesce. The
+13 directions are loops, not unrolled: unrolled, the compiler hoists the loads of all
+26 springs and spills registers (``scripts/triton_compile.py`` reports the registers).
 
 On a CUDA device this compiles with Triton. Under ``TRITON_INTERPRET=1`` (set before
 triton is imported) the same kernel runs on CPU tensors in Triton's interpreter: far
@@ -92,11 +95,7 @@ def _directions(fx, fy, fz, x0, x1, x2, v0, v1, v2, xs, vs, ck, cc, ks, node, ce
                 LAST: tl.constexpr, NCELL: tl.constexpr,
                 NX: tl.constexpr, NY: tl.constexpr, NZ: tl.constexpr):
     """For directions FIRST..LAST-1 (which share NCELL and the rest length): add the
-    forces of the springs (n, n+d) and subtract those of (n-d, n).
-
-    A loop, not unrolled: unrolled, the compiler hoists the loads of all 26 springs at
-    once and runs out of registers.
-    """
+    forces of the springs (n, n+d) and subtract those of (n-d, n)."""
     N: tl.constexpr = NX * NY * NZ
     CY: tl.constexpr = NY + 1
     CZ: tl.constexpr = NZ + 1
