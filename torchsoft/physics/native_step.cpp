@@ -57,9 +57,11 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
 }
 
 // One spring family along one contiguous run of n elements: nodes a, b = a + off.
-// The force is computed into p first and applied to a and b in two further loops: the
-// run's b nodes may be its own a nodes (off < n), which one fused loop could not vectorise.
-template <typename T, int NC>
+// When the run's b nodes are its own a nodes (off < n: springs along the row) the force
+// is computed into p first and applied to a and b in two further loops, since one fused
+// loop could not vectorise; otherwise (FUSED) a and b are updated in the same loop.
+// Either way each node of the run gets exactly one update, so both give the same bits.
+template <typename T, int NC, bool FUSED>
 inline void springs(int64_t n, const T* __restrict x, const T* __restrict v, T* __restrict f,
                     T* __restrict p, int64_t N, int64_t a, int64_t off,
                     const T* __restrict k, const T* __restrict c, const T* __restrict ks,
@@ -67,6 +69,7 @@ inline void springs(int64_t n, const T* __restrict x, const T* __restrict v, T* 
   const T *xa0 = x + a, *xa1 = x + N + a, *xa2 = x + 2 * N + a;
   const T *va0 = v + a, *va1 = v + N + a, *va2 = v + 2 * N + a;
   T *fa0 = f + a, *fa1 = f + N + a, *fa2 = f + 2 * N + a;
+  T *__restrict fb0 = fa0 + off, *__restrict fb1 = fa1 + off, *__restrict fb2 = fa2 + off;
   const T *k0 = k + cells[0], *k1 = k + cells[NC > 1 ? 1 : 0], *k2 = k + cells[NC > 2 ? 2 : 0],
           *k3 = k + cells[NC > 3 ? 3 : 0];
   const T *c0 = c + cells[0], *c1 = c + cells[NC > 1 ? 1 : 0], *c2 = c + cells[NC > 2 ? 2 : 0],
@@ -85,13 +88,19 @@ inline void springs(int64_t n, const T* __restrict x, const T* __restrict v, T* 
     const T inv = (T)1 / std::sqrt(len2);
     const T rate = ((dx * ux + dy * uy) + dz * uz) * inv;
     const T coef = kd - (r * sd - cd * rate) * inv;
-    p[e] = coef * dx; p[n + e] = coef * dy; p[2 * n + e] = coef * dz;
+    const T px = coef * dx, py = coef * dy, pz = coef * dz;
+    if (FUSED) {
+      fa0[e] += px; fa1[e] += py; fa2[e] += pz;
+      fb0[e] -= px; fb1[e] -= py; fb2[e] -= pz;
+    } else {
+      p[e] = px; p[n + e] = py; p[2 * n + e] = pz;
+    }
   }
+  if (FUSED) return;
 #pragma omp simd
   for (int64_t e = 0; e < n; ++e) {
     fa0[e] += p[e]; fa1[e] += p[n + e]; fa2[e] += p[2 * n + e];
   }
-  T *fb0 = fa0 + off, *fb1 = fa1 + off, *fb2 = fa2 + off;
 #pragma omp simd
   for (int64_t e = 0; e < n; ++e) {
     fb0[e] -= p[e]; fb1[e] -= p[n + e]; fb2[e] -= p[2 * n + e];
@@ -175,14 +184,19 @@ void run_tile(const Args<T>& a, int64_t b0, int64_t nb, int64_t k0, int64_t nste
           int64_t cells[4];
           for (int u = 0; u < ncell[q]; ++u) cells[u] = (base + cell_off[q][u]) * nb;
           const int64_t n = (khi - klo) * nb;
-          switch (ncell[q]) {
-            case 4: springs<T, 4>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells,
-                                  rest[q], tiny); break;
-            case 2: springs<T, 2>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells,
-                                  rest[q], tiny); break;
-            default: springs<T, 1>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells,
-                                   rest[q], tiny);
+          const bool apart = off >= n;  // the b nodes are another row's
+#define TORCHSOFT_SPRINGS(NC, FUSED)                                                  \
+  springs<T, NC, FUSED>(n, xs, vs, fs, ps, NN, na, off, kcell, ccell, kscell, cells, rest[q], \
+                        tiny)
+          switch (ncell[q] * 2 + (apart ? 1 : 0)) {
+            case 9: TORCHSOFT_SPRINGS(4, true); break;
+            case 8: TORCHSOFT_SPRINGS(4, false); break;
+            case 5: TORCHSOFT_SPRINGS(2, true); break;
+            case 4: TORCHSOFT_SPRINGS(2, false); break;
+            case 3: TORCHSOFT_SPRINGS(1, true); break;
+            default: TORCHSOFT_SPRINGS(1, false);
           }
+#undef TORCHSOFT_SPRINGS
         }
     // Nodes: global damping, floor, gravity, symplectic Euler, Coulomb friction.
     for (int64_t n = 0; n < N; ++n) {
