@@ -129,3 +129,33 @@ def test_the_kernel_compiles_for_an_h100_in_registers():
         # One lane per thread, 256 threads: at most 128 registers lets two programs
         # share an SM's 64 K registers; spills would go through local memory.
         assert case["registers"] <= 128 and case["spill_stores_bytes"] == 0, case
+
+
+def test_triton_stepping_never_waits_for_the_device(monkeypatch):
+    # The host side of a launch must not read device values (that would stall the GPU
+    # at every launch). The kernel itself is replaced by a recorder here.
+    from torchsoft.physics import triton_step
+
+    cfg = ts.SimConfig(backend="triton", device=DEVICE)
+    lat = build_lattice(random_robots(3, (3, 3, 3)), cfg)
+    stepper = triton_step.TritonStepper(lat, cfg)
+    launches = []
+
+    class Recorder:
+        def __getitem__(self, grid):
+            return lambda *args, **kwargs: launches.append((grid, args, kwargs))
+
+    monkeypatch.setattr(triton_step, "_steps", Recorder())
+    x, v = lat.rest_x.clone(), torch.zeros_like(lat.rest_x)
+    frozen = torch.zeros(3, dtype=torch.bool, device=lat.dt.device)
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("host sync in the launch path")
+
+    for name in ("item", "tolist", "__bool__", "__int__", "__float__"):
+        monkeypatch.setattr(torch.Tensor, name, forbidden)
+    stepper.advance(x, v, frozen, 256, 256)
+    monkeypatch.undo()
+    (grid, args, kwargs), = launches
+    assert grid == (stepper._programs,) and kwargs["BLOCK"] == triton_step.BLOCK
+    assert all(not isinstance(a, torch.Tensor) or a.device == x.device for a in args)
