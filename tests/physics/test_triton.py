@@ -121,11 +121,13 @@ def test_the_kernel_compiles_for_an_h100_in_registers():
     # Ahead-of-time compilation needs no GPU; the interpreter must be off for it.
     env = {k: v for k, v in os.environ.items() if k != "TRITON_INTERPRET"}
     script = Path(__file__).resolve().parents[2] / "scripts" / "triton_compile.py"
-    out = subprocess.run([sys.executable, str(script), "--cases", "5:float32,10:float32"],
+    out = subprocess.run([sys.executable, str(script), "--cases",
+                          "5:float32,10:float32,5:float64"],
                          env=env, capture_output=True, text=True, check=True).stdout
     report = json.loads(out)
-    assert [r["R"] for r in report] == [5, 10]
-    for case in report:
+    assert [(r["R"], r["dtype"]) for r in report] == [(5, "float32"), (10, "float32"),
+                                                      (5, "float64")]
+    for case in report[:2]:
         # One lane per thread, 256 threads: at most 128 registers lets two programs
         # share an SM's 64 K registers; spills would go through local memory.
         assert case["registers"] <= 128 and case["spill_stores_bytes"] == 0, case
