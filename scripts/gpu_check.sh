@@ -3,7 +3,8 @@
 # the kernel's registers, the physics tests with CUDA present (the CUDA-vs-CPU checks
 # and the Triton-vs-eager checks run compiled instead of skipping or interpreting),
 # then bench.py on CUDA: the Triton kernel at R=5 (B = 25, 750, 2250) and R=10, and
-# the eager tensor path at R=5 B=750 for comparison.
+# the eager tensor path at R=5 B=750 for comparison, and a sweep of the kernel's launch
+# shape (lanes per program, warps) at R=5 B=2250.
 # Usage: bash scripts/gpu_check.sh [OUT_DIR]    (figures land in OUT_DIR/gpu-*.json)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,3 +22,10 @@ timeout 150 $py scripts/bench.py --device cuda --quick --repeats 3 --no-genome \
   --cases 5x25,5x750,5x2250,10x25,10x250 | tee "$out/gpu-bench.json"
 timeout 60 $py scripts/bench.py --device cuda --backend eager --quick --repeats 1 --no-genome \
   --cases 5x750 | tee "$out/gpu-bench-eager.json"
+for shape in "128 4" "256 4" "256 8" "512 8" "512 16"; do
+  set -- $shape
+  TORCHSOFT_TRITON_BLOCK=$1 TORCHSOFT_TRITON_WARPS=$2 timeout 60 $py scripts/bench.py \
+    --device cuda --quick --repeats 2 --no-genome --cases 5x2250 > "$out/gpu-shape-$1-$2.json" \
+    || echo "shape $1 $2 failed"
+  grep -m1 evaluations_per_s "$out/gpu-shape-$1-$2.json" | sed "s/^/block $1 warps $2: /" || true
+done

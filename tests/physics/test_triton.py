@@ -161,3 +161,14 @@ def test_triton_stepping_never_waits_for_the_device(monkeypatch):
     (grid, args, kwargs), = launches
     assert grid == (stepper._programs,) and kwargs["BLOCK"] == triton_step.BLOCK
     assert all(not isinstance(a, torch.Tensor) or a.device == x.device for a in args)
+
+
+def test_a_bad_launch_shape_is_a_clear_error():
+    from torchsoft.physics.triton_step import TritonStepper
+
+    cfg = ts.SimConfig(backend="triton", device=DEVICE)
+    lat = build_lattice(random_robots(1, (2, 2, 2)), cfg)
+    with pytest.raises(ValueError, match=r"^block \(TORCHSOFT_TRITON_BLOCK\): must be a power"):
+        TritonStepper(lat, cfg, block=100)
+    with pytest.raises(ValueError, match=r"^warps \(TORCHSOFT_TRITON_WARPS\): must be one of"):
+        TritonStepper(lat, cfg, warps=3)

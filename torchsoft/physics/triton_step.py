@@ -38,10 +38,11 @@ from torchsoft.physics.lattice import DIRECTIONS, Lattice
 SQRT2 = tl.constexpr(1.4142135623730951)
 SQRT3 = tl.constexpr(1.7320508075688772)
 # Launch shape, chosen from the compiled kernel's register use (no GPU has run it yet):
-# 256 lanes, one per thread, take 128 registers on sm_90 without spilling, so two
-# programs fit an SM's register file.
-BLOCK = 256
-WARPS = 8
+# 256 lanes, one per thread, take 120 registers on sm_90 without spilling, so two
+# programs fit an SM's register file. TORCHSOFT_TRITON_BLOCK and _WARPS override them
+# for tuning (scripts/gpu_check.sh sweeps a few).
+BLOCK = int(os.environ.get("TORCHSOFT_TRITON_BLOCK", "256"))
+WARPS = int(os.environ.get("TORCHSOFT_TRITON_WARPS", "8"))
 
 
 def interpreted() -> bool:
@@ -305,7 +306,11 @@ class TritonStepper:
 
     def __init__(self, lat: Lattice, cfg: SimConfig, block: int = BLOCK, warps: int = WARPS):
         if block < 16 or block & (block - 1):
-            raise ValueError(f"block: must be a power of 2 >= 16, got {block!r}")
+            raise ValueError(f"block (TORCHSOFT_TRITON_BLOCK): must be a power of 2 >= 16, "
+                             f"got {block!r}")
+        if warps not in (1, 2, 4, 8, 16, 32):
+            raise ValueError(f"warps (TORCHSOFT_TRITON_WARPS): must be one of 1, 2, 4, 8, 16, "
+                             f"32, got {warps!r}")
         X, Y, Z = lat.grid
         B = lat.batch_size
         N = (X + 1) * (Y + 1) * (Z + 1)
