@@ -172,3 +172,29 @@ def test_a_bad_launch_shape_is_a_clear_error():
         TritonStepper(lat, cfg, block=100)
     with pytest.raises(ValueError, match=r"^warps \(TORCHSOFT_TRITON_WARPS\): must be one of"):
         TritonStepper(lat, cfg, warps=3)
+
+
+@pytest.mark.parametrize("backend", ["auto", "triton"])
+def test_auto_falls_back_to_eager_when_the_kernel_cannot_build(monkeypatch, backend):
+    from torchsoft.physics import triton_step
+
+    def broken(self, *args):
+        raise RuntimeError("no kernel today")
+
+    monkeypatch.setattr(triton_step.TritonStepper, "advance", broken)
+    monkeypatch.setattr(sim, "_triton_failed", False)
+    cfg = ts.SimConfig(backend=backend, device=DEVICE)
+    lat = build_lattice(random_robots(2, (3, 3, 3)), cfg)
+    x, v = lat.rest_x.clone(), torch.zeros_like(lat.rest_x)
+    frozen = torch.zeros(2, dtype=torch.bool, device=x.device)
+    advance = _stepper(lat, cfg, "triton")
+    if backend == "triton":  # asked for by name: the error surfaces
+        with pytest.raises(RuntimeError, match="no kernel today"):
+            advance(x, v, frozen, 0, 10)
+        return
+    with pytest.warns(RuntimeWarning, match="running the eager tensor path instead"):
+        x1, _ = advance(x.clone(), v.clone(), frozen, 0, 10)
+    x2, _ = _stepper(lat, cfg.replace(backend="eager"), "eager")(x.clone(), v.clone(), frozen,
+                                                                 0, 10)
+    assert torch.equal(x1, x2) and not torch.equal(x1, x)
+    assert sim._triton_failed  # later simulations on CUDA go straight to eager

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import os
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -138,9 +139,12 @@ def resolve_backend(cfg: SimConfig) -> str:
     if cfg.backend == "auto":
         if on_cpu and native.available():
             return "native"
-        if not on_cpu and _triton_installed():
+        if not on_cpu and _triton_installed() and not _triton_failed:
             return "triton"
     return "eager"
+
+
+_triton_failed = False  # set when 'auto' had to fall back: do not retry every call
 
 
 def _triton_installed() -> bool:
@@ -165,9 +169,25 @@ def _stepper(lat: Lattice, cfg: SimConfig, backend: str) -> Advance:
         from torchsoft.physics.triton_step import TritonStepper  # imports triton
 
         gpu_kernel = TritonStepper(lat, cfg)
+        state = {"launched": False, "fallback": None}
 
         def advance_triton(x, v, frozen, k0, n):
-            gpu_kernel.advance(x, v, frozen, k0, n)
+            if state["fallback"] is not None:
+                return state["fallback"](x, v, frozen, k0, n)
+            try:
+                gpu_kernel.advance(x, v, frozen, k0, n)
+            except Exception as err:  # the first launch compiles; x and v are untouched
+                if state["launched"] or cfg.backend != "auto":
+                    raise
+                warnings.warn(f"backend 'auto': the Triton kernel failed to build or launch "
+                              f"({type(err).__name__}: {err}); running the eager tensor path "
+                              "instead. Set backend='triton' to see the error.",
+                              RuntimeWarning, stacklevel=2)
+                global _triton_failed
+                _triton_failed = True
+                state["fallback"] = _stepper(lat, cfg, "eager")
+                return state["fallback"](x, v, frozen, k0, n)
+            state["launched"] = True
             return x, v
 
         return advance_triton
