@@ -22,10 +22,10 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from torchsoft.evolution.settings import EvolveSettings, LogSettings
+from torchsoft.evolution.settings import EvolveSchema, EvolveSettings, from_config
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
-ConfigStore.instance().store(name="evolve_schema", node=EvolveSettings)
+ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
 log = logging.getLogger("torchsoft.evolution")
 
 
@@ -33,8 +33,7 @@ def to_settings(cfg: DictConfig) -> EvolveSettings:
     """The composed config as the library's plain dataclass (no omegaconf types inside)."""
     d = OmegaConf.to_container(cfg, resolve=True)
     d.pop("hydra", None)
-    d["log"] = LogSettings(**d.get("log", {}))
-    return EvolveSettings(**d)
+    return from_config(d)
 
 
 def _threads(cfg: DictConfig) -> int:

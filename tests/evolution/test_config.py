@@ -66,3 +66,18 @@ def test_bad_values_name_the_key(key, value, match):
     setattr(s, key, value)
     with pytest.raises(ValueError, match=match):
         validate(s)
+
+
+def test_any_sim_or_genome_field_can_be_set_without_a_plus():
+    s = _compose(["sim.dtype=float64", "sim.backend=eager", "genome.weight_sigma=0.3"])
+    # Only what the config or the command line set reaches the library (plus the demo's).
+    assert s.sim == {"settle_time": 0.2, "cycles": 8.0, "dtype": "float64", "backend": "eager"}
+    assert s.genome == {"weight_sigma": 0.3}
+
+
+@pytest.mark.parametrize("override", ["sim.cylces=3", "genome.weigth_sigma=0.3"])
+def test_a_misspelt_sim_or_genome_key_is_an_error_naming_it(override):
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match=override.split("=")[0]):
+        _compose([override])

@@ -10,6 +10,8 @@ import math
 from typing import Any
 
 from torchsoft.evolution.ages import PROTECTIONS
+from torchsoft.genome.config import GenomeConfig
+from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import resolve_device
 
 RESOLUTIONS = {"low": 5, "high": 10}
@@ -129,3 +131,38 @@ def validate(s: EvolveSettings) -> EvolveSettings:
                          f"got {s.log.progress!r}")
     resolve_device(s.device)
     return dataclasses.replace(s, resolution=resolution, threshold=float(t))
+
+
+def _every_field_of(cls: type, name: str) -> type:
+    """A schema with every field of ``cls``, each defaulting to None, meaning "the
+    default of ``cls``". Values are left untyped here: ``cls`` checks them, with errors
+    that name the field."""
+    schema = dataclasses.make_dataclass(
+        name, [(f.name, Any, dataclasses.field(default=None)) for f in dataclasses.fields(cls)])
+    schema.__module__ = __name__  # importable by name, so that configs pickle (joblib)
+    schema.__doc__ = f"Every ``{cls.__name__}`` field, for ``conf/``; None keeps the default."
+    return schema
+
+
+SimSettings = _every_field_of(SimConfig, "SimSettings")
+GenomeSettings = _every_field_of(GenomeConfig, "GenomeSettings")
+
+
+@dataclasses.dataclass
+class EvolveSchema(EvolveSettings):
+    """The Hydra schema of ``conf/``: :class:`EvolveSettings` with ``sim`` and ``genome``
+    spelled out, so that ``sim.dtype=float64`` or ``genome.weight_sigma=0.3`` work on the
+    command line without a ``+``, and a misspelt key is an error naming it."""
+
+    sim: Any = dataclasses.field(default_factory=SimSettings)
+    genome: Any = dataclasses.field(default_factory=GenomeSettings)
+
+
+def from_config(d: dict) -> EvolveSettings:
+    """Plain settings from the composed config as a dict (``sim``/``genome`` entries that
+    are None keep the library's defaults)."""
+    d = dict(d)
+    for group in ("sim", "genome"):
+        d[group] = {k: v for k, v in (d.get(group) or {}).items() if v is not None}
+    d["log"] = LogSettings(**d.get("log", {}))
+    return EvolveSettings(**d)
