@@ -104,6 +104,38 @@ def test_relaunching_a_finished_run_changes_nothing(tmp_path, settings, history,
     assert summary.evaluations == 0 and history(tmp_path) == before
 
 
+def test_a_finished_run_relaunched_with_more_generations_extends_exactly(tmp_path, settings,
+                                                                        history, toy):
+    reference = tmp_path / "reference"
+    run_evolution(settings(generations=9, checkpoint_every=2), reference, evaluate=toy)
+    extended = tmp_path / "extended"
+    run_evolution(settings(generations=5, checkpoint_every=2), extended, evaluate=toy)
+    summary = run_evolution(settings(generations=9, checkpoint_every=2), extended, evaluate=toy)
+    assert summary.resumed_from == 5 and summary.generations == 9
+    assert history(extended) == history(reference)
+    assert _champions(extended) == _champions(reference)
+    assert not (extended / "history").exists()
+
+
+def test_an_extension_interrupted_before_its_history_was_reopened_completes(
+        tmp_path, settings, history, toy):
+    # The state a crash leaves between the two steps of reopening a finished run: the
+    # checkpoint already says one history part, the part is not there yet.
+    reference = tmp_path / "reference"
+    run_evolution(settings(generations=7), reference, evaluate=toy)
+    run_dir = tmp_path / "run"
+    run_evolution(settings(generations=4), run_dir, evaluate=toy)
+    from torchsoft.evolution.checkpoint import save_checkpoint
+
+    state = load_checkpoint(run_dir)
+    state["history_parts"] = 1
+    save_checkpoint(run_dir, {k: v for k, v in state.items() if k not in ("format", "version")})
+    (run_dir / "history").mkdir()
+    (run_dir / "history" / "part-000000.tmp").write_bytes(b"torn copy")
+    run_evolution(settings(generations=7), run_dir, evaluate=toy)
+    assert history(run_dir) == history(reference)
+
+
 def test_resume_with_other_settings_names_the_key(tmp_path, settings, toy):
     run_evolution(settings(generations=2), tmp_path, evaluate=toy)
     with pytest.raises(ValueError, match="protection: the checkpoint"):

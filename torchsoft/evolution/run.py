@@ -1,8 +1,9 @@
 """A whole run: trials in one batch, history, champions, recordings, checkpoints, resume.
 
 ``run_evolution(settings, run_dir)`` either starts a run in ``run_dir`` or resumes the one
-checkpointed there. Relaunching after a crash or SIGKILL at any moment gives the same
-files as an uninterrupted run, bit-identical on the CPU:
+checkpointed there (a finished one too, when ``generations`` has grown). Relaunching
+after a crash or SIGKILL at any moment gives the same files as an uninterrupted run,
+bit-identical on the CPU:
 
 * all randomness comes from per-trial generators whose states are checkpointed;
 * history rows reach ``history/`` only as parts committed right before a checkpoint,
@@ -215,9 +216,13 @@ def run_evolution(
         pop = Population.from_state_dict(ckpt["population"], device)
         return RunSummary(run_dir, seeds, tuple(_curve_point(pop)[0].tolist()), s.generations,
                           time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
-    if ckpt is not None and not (run_dir / "history").is_dir():
-        raise ValueError(f"generations: the run in {str(run_dir)!r} already finished at "
-                         f"generation {ckpt['generation']}; choose another hydra.run.dir")
+    if ckpt is not None and history.path.is_file() and not history.reopened():
+        # A finished run relaunched with more generations: its final checkpoint goes on,
+        # with the merged history as part 0. Checkpoint first, so that a crash in
+        # between leaves a state that this branch completes.
+        ckpt["history_parts"] = 1
+        save_checkpoint(run_dir, {k: v for k, v in ckpt.items() if k not in ("format", "version")})
+        history.reopen()
     if s.log.rerun:
         recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
             waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,

@@ -11,6 +11,7 @@ group, into the single file ``history.parquet``. No step holds more than one row
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +68,20 @@ class HistoryWriter:
             raise ValueError(f"checkpoint: history part {missing[0]} of {parts} is missing in "
                              f"{self.parts_dir}; the run directory cannot be resumed")
         self.parts = parts
+
+    def reopened(self) -> bool:
+        """Whether a merged history has been turned back into part 0 (see reopen)."""
+        return self._part(0).is_file()
+
+    def reopen(self) -> None:
+        """Copy the merged ``history.parquet`` back into committed part 0, so that a
+        finished run can be extended. The merged file stays until the next merge
+        replaces it; a crash mid-copy leaves only a temp file, and reopening again is safe.
+        """
+        self.parts_dir.mkdir(parents=True, exist_ok=True)
+        tmp = self._part(0).with_suffix(".tmp")
+        shutil.copyfile(self.path, tmp)
+        seal(tmp, self._part(0))
 
     def committed_parts(self) -> list[Path]:
         """The committed part files, in generation order."""
