@@ -8,6 +8,7 @@ tiles of robots run in parallel on ``torch.get_num_threads()`` Python threads.
 
 from __future__ import annotations
 
+import bisect
 import ctypes
 import functools
 import hashlib
@@ -113,14 +114,37 @@ class NativeStepper:
         self._scal = (ctypes.c_double * 8)(cfg.settle_time, cfg.voxel_size, gx, gy, gz,
                                            cfg.static_friction, cfg.kinetic_friction,
                                            1.0 if cfg.floor else 0.0)
-        threads = max(1, torch.get_num_threads())
-        # Balanced tiles of at most `tile` robots, a multiple of `threads` of them.
-        count = threads * -(-B // (tile * threads))
+        self._threads = max(1, torch.get_num_threads())
+        self._tile = tile
+        self._ends = lat.end_steps.long().tolist()
+        self._sorted = all(a <= b for a, b in zip(self._ends, self._ends[1:], strict=False))
+        B = len(self._ends)
+        count = self._threads * -(-B // (tile * self._threads))
         size = -(-B // count)
-        self._tiles = [(b0, min(size, B - b0)) for b0 in range(0, B, size)]
-        # A tile stops at its longest robot (callers sort robots by duration).
-        self._tile_end = [int(lat.end_steps[b0:b0 + n].max()) for b0, n in self._tiles]
-        self._workers = min(threads, len(self._tiles))
+        self._fixed = [(b0, min(size, B - b0)) for b0 in range(0, B, size)]
+        self._tilings: dict[int, list[tuple[int, int, int]]] = {}
+
+    def _tiling(self, k0: int) -> list[tuple[int, int, int]]:
+        """Tiles (b0, nb, last step) of the robots still running at step k0.
+
+        Callers sort robots by duration, so the finished robots are a prefix. While more
+        than ``tile`` per thread run, the tiles are the fixed ones (at most ``tile``
+        robots, a multiple of the thread count of them), the first trimmed to its running
+        robots; below that, the running robots are split evenly, one tile per thread, so
+        that small batches keep every thread busy to the end. A robot's arithmetic does
+        not depend on its tile, so re-tiling changes no result.
+        """
+        first = bisect.bisect_right(self._ends, k0) if self._sorted else 0
+        if first not in self._tilings:
+            B = len(self._ends)
+            live = B - first
+            if live > self._tile * self._threads:
+                spans = [(max(b0, first), b0 + nb) for b0, nb in self._fixed if b0 + nb > first]
+            else:
+                size = -(-live // self._threads) if live else 1
+                spans = [(b0, min(b0 + size, B)) for b0 in range(first, B, size)]
+            self._tilings[first] = [(b0, b1 - b0, max(self._ends[b0:b1])) for b0, b1 in spans]
+        return self._tilings[first]
 
     def advance(self, x: torch.Tensor, v: torch.Tensor, frozen: torch.Tensor, k0: int,
                 n: int) -> None:
@@ -131,17 +155,20 @@ class NativeStepper:
         ptrs = (ctypes.c_void_p * 16)(x.data_ptr(), v.data_ptr(),
                                       *[t.data_ptr() for t in self._keep], frozen_u8.data_ptr())
 
-        def run(tile: int) -> None:
-            steps = min(n, self._tile_end[tile] - k0)
+        tiles = self._tiling(k0)
+
+        def run(tile: tuple[int, int, int]) -> None:
+            b0, nb, last = tile
+            steps = min(n, last - k0)
             if steps > 0:
-                b0, nb = self._tiles[tile]
                 self._fn(self._dims, ptrs, self._scal, k0, steps, b0, nb)
 
-        if self._workers == 1:
-            for t in range(len(self._tiles)):
-                run(t)
+        workers = min(self._threads, len(tiles))
+        if workers <= 1:
+            for tile in tiles:
+                run(tile)
         else:
-            list(_pool(self._workers).map(run, range(len(self._tiles))))
+            list(_pool(workers).map(run, tiles))
 
 
 @functools.lru_cache(maxsize=4)
