@@ -29,6 +29,7 @@ import torchsoft as ts  # noqa: E402
 from torchsoft.body import express  # noqa: E402
 from torchsoft.genome import GenomeConfig, init_population  # noqa: E402
 from torchsoft.physics.lattice import build_lattice  # noqa: E402
+from torchsoft.physics.simulate import resolve_backend  # noqa: E402
 
 CASES = ((5, 25), (5, 750), (10, 25))
 
@@ -98,6 +99,7 @@ def main() -> None:
     for case in args.cases.split(","):
         r, b = (int(v) for v in case.split("x"))
         out["physics"].append(bench_physics(r, b, cfg, args.repeats))
+    out["settings"]["ran"] = resolve_backend(cfg)  # after the runs: auto may have fallen back
     if not args.no_genome:
         from bench_genome import bench_genome
 
