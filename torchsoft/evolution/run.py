@@ -175,7 +175,9 @@ def run_evolution(
     run_dir.mkdir(parents=True, exist_ok=True)
     seeds = tuple(range(s.seed, s.seed + s.trials))
     identity = _identity(s, rules, sim)
-    device = torch.device(s.device)
+    # Genomes, ages and selection stay on the CPU (many small, branchy steps); only the
+    # physics runs on s.device (sim.device).
+    device = torch.device("cpu")
 
     _remove_temporaries(run_dir)
     ckpt = load_checkpoint(run_dir)

@@ -57,7 +57,8 @@ class EvolveSettings:
         generations: selection generations after the initial population.
         population: P, parents per trial and children per generation.
         checkpoint_every: generations between checkpoints.
-        device: 'cpu', 'cuda' or 'cuda:N'.
+        device: 'cpu', 'cuda' or 'cuda:N', where the physics runs (genomes, ages and
+            selection always run on the CPU).
         sim: ``torchsoft.SimConfig`` fields (the evaluation).
         genome: ``torchsoft.genome.GenomeConfig`` fields.
         log: outputs besides the history.

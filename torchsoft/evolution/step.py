@@ -39,8 +39,8 @@ def simulate_evaluator(sim: ts.SimConfig) -> Evaluator:
     """The physics evaluator: ``ts.simulate`` fitness, diverged robots at -inf."""
 
     def evaluate(robots: ts.Robots) -> tuple[Tensor, Tensor]:
-        res = ts.simulate(robots, sim)
-        return res.fitness, res.diverged
+        res = ts.simulate(robots, sim)  # on sim.device; the results come back to the CPU
+        return res.fitness.cpu(), res.diverged.cpu()
 
     return evaluate
 
