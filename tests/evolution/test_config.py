@@ -68,8 +68,10 @@ def test_bad_values_name_the_key(key, value, match):
         validate(s)
 
 
-def test_any_sim_or_genome_field_can_be_set_without_a_plus():
-    s = _compose(["sim.dtype=float64", "sim.backend=eager", "genome.weight_sigma=0.3"])
+@pytest.mark.parametrize("plus", ["", "+"])
+def test_any_sim_or_genome_field_can_be_set_with_or_without_a_plus(plus):
+    s = _compose([f"{plus}sim.dtype=float64", f"{plus}sim.backend=eager",
+                  f"{plus}genome.weight_sigma=0.3"])
     # Only what the config or the command line set reaches the library (plus the demo's).
     assert s.sim == {"settle_time": 0.2, "cycles": 8.0, "dtype": "float64", "backend": "eager"}
     assert s.genome == {"weight_sigma": 0.3}
@@ -81,3 +83,11 @@ def test_a_misspelt_sim_or_genome_key_is_an_error_naming_it(override):
 
     with pytest.raises(ConfigCompositionException, match=override.split("=")[0]):
         _compose([override])
+
+
+def test_a_misspelt_key_added_with_a_plus_is_refused_by_the_run(tmp_path):
+    from torchsoft.evolution.run import run_evolution
+
+    s = _compose(["+sim.cylces=3"])
+    with pytest.raises(ValueError, match="^sim.cylces: unknown setting; allowed: "):
+        run_evolution(s, tmp_path)

@@ -134,14 +134,17 @@ def validate(s: EvolveSettings) -> EvolveSettings:
     return dataclasses.replace(s, resolution=resolution, threshold=float(t))
 
 
+UNSET = "???"  # OmegaConf's MISSING: settable as `sim.dtype=...` and as `+sim.dtype=...`
+
+
 def _every_field_of(cls: type, name: str) -> type:
-    """A schema with every field of ``cls``, each defaulting to None, meaning "the
-    default of ``cls``". Values are left untyped here: ``cls`` checks them, with errors
-    that name the field."""
+    """A schema with every field of ``cls``, each unset by default, meaning "the default
+    of ``cls``". Values are left untyped here: ``cls`` checks them, with errors that name
+    the field."""
     schema = dataclasses.make_dataclass(
-        name, [(f.name, Any, dataclasses.field(default=None)) for f in dataclasses.fields(cls)])
+        name, [(f.name, Any, dataclasses.field(default=UNSET)) for f in dataclasses.fields(cls)])
     schema.__module__ = __name__  # importable by name, so that configs pickle (joblib)
-    schema.__doc__ = f"Every ``{cls.__name__}`` field, for ``conf/``; None keeps the default."
+    schema.__doc__ = f"Every ``{cls.__name__}`` field, for ``conf/``; unset keeps the default."
     return schema
 
 
@@ -160,10 +163,10 @@ class EvolveSchema(EvolveSettings):
 
 
 def from_config(d: dict) -> EvolveSettings:
-    """Plain settings from the composed config as a dict (``sim``/``genome`` entries that
-    are None keep the library's defaults)."""
+    """Plain settings from the composed config as a dict (unset ``sim``/``genome`` entries
+    keep the library's defaults)."""
     d = dict(d)
     for group in ("sim", "genome"):
-        d[group] = {k: v for k, v in (d.get(group) or {}).items() if v is not None}
+        d[group] = {k: v for k, v in (d.get(group) or {}).items() if v != UNSET}
     d["log"] = LogSettings(**d.get("log", {}))
     return EvolveSettings(**d)
