@@ -129,7 +129,7 @@ def test_an_extension_interrupted_before_its_history_was_reopened_completes(
 
     state = load_checkpoint(run_dir)
     state["history_parts"] = 1
-    save_checkpoint(run_dir, {k: v for k, v in state.items() if k not in ("format", "version")})
+    save_checkpoint(run_dir, state)
     (run_dir / "history").mkdir()
     (run_dir / "history" / "part-000000.tmp").write_bytes(b"torn copy")
     run_evolution(settings(generations=7), run_dir, evaluate=toy)

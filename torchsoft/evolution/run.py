@@ -175,9 +175,8 @@ def run_evolution(
     run_dir.mkdir(parents=True, exist_ok=True)
     seeds = tuple(range(s.seed, s.seed + s.trials))
     identity = _identity(s, rules, sim)
-    # Genomes, ages and selection stay on the CPU (many small, branchy steps); only the
-    # physics runs on s.device (sim.device).
-    device = torch.device("cpu")
+    # The population (genomes, ages, selection: many small, branchy steps) lives on the
+    # CPU; only the physics runs on s.device (sim.device).
 
     _remove_temporaries(run_dir)
     ckpt = load_checkpoint(run_dir)
@@ -215,7 +214,7 @@ def run_evolution(
                                       champions=lambda: champions(pop, rules))
 
     if ckpt is not None and ckpt["generation"] == s.generations and history.path.is_file():
-        pop = Population.from_state_dict(ckpt["population"], device)
+        pop = Population.from_state_dict(ckpt["population"])
         return RunSummary(run_dir, seeds, tuple(_curve_point(pop)[0].tolist()), s.generations,
                           time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
     if ckpt is not None and history.path.is_file() and not history.reopened():
@@ -223,14 +222,14 @@ def run_evolution(
         # with the merged history as part 0. Checkpoint first, so that a crash in
         # between leaves a state that this branch completes.
         ckpt["history_parts"] = 1
-        save_checkpoint(run_dir, {k: v for k, v in ckpt.items() if k not in ("format", "version")})
+        save_checkpoint(run_dir, ckpt)
         history.reopen()
     if s.log.rerun:
         recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
             waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
             gait_frames=s.log.gait_frames), viewer=s.log.viewer)
     if ckpt is not None:
-        pop = Population.from_state_dict(ckpt["population"], device)
+        pop = Population.from_state_dict(ckpt["population"])
         streams.load_state_dict(ckpt["streams"])
         history.resume(int(ckpt["history_parts"]))
         if recordings is not None:
@@ -240,7 +239,7 @@ def run_evolution(
         resumed_from = pop.generation
     else:
         history.resume(0)
-        pop, record = initial_population(streams, rules, evaluate, device)
+        pop, record = initial_population(streams, rules, evaluate)
         account(record, pop)
         b, m = _curve_point(pop)
         best_curve, median_curve = [b], [m]

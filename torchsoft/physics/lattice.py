@@ -84,6 +84,12 @@ def corner_mean(nodes: Tensor, axis: int) -> Tensor:
     return total / 8.0
 
 
+def pad_cells(cell_field: Tensor) -> Tensor:
+    """[X, Y, Z, B] -> [X+2, Y+2, Z+2, B] with a border of empty (zero) cells, as the fused
+    kernels index it: padded cell (i, j, k) is voxel (i-1, j-1, k-1)."""
+    return F.pad(cell_field, (0, 0, 1, 1, 1, 1, 1, 1))
+
+
 def node_sum(cell_field: Tensor) -> Tensor:
     """[X, Y, Z, B] cell field -> [NX, NY, NZ, B], each node summing its (up to 8) cells."""
     return pair_sum(pair_sum(pair_sum(cell_field, 0), 1), 2)

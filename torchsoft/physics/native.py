@@ -21,10 +21,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import torch
-import torch.nn.functional as F
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import Lattice
+from torchsoft.physics.lattice import Lattice, pad_cells
 
 SOURCE = Path(__file__).with_name("native_step.cpp")
 # -fopenmp-simd honours the kernel's `omp simd` loops without an OpenMP runtime;
@@ -99,7 +98,7 @@ class NativeStepper:
         B = lat.batch_size
 
         def padded(cell: torch.Tensor) -> torch.Tensor:
-            return F.pad(cell, (0, 0, 1, 1, 1, 1, 1, 1)).contiguous()
+            return pad_cells(cell).contiguous()
 
         self._keep = [
             padded(lat.cell_k), padded(lat.cell_c), padded(lat.actuation),

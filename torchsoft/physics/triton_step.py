@@ -33,7 +33,7 @@ import triton
 import triton.language as tl
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import DIRECTIONS, Lattice
+from torchsoft.physics.lattice import DIRECTIONS, Lattice, pad_cells
 
 SQRT2 = tl.constexpr(1.4142135623730951)
 SQRT3 = tl.constexpr(1.7320508075688772)
@@ -43,11 +43,6 @@ SQRT3 = tl.constexpr(1.7320508075688772)
 # for tuning (scripts/gpu_check.sh sweeps a few).
 BLOCK = int(os.environ.get("TORCHSOFT_TRITON_BLOCK", "256"))
 WARPS = int(os.environ.get("TORCHSOFT_TRITON_WARPS", "8"))
-
-
-def interpreted() -> bool:
-    """Whether Triton runs kernels in its CPU interpreter (``TRITON_INTERPRET=1``)."""
-    return os.environ.get("TRITON_INTERPRET", "0") == "1"
 
 
 @triton.jit
@@ -278,6 +273,12 @@ def _steps(xs, vs, ks, ck, cc, amp, sin_phase, cos_phase,
             tl.store(vs + at, tl.load(vs + state + at, mask=live), mask=live)
 
 
+def robots_per_program(grid: tuple[int, int, int], block: int) -> int:
+    """G: as many whole robots as fit a program's ``block`` lanes, at least one."""
+    X, Y, Z = grid
+    return max(1, block // ((X + 1) * (Y + 1) * (Z + 1)))
+
+
 def direction_tables(grid: tuple[int, int, int], device) -> tuple[torch.Tensor, torch.Tensor]:
     """int32 [13, 3] directions and [13, 4] padded-cell offsets of each direction's
     voxels, relative to the padded cell (i, j, k) of the spring's first node (i, j, k):
@@ -316,7 +317,7 @@ class TritonStepper:
         N = (X + 1) * (Y + 1) * (Z + 1)
         C = (X + 2) * (Y + 2) * (Z + 2)
         self._block, self._warps = block, warps
-        self._g = max(1, block // N)  # robots per program
+        self._g = robots_per_program(lat.grid, block)
         self._programs = -(-B // self._g)
         self._shape = (3, X + 1, Y + 1, Z + 1, B)
 
@@ -324,7 +325,7 @@ class TritonStepper:
             return field.reshape(N, B).T.contiguous()
 
         def cells(field: torch.Tensor) -> torch.Tensor:  # [X, Y, Z, B] -> padded [B, C]
-            return F.pad(field, (0, 0, 1, 1, 1, 1, 1, 1)).reshape(C, B).T.contiguous()
+            return pad_cells(field).reshape(C, B).T.contiguous()
 
         dtype, dev = lat.rest_x.dtype, lat.rest_x.device
         self._xs = torch.zeros(2, B, 3, N, dtype=dtype, device=dev)
@@ -378,12 +379,11 @@ def compile_for(grid: tuple[int, int, int], dtype: torch.dtype = torch.float32, 
     from triton.compiler.compiler import ASTSource
 
     X, Y, Z = grid
-    nodes = (X + 1) * (Y + 1) * (Z + 1)
     real = {torch.float32: "*fp32", torch.float64: "*fp64"}[dtype]
     pointers = {"dt64": "*fp64", "freq": "*fp64", "end_steps": "*i64", "frozen": "*i8",
                 "program_steps": "*i32", "scalars": "*fp64", "dirs": "*i32", "table": "*i32"}
-    constants = dict(NX=X + 1, NY=Y + 1, NZ=Z + 1, G=max(1, block // nodes), BLOCK=block,
-                     FLOOR=floor)
+    constants = dict(NX=X + 1, NY=Y + 1, NZ=Z + 1, G=robots_per_program(grid, block),
+                     BLOCK=block, FLOOR=floor)
     names = _steps.arg_names
     signature = {}
     for name in names:
