@@ -50,33 +50,35 @@ def test_best_fitness_never_decreases(histories, key):
 
 
 def _expected_age(rows, protection, min_changed):
-    """Replays SPEC section 4's age rules from the history alone; yields (row, expected)."""
+    """Replays SPEC section 4's age rules from the history alone; yields (row, expected).
+
+    The shape table maps a shape to the age of its latest evaluated individual, written at
+    its evaluation: the initial population, then each generation's children in id order
+    (child index order)."""
     by_gen = defaultdict(list)
     for r in rows:
         by_gen[r["trial"], r["generation"]].append(r)
     for trial in {r["trial"] for r in rows}:
-        first_birth = {}  # morph -> earliest birth among rows of earlier generations
-        g = 0
+        table = {r["morph_id"]: r["age"] for r in by_gen[trial, 0]}  # all age 0
+        g = 1
         while (trial, g) in by_gen:
             pool = by_gen[trial, g]
             age_now = {r["id"]: r["age"] for r in pool}
-            for r in pool:
-                if r["generation"] == 0 or r["id"] < g * len(pool) // 2:
-                    continue  # not a child of this generation
+            children = sorted((r for r in pool if r["id"] >= g * len(pool) // 2),
+                              key=lambda r: r["id"])
+            for r in children:
                 parent_age = age_now[r["parent_id"]]
                 expected = parent_age
-                seen = r["morph_id"] in first_birth
+                seen = r["morph_id"] in table
                 if protection == "control" and r["mutation"] == "control":
                     expected = 0
                 if protection == "morph" and r["mutation"] == "body":
                     if not seen and r["voxels_changed"] >= min_changed:
                         expected = 0
                     elif seen:
-                        expected = max(parent_age, g - first_birth[r["morph_id"]])
+                        expected = max(parent_age, table[r["morph_id"]])
+                table[r["morph_id"]] = expected
                 yield r, expected
-            for r in pool:
-                b = g - r["age"]
-                first_birth[r["morph_id"]] = min(first_birth.get(r["morph_id"], b), b)
             g += 1
 
 

@@ -19,7 +19,7 @@ from torchsoft.durable import write_atomically
 
 CHECKPOINT = "checkpoint.pt"
 FORMAT = "torchsoft-evolution-checkpoint"
-VERSION = 1
+VERSION = 2  # 2: the shape table holds frozen ages (1: earliest births)
 
 
 def save_checkpoint(run_dir: str | os.PathLike, state: dict[str, Any]) -> Path:

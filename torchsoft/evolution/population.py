@@ -31,7 +31,7 @@ class Population:
         fitness: [T, P] float64, -inf for invalid individuals.
         diverged: [T, P] bool, the simulation blew up.
         valid: [T, P] bool, viable and simulated to a finite fitness.
-        table: the shapes seen in each trial and their earliest birth.
+        table: each trial's shape table (shape -> age at its latest evaluation).
     """
 
     generation: int

@@ -4,7 +4,8 @@
 
 1. draws P parents per trial uniformly with replacement and mutates them into P children;
 2. evaluates only the children (parents keep their measured fitness);
-3. gives the children ages under the trial's protection rule;
+3. gives the children ages under the trial's protection rule, and writes their ages
+   into the trial's shape table in child index order (``ages``);
 4. keeps P of the 2P by age-fitness domination rank (or fitness alone for ``none``).
 
 Each step returns the new population and a :class:`GenerationRecord` of the 2P
@@ -181,7 +182,7 @@ def generation_step(
     # 3. Ages.
     kind = report.kind.to(device).view(t, p)
     changed = report.voxels_changed.to(device).view(t, p)
-    birth = child_births(
+    birth, table = child_births(
         protection=rules.protection, generation=g, parent_birth=torch.gather(pop.birth, 1, local),
         kind=kind, voxels_changed=changed, morph=morph, table=pop.table,
         min_changed=rules.min_changed,
@@ -204,7 +205,7 @@ def generation_step(
     new = Population(
         generation=g,
         genomes=Genomes.cat([pop.genomes, children])[genome_index.flatten()],
-        table=pop.table.record(morph, birth),
+        table=table,
         **{name: torch.gather(value, 1, keep) for name, value in pool.items()},
     )
     record = GenerationRecord(
