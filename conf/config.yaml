@@ -7,9 +7,11 @@ defaults:
   - protection: morph      # none | morph | control
 
 threshold: 0.0             # fraction of R^3 cells a body mutation must change to reset age
+treatments: []             # several in one batch, replacing protection: [none,morph,control]
+                           # or [{protection: morph, threshold: 0.2}, none]; [] = [protection]
 resolution: low            # low (R=5) | high (R=10) | an int >= 2
 seed: 1
-trials: 1                  # consecutive seeds from `seed`, one tensor batch
+trials: 1                  # consecutive seeds from `seed` per treatment, one tensor batch
 generations: 150
 population: 25
 checkpoint_every: 25

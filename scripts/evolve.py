@@ -3,6 +3,7 @@
     python scripts/evolve.py protection=morph                # the demo, a few minutes
     python scripts/evolve.py -m seed='range(1,4)' protection=none,morph,control
     python scripts/evolve.py -m +experiment=paper_low        # the paper, R=5
+    python scripts/evolve.py treatments=[none,morph,control] trials=10   # one batch of 30
 
 This file is a thin edge: it registers the structured config (the plain dataclasses of
 ``torchsoft.evolution.settings``), turns the composed config into ``EvolveSettings`` and
@@ -22,7 +23,12 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from torchsoft.evolution.settings import EvolveSchema, EvolveSettings, from_config
+from torchsoft.evolution.settings import (
+    EvolveSchema,
+    EvolveSettings,
+    from_config,
+    treatments_of,
+)
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
 ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
@@ -56,10 +62,12 @@ def main(cfg: DictConfig) -> float:
 
     torch.set_num_threads(_threads(cfg))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    log.info("run dir %s, protection=%s, seeds %d..%d, torch threads %d", run_dir,
-             cfg.protection, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
     try:
-        summary = run_evolution(to_settings(cfg), run_dir)
+        settings = to_settings(cfg)
+        treatments = ", ".join(t.label for t in treatments_of(settings))
+        log.info("run dir %s, treatments %s, seeds %d..%d each, torch threads %d", run_dir,
+                 treatments, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
+        summary = run_evolution(settings, run_dir)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

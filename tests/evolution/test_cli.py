@@ -50,7 +50,8 @@ def test_run_writes_every_output(tmp_path):
     assert (run["protection"], run["resolution"], run["seeds"]) == ("morph", 3, [7])
     h = pq.read_table(tmp_path / "history.parquet")
     assert h.column_names == ["trial", "generation", "id", "parent_id", "morph_id", "mutation",
-                              "voxels_changed", "age", "fitness", "diverged", "survived"]
+                              "voxels_changed", "age", "fitness", "diverged", "survived",
+                              "protection", "threshold"]
     assert h.num_rows == 3 + 2 * 6
     assert (tmp_path / "champions" / "trial-7-final.npz").is_file()
     assert (tmp_path / "trial-7.rrd").is_file()

@@ -138,7 +138,7 @@ def test_an_extension_interrupted_before_its_history_was_reopened_completes(
 
 def test_resume_with_other_settings_names_the_key(tmp_path, settings, toy):
     run_evolution(settings(generations=2), tmp_path, evaluate=toy)
-    with pytest.raises(ValueError, match="protection: the checkpoint"):
+    with pytest.raises(ValueError, match="treatments: the checkpoint"):
         run_evolution(settings(generations=4, protection="none"), tmp_path, evaluate=toy)
 
 

@@ -12,6 +12,11 @@ bit-identical on the CPU:
   is harmless; the ``.rrd`` recordings are rebuilt from the fitness curves kept in the
   checkpoint.
 
+Several treatments (protections and thresholds) may share the batch: ``trials`` seeds of
+each, treatment by treatment. Each trial's rows carry its protection and threshold, and
+its files are named ``<treatment>-trial-<seed>`` when the run holds more than one
+treatment (``trial-<seed>`` otherwise).
+
 Outputs in ``run_dir``: ``run.json``, ``history.parquet``, ``champions/``,
 ``trial-<seed>.rrd``, ``checkpoint.pt``.
 """
@@ -52,7 +57,8 @@ class RunSummary:
 
     Attributes:
         run_dir: where its files are.
-        seeds: [T] trial seeds.
+        seeds: [T] trial seeds, in batch order (repeated once per treatment).
+        treatments: [T] each trial's treatment label (``none``, ``morph-t0.2``, ...).
         best: [T] final best fitness per trial.
         generations: the last generation.
         seconds: wall time of this launch.
@@ -63,6 +69,7 @@ class RunSummary:
 
     run_dir: Path
     seeds: tuple[int, ...]
+    treatments: tuple[str, ...]
     best: tuple[float, ...]
     generations: int
     seconds: float
@@ -72,6 +79,7 @@ class RunSummary:
 
 
 def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
+    """The loop's rules (one protection and threshold per trial) and the evaluation."""
     try:
         genome = GenomeConfig(**s.genome)
     except TypeError as err:
@@ -84,7 +92,9 @@ def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
         sim = ts.SimConfig(**{**s.sim, "device": s.device})
     except ValueError as err:
         raise ValueError(f"sim.{err}") from err
-    rules = Rules(protection=s.protection, threshold=s.threshold, resolution=s.resolution,
+    per_trial = [t for t in s.treatments for _ in range(s.trials)]
+    rules = Rules(protections=tuple(t.protection for t in per_trial),
+                  thresholds=tuple(t.threshold for t in per_trial), resolution=s.resolution,
                   population=s.population, genome=genome)
     return rules, sim
 
@@ -92,9 +102,9 @@ def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
 def _identity(s: EvolveSettings, rules: Rules, sim: ts.SimConfig) -> dict:
     """The settings a resumed run must share with its checkpoint."""
     sim_fields = {k: v for k, v in dataclasses.asdict(sim).items() if k != "device"}
-    return {"protection": s.protection, "threshold": s.threshold, "resolution": s.resolution,
-            "seed": s.seed, "trials": s.trials, "population": s.population,
-            "sim": sim_fields, "genome": repr(rules.genome)}
+    return {"treatments": [dataclasses.asdict(t) for t in s.treatments],
+            "resolution": s.resolution, "seed": s.seed, "trials": s.trials,
+            "population": s.population, "sim": sim_fields, "genome": repr(rules.genome)}
 
 
 def _write_json(path: Path, obj: dict) -> None:
@@ -134,20 +144,27 @@ def best_ids(pop: Population) -> np.ndarray:
     return torch.gather(pop.ids, 1, pop.best()[:, None])[:, 0].cpu().numpy()
 
 
-def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, sim: ts.SimConfig,
-                   tag: str) -> None:
-    """Each trial's fittest robot as ``champions/trial-<seed>-<tag>.npz`` (ts.save_robots)."""
+def trial_names(s: EvolveSettings) -> tuple[str, ...]:
+    """[T] file stems: ``trial-<seed>``, or ``<treatment>-trial-<seed>`` in a mixed run."""
+    mixed = len(s.treatments) > 1
+    return tuple(f"{t.label}-trial-{seed}" if mixed else f"trial-{seed}"
+                 for t in s.treatments for seed in range(s.seed, s.seed + s.trials))
+
+
+def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, names,
+                   sim: ts.SimConfig, tag: str) -> None:
+    """Each trial's fittest robot as ``champions/<name>-<tag>.npz`` (ts.save_robots)."""
     best = pop.best()  # [T]
     robots = champions(pop, rules)
     sim_fields = {k: v for k, v in dataclasses.asdict(sim).items()}
-    for t, seed in enumerate(seeds):
+    for t, (seed, name) in enumerate(zip(seeds, names, strict=True)):
         j = int(best[t])
         ts.save_robots(
-            run_dir / "champions" / f"trial-{seed}-{tag}.npz", robots[t],
+            run_dir / "champions" / f"{name}-{tag}.npz", robots[t],
             metadata={"seed": seed, "generation": pop.generation, "id": int(pop.ids[t, j]),
                       "morph_id": int(pop.morph[t, j]), "fitness": float(pop.fitness[t, j]),
-                      "age": int(pop.age()[t, j]), "protection": rules.protection,
-                      "threshold": rules.threshold, "resolution": rules.resolution,
+                      "age": int(pop.age()[t, j]), "protection": rules.protections[t],
+                      "threshold": rules.thresholds[t], "resolution": rules.resolution,
                       "sim": sim_fields},
         )
 
@@ -173,7 +190,8 @@ def run_evolution(
     evaluate = evaluate or simulate_evaluator(sim)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    seeds = tuple(range(s.seed, s.seed + s.trials))
+    seeds = tuple(seed for _ in s.treatments for seed in range(s.seed, s.seed + s.trials))
+    names = trial_names(s)
     identity = _identity(s, rules, sim)
     # The population (genomes, ages, selection: many small, branchy steps) lives on the
     # CPU; only the physics runs on s.device (sim.device).
@@ -191,8 +209,15 @@ def run_evolution(
         if ckpt["generation"] > s.generations:
             raise ValueError(f"generations: the run in {str(run_dir)!r} is already at generation "
                              f"{ckpt['generation']} > {s.generations}")
+    single = s.treatments[0] if len(s.treatments) == 1 else None
     _write_json(run_dir / "run.json", {
-        "protection": s.protection, "threshold": s.threshold, "resolution": s.resolution,
+        # protection and threshold: the run's one treatment, null in a mixed run.
+        "protection": None if single is None else single.protection,
+        "threshold": None if single is None else single.threshold,
+        "treatments": [{**dataclasses.asdict(t), "label": t.label,
+                        "seeds": list(range(s.seed, s.seed + s.trials))}
+                       for t in s.treatments],
+        "resolution": s.resolution,
         "seeds": list(seeds), "seed": s.seed, "trials": s.trials, "generations": s.generations,
         "population": s.population, "device": s.device, "sim": identity["sim"],
         "genome": dict(s.genome),
@@ -215,8 +240,9 @@ def run_evolution(
 
     if ckpt is not None and ckpt["generation"] == s.generations and history.path.is_file():
         pop = Population.from_state_dict(ckpt["population"])
-        return RunSummary(run_dir, seeds, tuple(_curve_point(pop)[0].tolist()), s.generations,
-                          time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
+        return RunSummary(run_dir, seeds, names, tuple(_curve_point(pop)[0].tolist()),
+                          s.generations, time.perf_counter() - launch, 0, 0.0,
+                          int(ckpt["generation"]))
     if ckpt is not None and history.path.is_file() and not history.reopened():
         # A finished run relaunched with more generations: its final checkpoint goes on,
         # with the merged history as part 0. Checkpoint first, so that a crash in
@@ -227,7 +253,7 @@ def run_evolution(
     if s.log.rerun:
         recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
             waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
-            gait_frames=s.log.gait_frames), viewer=s.log.viewer)
+            gait_frames=s.log.gait_frames), viewer=s.log.viewer, names=names)
     if ckpt is not None:
         pop = Population.from_state_dict(ckpt["population"])
         streams.load_state_dict(ckpt["streams"])
@@ -261,7 +287,7 @@ def run_evolution(
 
     try:
         if ckpt is None:
-            save_champions(pop, rules, run_dir, seeds, sim, "gen-000000")
+            save_champions(pop, rules, run_dir, seeds, names, sim, "gen-000000")
         last_checkpoint = pop.generation if ckpt is not None else -1
         while pop.generation < s.generations:
             pop, record = generation_step(pop, streams, rules, evaluate)
@@ -272,13 +298,13 @@ def run_evolution(
             progress.update(pop.generation, float(np.nanmax(b)) if np.isfinite(b).any()
                             else float("nan"), record.evaluations)
             if pop.generation % champion_every == 0:
-                save_champions(pop, rules, run_dir, seeds, sim, f"gen-{pop.generation:06d}")
+                save_champions(pop, rules, run_dir, seeds, names, sim, f"gen-{pop.generation:06d}")
             if pop.generation % s.checkpoint_every == 0:
                 checkpoint()
                 last_checkpoint = pop.generation
         if last_checkpoint != pop.generation:
             checkpoint()
-        save_champions(pop, rules, run_dir, seeds, sim, "final")
+        save_champions(pop, rules, run_dir, seeds, names, sim, "final")
         if recordings is not None:
             recordings.finish(pop.generation, lambda: champions(pop, rules))
         history.merge()
@@ -287,6 +313,6 @@ def run_evolution(
         progress.close()
         if recordings is not None:
             recordings.close()
-    return RunSummary(run_dir, seeds, tuple(best_curve[-1].tolist()), s.generations,
+    return RunSummary(run_dir, seeds, names, tuple(best_curve[-1].tolist()), s.generations,
                       time.perf_counter() - launch, stats["evaluations"], stats["physics"],
                       resumed_from)

@@ -91,7 +91,7 @@ def selection_order(fitness: Tensor, age: Tensor, ids: Tensor, valid: Tensor) ->
 
 def select_survivors(
     fitness: Tensor, age: Tensor, ids: Tensor, valid: Tensor, *, survivors: int,
-    use_age: bool = True,
+    use_age: bool | Tensor = True,
 ) -> Tensor:
     """Indices of the survivors of each trial, best first.
 
@@ -101,7 +101,8 @@ def select_survivors(
         ids: [T, M] int64, unique inside a trial.
         valid: [T, M] bool.
         survivors: how many to keep per trial, 1 <= survivors <= M.
-        use_age: False gives plain truncation on fitness (``protection=none``).
+        use_age: False gives plain truncation on fitness (``protection=none``); a [T]
+            bool tensor decides per trial.
 
     Returns:
         [T, survivors] int64 indices into the M axis.
@@ -109,6 +110,8 @@ def select_survivors(
     m = fitness.shape[1]
     if not 1 <= survivors <= m:
         raise ValueError(f"survivors: must be in [1, {m}], got {survivors}")
-    if not use_age:
+    if isinstance(use_age, Tensor):
+        age = torch.where(use_age.reshape(-1, 1), age, torch.zeros_like(age))
+    elif not use_age:
         age = torch.zeros_like(age)
     return selection_order(fitness, age, ids, valid)[:, :survivors]

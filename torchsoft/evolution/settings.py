@@ -17,6 +17,25 @@ from torchsoft.physics.robots import resolve_device
 RESOLUTIONS = {"low": 5, "high": 10}
 
 
+@dataclasses.dataclass(frozen=True)
+class Treatment:
+    """One protection rule with its threshold; ``trials`` seeds of it share the run's batch.
+
+    Attributes:
+        protection: 'none', 'morph' or 'control'.
+        threshold: the morph threshold (fraction of R**3 cells); kept as given for the
+            other protections, which ignore it.
+    """
+
+    protection: str
+    threshold: float
+
+    @property
+    def label(self) -> str:
+        """``none``, ``control`` or ``morph-t0.2``: a file-name-safe name."""
+        return f"morph-t{self.threshold:g}" if self.protection == "morph" else self.protection
+
+
 @dataclasses.dataclass
 class LogSettings:
     """Outputs besides the history.
@@ -51,9 +70,13 @@ class EvolveSettings:
         protection: 'none', 'morph' or 'control'.
         threshold: fraction in [0, 1] of the R**3 cells a body mutation must change for
             morphological protection to reset its age.
+        treatments: several treatments in one tensor batch, replacing ``protection``:
+            each entry a protection name (with ``threshold``) or a mapping
+            ``{protection: ..., threshold: ...}``; empty means ``[protection]``.
         resolution: 'low' (R=5), 'high' (R=10) or an int R >= 2.
         seed: the first trial's seed (>= 0).
-        trials: consecutive seeds from ``seed`` run in one tensor batch.
+        trials: consecutive seeds from ``seed`` per treatment; all trials of all
+            treatments run in one tensor batch, treatment by treatment.
         generations: selection generations after the initial population.
         population: P, parents per trial and children per generation.
         checkpoint_every: generations between checkpoints.
@@ -68,6 +91,7 @@ class EvolveSettings:
 
     protection: str = "morph"
     threshold: float = 0.0
+    treatments: list[Any] = dataclasses.field(default_factory=list)
     resolution: Any = "low"
     seed: int = 0
     trials: int = 1
@@ -102,19 +126,67 @@ def _int_at_least(name: str, value: Any, low: int) -> int:
     return value
 
 
+def _protection(name: str, value: Any) -> str:
+    if not isinstance(value, str) or value not in PROTECTIONS:
+        raise ValueError(f"{name}: must be one of {', '.join(PROTECTIONS)}, got {value!r}")
+    return value
+
+
+def _threshold(name: str, t: Any) -> float:
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) \
+            or not 0 <= t <= 1:
+        raise ValueError(f"{name}: must be a fraction in [0, 1], got {t!r}")
+    return float(t)
+
+
+def treatments_of(s: EvolveSettings) -> tuple[Treatment, ...]:
+    """The run's treatments, checked: ``s.treatments``, or ``[s.protection]`` when empty.
+
+    Raises:
+        ValueError: naming the entry (``treatments[i]``) and the allowed values.
+    """
+    threshold = _threshold("threshold", s.threshold)
+    entries = s.treatments
+    if entries is None or (isinstance(entries, (list, tuple)) and len(entries) == 0):
+        return (Treatment(_protection("protection", s.protection), threshold),)
+    if not isinstance(entries, (list, tuple)):
+        raise ValueError(f"treatments: must be a list of protection names or of "
+                         f"{{protection, threshold}} mappings, got {entries!r}")
+    out: list[Treatment] = []
+    for i, entry in enumerate(entries):
+        name = f"treatments[{i}]"
+        if isinstance(entry, Treatment):
+            entry = dataclasses.asdict(entry)
+        if isinstance(entry, str):
+            t = Treatment(_protection(name, entry), threshold)
+        elif isinstance(entry, dict):
+            unknown = sorted(set(entry) - {"protection", "threshold"})
+            if unknown or "protection" not in entry:
+                raise ValueError(f"{name}: a mapping needs the key protection and may have "
+                                 f"threshold, got {entry!r}")
+            t = Treatment(_protection(f"{name}.protection", entry["protection"]),
+                          _threshold(f"{name}.threshold", entry.get("threshold", threshold)))
+        else:
+            raise ValueError(f"{name}: must be a protection name ({', '.join(PROTECTIONS)}) "
+                             f"or a {{protection, threshold}} mapping, got {entry!r}")
+        same = [u for u in out if u.protection == t.protection
+                and (t.protection != "morph" or u.threshold == t.threshold)]
+        if same:
+            raise ValueError(f"{name}: {t.label} is already a treatment (the threshold only "
+                             "matters to morph)")
+        out.append(t)
+    return tuple(out)
+
+
 def validate(s: EvolveSettings) -> EvolveSettings:
-    """Check every key; returns ``s`` with ``resolution`` resolved to an int.
+    """Check every key; returns ``s`` with ``resolution`` resolved to an int, ``threshold``
+    a float and ``treatments`` a tuple of :class:`Treatment`.
 
     Raises:
         ValueError: naming the first bad key and its allowed values.
     """
-    if s.protection not in PROTECTIONS:
-        raise ValueError(f"protection: must be one of {', '.join(PROTECTIONS)}, "
-                         f"got {s.protection!r}")
+    treatments = treatments_of(s)
     t = s.threshold
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) \
-            or not 0 <= t <= 1:
-        raise ValueError(f"threshold: must be a fraction in [0, 1], got {t!r}")
     resolution = resolve_resolution(s.resolution)
     _int_at_least("seed", s.seed, 0)
     _int_at_least("trials", s.trials, 1)
@@ -131,7 +203,8 @@ def validate(s: EvolveSettings) -> EvolveSettings:
         raise ValueError(f"log.progress: must be one of auto, bar, lines, off, "
                          f"got {s.log.progress!r}")
     resolve_device(s.device)
-    return dataclasses.replace(s, resolution=resolution, threshold=float(t))
+    return dataclasses.replace(s, resolution=resolution, threshold=float(t),
+                               treatments=treatments)
 
 
 UNSET = "???"  # OmegaConf's MISSING: settable as `sim.dtype=...` and as `+sim.dtype=...`
@@ -169,4 +242,5 @@ def from_config(d: dict) -> EvolveSettings:
     for group in ("sim", "genome"):
         d[group] = {k: v for k, v in (d.get(group) or {}).items() if v != UNSET}
     d["log"] = LogSettings(**d.get("log", {}))
+    d["treatments"] = list(d.get("treatments") or [])
     return EvolveSettings(**d)

@@ -51,22 +51,34 @@ class Rules:
     """The static settings of the generation loop.
 
     Attributes:
-        protection: 'none', 'morph' or 'control'.
-        threshold: fraction of the R**3 cells a body mutation must change to reset age.
+        protections: [T] 'none', 'morph' or 'control', per trial.
+        thresholds: [T] fraction of the R**3 cells a body mutation must change to reset
+            age, per trial.
         resolution: R, the voxel grid is R x R x R.
         population: P, parents per trial and children per generation.
         genome: the genome settings.
     """
 
-    protection: str
-    threshold: float
+    protections: tuple[str, ...]
+    thresholds: tuple[float, ...]
     resolution: int
     population: int
     genome: GenomeConfig
 
+    def __post_init__(self) -> None:
+        if len(self.protections) != len(self.thresholds):
+            raise ValueError(f"thresholds: {len(self.thresholds)} for "
+                             f"{len(self.protections)} protections")
+
     @property
-    def min_changed(self) -> float:
-        return self.threshold * self.resolution**3
+    def min_changed(self) -> Tensor:
+        """[T] float64 threshold * R**3 per trial."""
+        return torch.tensor(self.thresholds, dtype=torch.float64) * self.resolution**3
+
+    @property
+    def use_age(self) -> Tensor:
+        """[T] bool: selection uses age (every protection but 'none')."""
+        return torch.tensor([p != "none" for p in self.protections])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +88,7 @@ class GenerationRecord:
     Attributes:
         generation: g (0 for the initial population).
         seeds: [T] trial seeds.
+        protections, thresholds: [T] each trial's treatment.
         ids, parent_ids, morph, kind, voxels_changed, age: [T, M] int64.
         fitness: [T, M] float64.
         diverged, survived: [T, M] bool.
@@ -85,6 +98,8 @@ class GenerationRecord:
 
     generation: int
     seeds: Tensor
+    protections: tuple[str, ...]
+    thresholds: tuple[float, ...]
     ids: Tensor
     parent_ids: Tensor
     morph: Tensor
@@ -106,6 +121,8 @@ class GenerationRecord:
 
         return {
             "trial": np.repeat(self.seeds.cpu().numpy().astype(np.int64), m),
+            "protection": np.repeat(np.array(self.protections, dtype=object), m),
+            "threshold": np.repeat(np.array(self.thresholds, dtype=np.float64), m),
             "generation": np.full(t * m, self.generation, dtype=np.int64),
             "id": flat(self.ids),
             "parent_id": flat(self.parent_ids),
@@ -157,7 +174,8 @@ def initial_population(
         table=MorphologyTable.empty(t, device).record(morph, zeros),
     )
     record = GenerationRecord(
-        generation=0, seeds=torch.tensor(streams.seeds), ids=ids, parent_ids=pop.parent_ids,
+        generation=0, seeds=torch.tensor(streams.seeds), protections=rules.protections,
+        thresholds=rules.thresholds, ids=ids, parent_ids=pop.parent_ids,
         morph=morph, kind=pop.kind, voxels_changed=zeros, age=zeros, fitness=fitness,
         diverged=diverged, survived=torch.ones_like(valid), evaluations=evals,
         physics_seconds=seconds,
@@ -183,7 +201,7 @@ def generation_step(
     kind = report.kind.to(device).view(t, p)
     changed = report.voxels_changed.to(device).view(t, p)
     birth, table = child_births(
-        protection=rules.protection, generation=g, parent_birth=torch.gather(pop.birth, 1, local),
+        protection=rules.protections, generation=g, parent_birth=torch.gather(pop.birth, 1, local),
         kind=kind, voxels_changed=changed, morph=morph, table=pop.table,
         min_changed=rules.min_changed,
     )
@@ -198,7 +216,7 @@ def generation_step(
     }  # each [T, 2P]
     age = g - pool["birth"]
     keep = select_survivors(pool["fitness"], age, pool["ids"], pool["valid"], survivors=p,
-                            use_age=rules.protection != "none")  # [T, P]
+                            use_age=rules.use_age.to(device))  # [T, P]
     survived = torch.zeros_like(pool["valid"]).scatter_(1, keep, True)
     # Genome j of trial t lives at t*P + j among parents, T*P + t*P + (j - P) among children.
     genome_index = torch.where(keep < p, keep + offset, t * p + offset + keep - p)
@@ -209,7 +227,8 @@ def generation_step(
         **{name: torch.gather(value, 1, keep) for name, value in pool.items()},
     )
     record = GenerationRecord(
-        generation=g, seeds=torch.tensor(streams.seeds), ids=pool["ids"],
+        generation=g, seeds=torch.tensor(streams.seeds), protections=rules.protections,
+        thresholds=rules.thresholds, ids=pool["ids"],
         parent_ids=pool["parent_ids"], morph=pool["morph"], kind=pool["kind"],
         voxels_changed=pool["voxels_changed"], age=age, fitness=pool["fitness"],
         diverged=pool["diverged"], survived=survived, evaluations=evals, physics_seconds=seconds,

@@ -32,6 +32,8 @@ SCHEMA = pa.schema([
     ("fitness", pa.float64()),
     ("diverged", pa.bool_()),
     ("survived", pa.bool_()),
+    ("protection", pa.string()),  # the trial's treatment (a run may hold several)
+    ("threshold", pa.float64()),
 ])
 
 

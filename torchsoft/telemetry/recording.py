@@ -91,7 +91,7 @@ def blueprint() -> rrb.Blueprint:
 
 
 class TrialRecordings:
-    """One Rerun recording per trial, saved to ``run_dir/trial-<seed>.rrd``.
+    """One Rerun recording per trial, saved to ``run_dir/<name>.rrd``.
 
     Args:
         run_dir: where the ``.rrd`` files go.
@@ -99,15 +99,18 @@ class TrialRecordings:
         sim: the evaluation settings (gaits are re-simulated with them).
         settings: what to log.
         viewer: 'none', 'spawn' or 'web' (see :mod:`torchsoft.telemetry.viewer`).
+        names: [T] file stems and recording ids; default ``trial-<seed>``.
     """
 
     def __init__(self, run_dir: str | os.PathLike, seeds: list[int] | tuple[int, ...],
                  sim: ts.SimConfig, settings: RecordingSettings | None = None,
-                 viewer: str = "none") -> None:
+                 viewer: str = "none", names: list[str] | tuple[str, ...] | None = None,
+                 ) -> None:
         self.seeds = tuple(int(s) for s in seeds)
+        names = [f"trial-{s}" for s in self.seeds] if names is None else list(names)
         self.sim, self.settings = sim, settings or RecordingSettings()
-        paths = [Path(run_dir) / f"trial-{seed}.rrd" for seed in self.seeds]
-        self.streams = open_streams(paths, [f"trial-{s}" for s in self.seeds], blueprint(),
+        paths = [Path(run_dir) / f"{name}.rrd" for name in names]
+        self.streams = open_streams(paths, names, blueprint(),
                                     viewer)
         for stream in self.streams:
             for name, rgb in (("best", (230, 90, 40)), ("median", (60, 120, 220)),

@@ -1,0 +1,26 @@
+# @package _global_
+# A reduced reproduction of Cheney et al. 2018 at R=5 with the paper's evaluation (0.5 s
+# settle + 20 actuation cycles): 10 trials per treatment (seeds 1..10) of none, morph
+# (threshold 0) and control, all 30 trials in ONE tensor batch of 750 children per
+# generation. Run with:
+#   python scripts/evolve.py +experiment=repro_full threads=2 generations=<G>
+#   python scripts/analyze.py outputs/repro_full
+# generations: 300 is a placeholder; size it from a measured generation time (a few
+# generations of this config, e.g. generations=4 hydra.run.dir=/tmp/probe) and the
+# wall-clock budget.
+treatments: [none, morph, control]
+resolution: low
+threshold: 0.0
+seed: 1
+trials: 10
+generations: 300
+population: 25
+checkpoint_every: 10
+sim:
+  settle_time: 0.5
+  cycles: 20.0
+log:
+  champion_every: 50
+hydra:
+  run:
+    dir: outputs/repro_full
