@@ -37,7 +37,7 @@ from torchsoft.analysis import (
     plot_morphology_grid,
     plot_waterfall,
     read_champions,
-    read_run_info,
+    read_run_infos,
     results_markdown,
     results_rows,
     summarize_runs,
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.paths[0] / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     try:
-        runs = [read_run_info(d) for d in find_run_dirs(args.paths)]
+        runs = [info for d in find_run_dirs(args.paths) for info in read_run_infos(d)]
     except ValueError as err:
         print(f"analyze: {err}", file=sys.stderr)
         return 2

@@ -1,10 +1,12 @@
 """Re-simulate a saved champion into a Rerun recording and print its fitness.
 
-    python scripts/replay.py RUN_DIR [trial=S] [generation=G] [--viewer spawn|web]
-                             [--out PATH] [--frames N]
+    python scripts/replay.py RUN_DIR [trial=S] [generation=G] [treatment=T]
+                             [--viewer spawn|web] [--out PATH] [--frames N]
 
 ``trial`` defaults to the run's first seed and ``generation`` to the final champion
-(``champions/trial-<S>-final.npz``; else ``trial-<S>-gen-<G>.npz``). The recording goes to
+(``champions/trial-<S>-final.npz``; else ``trial-<S>-gen-<G>.npz``). A run of several
+treatments names its champions ``<T>-trial-<S>-...`` and needs ``treatment=T`` (its
+labels: ``none``, ``control``, ``morph-t0.2``, ...). The recording goes to
 ``RUN_DIR/replay-trial-<S>-<tag>.rrd`` unless ``--out`` says otherwise. The printed fitness
 is re-simulated with the run's own settings and must equal the recorded one; the script
 exits with status 1 when it does not.
@@ -30,32 +32,45 @@ from torchsoft.telemetry.voxels import morphology_boxes, send_gait, simulate_gai
 def parse(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run_dir", type=Path)
-    p.add_argument("overrides", nargs="*", help="trial=S generation=G")
+    p.add_argument("overrides", nargs="*", help="trial=S generation=G treatment=T")
     p.add_argument("--viewer", choices=["none", "spawn", "web"], default="none")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--frames", type=int, default=200)
     p.add_argument("--device", default=None, help="override the run's device")
     args = p.parse_args(argv)
-    args.trial = args.generation = None
+    args.trial = args.generation = args.treatment = None
     for item in args.overrides:
         key, _, value = item.partition("=")
+        if key == "treatment" and value:
+            args.treatment = value
+            continue
         if key not in ("trial", "generation") or not value.lstrip("-").isdigit():
-            p.error(f"{item!r}: expected trial=S or generation=G")
+            p.error(f"{item!r}: expected trial=S, generation=G or treatment=T")
         setattr(args, key, int(value))
     return args
 
 
-def champion_path(run_dir: Path, trial: int | None, generation: int | None) -> Path:
+def champion_path(run_dir: Path, trial: int | None, generation: int | None,
+                  treatment: str | None = None) -> Path:
     if not (run_dir / "run.json").is_file():
         raise ValueError(f"run_dir: {str(run_dir)!r} has no run.json; is it a torchsoft run?")
-    seeds = json.loads((run_dir / "run.json").read_text())["seeds"]
+    run = json.loads((run_dir / "run.json").read_text())
+    seeds = run["seeds"]
     seed = seeds[0] if trial is None else trial
     if seed not in seeds:
-        raise ValueError(f"trial={seed}: the run has trials {seeds}")
+        raise ValueError(f"trial={seed}: the run has trials {sorted(set(seeds))}")
+    labels = [t["label"] for t in run.get("treatments", [])]
+    if len(labels) > 1:
+        if treatment not in labels:
+            raise ValueError(f"treatment={treatment}: the run holds treatments "
+                             f"{', '.join(labels)}; name one")
+        stem = f"{treatment}-trial-{seed}"
+    else:
+        stem = f"trial-{seed}"
     tag = "final" if generation is None else f"gen-{generation:06d}"
-    path = run_dir / "champions" / f"trial-{seed}-{tag}.npz"
+    path = run_dir / "champions" / f"{stem}-{tag}.npz"
     if not path.is_file():
-        saved = sorted(p.name for p in (run_dir / "champions").glob(f"trial-{seed}-*.npz"))
+        saved = sorted(p.name for p in (run_dir / "champions").glob(f"{stem}-*.npz"))
         raise ValueError(f"generation={generation}: no {path.name}; saved: {', '.join(saved)}")
     return path
 
@@ -63,7 +78,7 @@ def champion_path(run_dir: Path, trial: int | None, generation: int | None) -> P
 def main(argv: list[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     try:
-        path = champion_path(args.run_dir, args.trial, args.generation)
+        path = champion_path(args.run_dir, args.trial, args.generation, args.treatment)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -37,7 +37,13 @@ from torchsoft.analysis.report import (
     within_rows,
     write_csv,
 )
-from torchsoft.analysis.runs import RunInfo, Treatment, find_run_dirs, read_run_info
+from torchsoft.analysis.runs import (
+    RunInfo,
+    Treatment,
+    find_run_dirs,
+    read_run_info,
+    read_run_infos,
+)
 from torchsoft.analysis.statistics import MeanCI, Trend, linear_trend, mean_ci, rank_sum_p
 from torchsoft.analysis.summary import (
     TreatmentSummary,
@@ -80,6 +86,7 @@ __all__ = [
     "read_champions",
     "read_history",
     "read_run_info",
+    "read_run_infos",
     "results_markdown",
     "results_rows",
     "summarize_runs",

@@ -91,13 +91,17 @@ class History:
         return History(**{name: getattr(self, name)[index] for name in COLUMNS})
 
 
-def read_history(path: str | Path, *, batch_size: int = 1 << 20) -> History:
+def read_history(path: str | Path, *, batch_size: int = 1 << 20,
+                 protection: str | None = None, threshold: float | None = None) -> History:
     """Read the columns analysis needs from ``history.parquet`` (file or directory).
 
     Args:
         path: the ``history.parquet`` file or directory of ``*.parquet`` parts, or the
             run directory holding it (or, for an unmerged run, its ``history/`` parts).
         batch_size: rows per streamed record batch.
+        protection: keep only the rows of this protection (a run of several treatments
+            has ``protection`` and ``threshold`` columns); None keeps every row.
+        threshold: with ``protection``, keep only the rows of this threshold too.
     """
     path = Path(path)
     if path.is_dir() and (path / "history.parquet").exists():
@@ -118,7 +122,16 @@ def read_history(path: str | Path, *, batch_size: int = 1 << 20) -> History:
     if missing:
         raise ValueError(f"analysis: {str(path)!r} lacks columns {missing}")
     read = list(COLUMNS) + (["diverged"] if "diverged" in names else [])
-    n = dataset.count_rows()
+    where = None
+    if protection is not None:
+        wanted = [c for c in ("protection", "threshold") if c not in names]
+        if wanted:
+            raise ValueError(f"analysis: {str(path)!r} lacks columns {wanted} to split by "
+                             "treatment")
+        where = ds.field("protection") == protection
+        if threshold is not None:
+            where = where & (ds.field("threshold") == float(threshold))
+    n = dataset.count_rows(filter=where)
     if n == 0:
         raise ValueError(f"analysis: {str(path)!r} holds no rows")
     # Filled batch by batch: no list of chunks to concatenate, so no second copy.
@@ -126,7 +139,8 @@ def read_history(path: str | Path, *, batch_size: int = 1 << 20) -> History:
     at = 0
     # Little read-ahead: it bounds Arrow's buffers (and is no slower on few cores).
     batches = dataset.to_batches(
-        columns=read, batch_size=batch_size, batch_readahead=2, fragment_readahead=1
+        columns=read, filter=where, batch_size=batch_size, batch_readahead=2,
+        fragment_readahead=1,
     )
     for batch in batches:
         rows = slice(at, at + batch.num_rows)

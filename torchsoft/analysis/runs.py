@@ -8,7 +8,11 @@ numbered sub-directory of a Hydra multirun dir). Analysis needs two things from 
                           if absent, the committed parts ``history/*.parquet`` of a
                           running or interrupted run (torchsoft.telemetry's layout)
     run.json              {"protection": str, "threshold": float, "resolution": int,
-                           "seeds": [int, ...], ...}; preferred
+                           "seeds": [int, ...], ...}; preferred. A run that held several
+                          treatments in one batch has "protection": null and
+                          "treatments": [{"protection", "threshold", "seeds"}, ...]; its
+                          history rows carry ``protection`` and ``threshold`` columns, and
+                          :func:`read_run_infos` gives one :class:`RunInfo` per treatment
     .hydra/config.yaml    fallback when run.json is missing: keys ``protection`` (a string,
                           or a group such as ``{name: morph, threshold: 0.2}``),
                           ``threshold`` and ``resolution`` (an int, ``low``/``high``, or
@@ -69,12 +73,15 @@ class RunInfo:
         treatment: its :class:`Treatment`.
         seeds: the seeds (trials) it declares; empty when only config.yaml was found.
         source: ``"run.json"`` or ``".hydra/config.yaml"``.
+        mixed: the run holds other treatments too; only this treatment's rows of its
+            history belong to this RunInfo (see :func:`read_run_infos`).
     """
 
     path: Path
     treatment: Treatment
     seeds: tuple[int, ...] = field(default=())
     source: str = RUN_JSON
+    mixed: bool = False
 
     @property
     def history(self) -> Path:
@@ -126,8 +133,35 @@ def _is_run_dir(path: Path) -> bool:
     return has_config and _has_parts(path / HISTORY_PARTS)
 
 
+def read_run_infos(run_dir: str | Path) -> list[RunInfo]:
+    """One :class:`RunInfo` per treatment of a run directory: a single one for a run of one
+    treatment, one per entry of run.json's ``treatments`` (``mixed=True``) for a run that
+    held several in one batch."""
+    run_dir = Path(run_dir)
+    run_json = run_dir / RUN_JSON
+    if run_json.is_file():
+        with open(run_json) as f:
+            cfg = json.load(f)
+        entries = cfg.get("treatments") if isinstance(cfg, Mapping) else None
+        if isinstance(entries, list) and len(entries) > 1:
+            where = str(run_json)
+            out = []
+            for entry in entries:
+                if not isinstance(entry, Mapping):
+                    raise ValueError(f"analysis: {where}: a treatments entry is not a mapping")
+                treatment = treatment_from_config(
+                    {**entry, "resolution": cfg.get("resolution")}, where=where)
+                seeds = tuple(int(x) for x in entry.get("seeds", ()))
+                out.append(RunInfo(run_dir, treatment, seeds, RUN_JSON, mixed=True))
+            return out
+    return [read_run_info(run_dir)]
+
+
 def read_run_info(run_dir: str | Path) -> RunInfo:
-    """Read a run directory's treatment from run.json, else from .hydra/config.yaml."""
+    """Read a run directory's treatment from run.json, else from .hydra/config.yaml.
+
+    Raises ValueError for a run of several treatments (use :func:`read_run_infos`).
+    """
     run_dir = Path(run_dir)
     run_json = run_dir / RUN_JSON
     if run_json.is_file():
@@ -141,6 +175,9 @@ def read_run_info(run_dir: str | Path) -> RunInfo:
         raise ValueError(f"analysis: {str(run_dir)!r} has neither {RUN_JSON} nor {HYDRA_CONFIG}")
     if not isinstance(cfg, Mapping):
         raise ValueError(f"analysis: {str(run_dir / source)!r} is not a mapping")
+    if isinstance(cfg.get("treatments"), list) and len(cfg["treatments"]) > 1:
+        raise ValueError(f"analysis: {str(run_dir / source)!r} holds several treatments; "
+                         "read it with read_run_infos")
     treatment = treatment_from_config(cfg, where=str(run_dir / source))
     seeds = cfg.get("seeds", cfg.get("seed", ()))
     if isinstance(seeds, int | str):

@@ -139,7 +139,9 @@ def summarize_runs(
     dirs: dict[Treatment, list[Path]] = {}
     falls: dict[Treatment, Waterfall] = {}
     for run in runs:
-        history = read_history(run.history)
+        history = read_history(run.history, protection=run.treatment.protection,
+                               threshold=run.treatment.threshold) if run.mixed \
+            else read_history(run.history)
         mine = trials.setdefault(run.treatment, {})
         dirs.setdefault(run.treatment, []).append(run.path)
         for seed, rows in history.trial_slices():

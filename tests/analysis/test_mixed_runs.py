@@ -1,0 +1,65 @@
+"""Analysis splits a run of several treatments in one batch into its treatments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from torchsoft.analysis import find_run_dirs, read_history, read_run_info, read_run_infos
+from torchsoft.analysis.runs import Treatment
+from torchsoft.analysis.summary import summarize_runs
+from torchsoft.evolution.run import run_evolution
+
+from ..evolution.conftest import tiny, toy_fitness
+
+MIXED = ["none", {"protection": "morph", "threshold": 0.1}, "control"]
+EXPECTED = [Treatment("control", None, 4), Treatment("morph", 0.1, 4),
+            Treatment("none", None, 4)]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    run_evolution(tiny(treatments=MIXED, seed=3, trials=2, generations=6), root / "mixed",
+                  evaluate=toy_fitness)
+    for protection, threshold in (("none", 0.0), ("morph", 0.1), ("control", 0.0)):
+        run_evolution(tiny(protection=protection, threshold=threshold, seed=3, trials=2,
+                           generations=6), root / "single" / protection, evaluate=toy_fitness)
+    return root
+
+
+def test_a_mixed_run_gives_one_run_info_per_treatment(runs):
+    infos = read_run_infos(runs / "mixed")
+    assert sorted(i.treatment for i in infos) == EXPECTED
+    assert all(i.mixed and i.seeds == (3, 4) for i in infos)
+    with pytest.raises(ValueError, match="several treatments; read it with read_run_infos"):
+        read_run_info(runs / "mixed")
+    single = read_run_infos(runs / "single" / "none")
+    assert len(single) == 1 and not single[0].mixed
+
+
+def test_reading_one_treatment_keeps_only_its_rows(runs):
+    whole = read_history(runs / "mixed")
+    morph = read_history(runs / "mixed", protection="morph", threshold=0.1)
+    none = read_history(runs / "mixed", protection="none")
+    assert len(morph) == len(none) == len(whole) // 3
+    with pytest.raises(ValueError, match="holds no rows"):
+        read_history(runs / "mixed", protection="morph", threshold=0.2)
+    alone = read_history(runs / "single" / "morph")
+    for name in ("trial", "generation", "id", "age", "fitness", "morph_id"):
+        assert np.array_equal(getattr(morph, name), getattr(alone, name))
+
+
+def test_summaries_of_a_mixed_run_equal_those_of_its_runs_alone(runs):
+    mixed = summarize_runs([i for i in read_run_infos(runs / "mixed")])
+    alone = summarize_runs([i for d in find_run_dirs([runs / "single"])
+                            for i in read_run_infos(d)])
+    assert sorted(mixed) == sorted(alone) == EXPECTED
+    for t in EXPECTED:
+        a, b = mixed[t], alone[t]
+        assert a.seeds.tolist() == b.seeds.tolist() == [3, 4]
+        assert np.array_equal(a.best, b.best)
+        assert np.array_equal(a.turnover, b.turnover)
+        assert np.array_equal(a.age_zero_fitness, b.age_zero_fitness)
+    assert not np.array_equal(mixed[EXPECTED[1]].age_zero_fitness,
+                              mixed[EXPECTED[2]].age_zero_fitness)
