@@ -12,17 +12,25 @@ from torchsoft.evolution.selection import (
     select_survivors,
     selection_order,
 )
-from torchsoft.evolution.settings import EvolveSettings, LogSettings, validate
+from torchsoft.evolution.settings import (
+    EvolveSettings,
+    LogSettings,
+    Treatment,
+    treatments_of,
+    validate,
+)
 
 __all__ = [
     "PROTECTIONS",
     "EvolveSettings",
     "LogSettings",
     "MorphologyTable",
+    "Treatment",
     "child_births",
     "dominates",
     "domination_rank",
     "select_survivors",
     "selection_order",
+    "treatments_of",
     "validate",
 ]
