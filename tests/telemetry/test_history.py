@@ -13,7 +13,8 @@ def _columns(generation, rows=4):
         "mutation": np.array(["init", "body", "control", "body"])[:rows],
         "voxels_changed": np.zeros(rows, np.int64), "age": np.zeros(rows, np.int64),
         "fitness": np.linspace(0, 1, rows), "diverged": np.zeros(rows, bool),
-        "survived": np.ones(rows, bool),
+        "survived": np.ones(rows, bool), "protection": np.full(rows, "morph", dtype=object),
+        "threshold": np.zeros(rows),
     }
 
 
