@@ -35,9 +35,10 @@ A, B, C, D = 100, 200, 300, 400
 
 
 def overtake_rows() -> list[Row]:
-    """Morphology A (fit 5) makes C by a body mutation at generation 1, C starting at 3;
-    at generation 2 a controller child of C reaches 6 > 5 and stays ahead at 3. B makes
-    D at generation 1, and D (0.5) never passes B (1). Exactly one overtake: (A, C)."""
+    """Individual 0 (shape A, fitness 5) makes body child 2 (shape C, 3) at generation 1;
+    at generation 2 controller child 3 of 2 reaches 6 > 5, and its controller child 4 (7)
+    stays ahead at 3. Individual 1 (B, 1) makes body child 5 (D, 0.5), which never passes
+    it. Exactly one morphological overtake: child 2 of parent 0, at generation 2."""
     return [
         (0, 0, -1, A, "init", 0, 5.0),
         (0, 1, -1, B, "init", 0, 1.0),

@@ -76,10 +76,13 @@ def simulate_history(
     protection: str = "morph",
     rng_seed: int = 0,
     flush_every: int = 200,
+    diverge_rate: float = 1e-3,
+    fitness_step: float | None = None,
 ) -> dict[int, list[tuple[int, int, float]]]:
     """Stream a stand-in evolution of ``len(seeds)`` trials to ``path`` (one file,
     a row group every ``flush_every`` generations; 2 * population rows per trial and
-    generation).
+    generation). A child diverges (-inf) with probability ``diverge_rate``; a
+    ``fitness_step`` rounds fitness to its multiples, so that ties are common.
 
     Returns:
         {seed: [(generation, morph_id, fitness) of the best-so-far, when it changes]}, to
@@ -95,6 +98,8 @@ def simulate_history(
     mut = np.zeros((t, p), dtype=np.int8)
     age = np.zeros((t, p), dtype=np.int32)
     fit = rng.random((t, p))
+    if fitness_step is not None:
+        fit = np.round(fit / fitness_step) * fitness_step
     next_id = p
     champions = {int(s): [] for s in seeds}
     best_so_far = np.full(t, -np.inf)
@@ -111,7 +116,9 @@ def simulate_history(
                            np.take_along_axis(morph, pick, 1))
         p_fit = np.take_along_axis(fit, pick, 1)
         c_fit = p_fit + np.where(body, rng.normal(-0.5, 0.5, (t, p)), rng.normal(0.02, 0.1, (t, p)))
-        c_fit[rng.random((t, p)) < 1e-3] = -np.inf
+        if fitness_step is not None:
+            c_fit = np.round(c_fit / fitness_step) * fitness_step
+        c_fit[rng.random((t, p)) < diverge_rate] = -np.inf
         c_age = np.where(body, 0, np.take_along_axis(age, pick, 1)).astype(np.int32)
         all_ids = np.concatenate([ids, c_ids], 1)  # [T, 2P]
         all_parent = np.concatenate([parent, c_parent], 1)

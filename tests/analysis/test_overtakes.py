@@ -1,105 +1,234 @@
-"""Overtakes: hand-made histories with known counts, and the vectorised count equals a
-slow, obvious per-pair reference on stand-in evolution runs."""
+"""Lineage overtakes (SPEC section 5): hand-made histories with known answers, the mirror
+symmetry of morphological and controller overtakes, and the vectorised count equals a
+slow, obvious reference on random stand-in evolution runs."""
 
 from __future__ import annotations
 
+import math
+from collections import defaultdict
+
 import numpy as np
+import pytest
 
 from torchsoft.analysis import (
-    controller_lineage,
+    Overtakes,
     controller_overtakes,
+    lineage_overtakes,
     morphological_overtakes,
     read_history,
 )
-from torchsoft.analysis.history import BODY, CONTROL
+from torchsoft.analysis.history import BODY, CONTROL, History
 
-from .helpers import A, B, C, history, overtake_rows
+from .helpers import A, B, C, Row, history, overtake_rows
 from .synthetic import simulate_history
 
-
-def test_constructed_overtake_counts_once():
-    pairs = morphological_overtakes(history(overtake_rows()))
-    assert pairs.tolist() == [[A, C]]
+NEG = -math.inf
 
 
-def test_parent_never_overtaken_counts_zero():
-    rows = [r for r in overtake_rows() if r[3] != C]  # only B -> D, and D stays below B
+def life(i: int, parent: int, kind: str, fitness: float, gens, morph: int = A) -> list[Row]:
+    """Rows of individual ``i`` for each generation it lives (age is not read)."""
+    return [(g, i, parent, morph, kind, 0, fitness) for g in gens]
+
+
+def found(o: Overtakes) -> list[tuple[int, int, int]]:
+    return list(zip(o.parent.tolist(), o.child.tolist(), o.generation.tolist(), strict=True))
+
+
+def swapped(rows: list[Row]) -> list[Row]:
+    """The same history with every body mutation a controller one and vice versa."""
+    swap = {"body": "control", "control": "body", "init": "init"}
+    return [(g, i, p, m, swap[k], a, f) for g, i, p, m, k, a, f in rows]
+
+
+def test_controller_readaptation_that_passes_the_parent_counts_once():
+    # child 2's side leads at generations 2 and 3; it counts once, at 2
+    assert found(morphological_overtakes(history(overtake_rows()))) == [(0, 2, 2)]
+
+
+def test_a_remade_shape_that_was_never_behind_is_no_overtake():
+    rows = (life(0, -1, "init", 5.0, range(5), morph=A)
+            + life(1, -1, "init", 2.0, range(5), morph=B)
+            + life(2, 0, "body", 3.0, [1], morph=C)  # behind, never readapted, dies
+            + life(3, 1, "body", 6.0, range(2, 5), morph=C))  # re-makes C, born above 1
+    h = history(rows)
+    # By shape, C (6 at g2) passes A (5) after a C child started below A: the old artefact.
+    at2 = h.generation == 2
+    assert h.fitness[at2 & (h.morph_id == C)].max() > h.fitness[at2 & (h.morph_id == A)].max()
+    assert len(morphological_overtakes(h)) == 0
+
+
+def cross_rows() -> list[Row]:
+    """x (A, 5) makes c1 (B, 3) and y (B, 8) makes c2 (A, 4); both readapt and pass."""
+    return (life(0, -1, "init", 5.0, range(5), morph=A)
+            + life(1, -1, "init", 8.0, range(5), morph=B)
+            + life(2, 0, "body", 3.0, range(1, 5), morph=B)
+            + life(3, 2, "control", 6.0, range(2, 5), morph=B)  # c1's side leads 2..4
+            + life(4, 1, "body", 4.0, range(1, 5), morph=A)
+            + life(5, 4, "control", 9.0, range(3, 5), morph=A))  # c2's side leads 3..4
+
+
+def test_a_to_b_and_b_to_a_are_two_children_each_counted_once():
+    assert found(morphological_overtakes(history(cross_rows()))) == [(0, 2, 2), (1, 4, 3)]
+    # without c2's readaptation only c1 counts: the shape pair is not counted both ways
+    rows = [r for r in cross_rows() if r[1] != 5]
+    assert found(morphological_overtakes(history(rows))) == [(0, 2, 2)]
+
+
+def test_two_children_of_the_same_shape_pair_are_two_overtakes():
+    rows = cross_rows() + life(6, 0, "body", 2.0, range(1, 5), morph=B) + life(
+        7, 6, "control", 5.5, range(3, 5), morph=B)
+    assert found(morphological_overtakes(history(rows))) == [(0, 2, 2), (1, 4, 3), (0, 6, 3)]
+
+
+@pytest.mark.parametrize("birth", [6.0, 5.0])  # fitter at birth; a tie is not below
+def test_a_child_not_born_below_its_parent_is_no_overtake(birth):
+    rows = (life(0, -1, "init", 5.0, range(4))
+            + life(1, 0, "body", birth, range(1, 4), morph=B)
+            + life(2, 1, "control", 7.0, range(2, 4), morph=B))
+    assert len(morphological_overtakes(history(rows))) == 0
+    below = [(g, i, p, m, k, a, 4.0 if i == 1 else f) for g, i, p, m, k, a, f in rows]
+    assert found(morphological_overtakes(history(below))) == [(0, 1, 2)]
+
+
+def test_the_parent_side_readapts_too():
+    rows = (life(0, -1, "init", 5.0, range(4))
+            + life(1, 0, "control", 7.0, range(2, 4))  # p's side reaches 7
+            + life(2, 0, "body", 3.0, range(1, 4), morph=B)
+            + life(3, 2, "control", 6.0, [2], morph=B)
+            + life(4, 2, "control", 7.0, [3], morph=B))  # 7 ties 7: not fitter
     assert len(morphological_overtakes(history(rows))) == 0
 
 
-def test_repeated_body_mutation_to_the_same_shape_counts_once():
-    rows = overtake_rows() + [(3, 9, 0, C, "body", 0, 2.0)]  # A makes C again, below A
-    assert morphological_overtakes(history(rows)).tolist() == [[A, C]]
+def test_the_parent_side_excludes_its_ancestors_and_siblings():
+    rows = (life(0, -1, "init", 9.0, range(4))
+            + life(1, 0, "control", 5.0, range(4))  # p, a controller child of 0
+            + life(5, 0, "control", 8.0, range(1, 4))  # p's sibling
+            + life(2, 1, "body", 3.0, range(1, 4), morph=B)
+            + life(3, 2, "control", 6.0, range(2, 4), morph=B))  # passes p, not 0 or 5
+    assert found(morphological_overtakes(history(rows))) == [(1, 2, 2)]
 
 
-def test_child_that_starts_above_its_parent_is_no_overtake():
-    rows = [(g, i, p, m, mut, a, 5.5 if i == 2 else f) for g, i, p, m, mut, a, f in
-            overtake_rows()]
+def test_both_sides_must_have_a_living_member():
+    rows = (life(0, -1, "init", 5.0, range(2))  # p dies after generation 1
+            + life(9, -1, "init", 1.0, range(4))
+            + life(1, 0, "control", NEG, range(2, 4))  # p's side, diverged: not living
+            + life(2, 0, "body", 3.0, range(1, 4), morph=B)
+            + life(3, 2, "control", 6.0, range(2, 4), morph=B))
     assert len(morphological_overtakes(history(rows))) == 0
 
 
-def test_overtake_needs_the_parent_morphology_still_present():
-    rows = [r for r in overtake_rows() if not (r[3] == A and r[0] >= 2)]  # A dies after g1
+def test_only_controller_descendants_are_the_childs_side():
+    rows = (life(0, -1, "init", 5.0, range(4))
+            + life(1, 0, "body", 3.0, range(1, 4), morph=B)
+            + life(2, 1, "body", 6.0, range(2, 4), morph=C))  # a new body: not 1's side
     assert len(morphological_overtakes(history(rows))) == 0
 
 
-def test_controller_lineage_passes_through_body_mutations_only():
-    h = history(overtake_rows())
-    lineage = dict(zip(h.id.tolist(), controller_lineage(h).tolist(), strict=True))
-    # 2 is a body child of 0: same controller. 3 and 4 are controller children: new ones.
-    assert lineage == {0: 0, 1: 1, 2: 0, 5: 1, 3: 3, 4: 4}
-
-
-def test_controller_overtake_counts_new_controllers_that_pass_their_parent():
-    rows = [
-        (0, 0, -1, A, "init", 0, 5.0),
-        (1, 0, -1, A, "init", 1, 5.0),
-        (1, 1, 0, A, "control", 1, 4.0),  # new controller, below its parent's lineage
-        (2, 0, -1, A, "init", 2, 5.0),
-        (2, 1, 0, A, "control", 2, 4.0),
-        (2, 2, 1, B, "body", 2, 6.0),  # lineage 1 on a new body passes lineage 0
-        (3, 0, -1, A, "init", 3, 5.0),
-        (3, 2, 1, B, "body", 3, 6.0),
-        (3, 3, 0, A, "control", 3, 1.0),  # lineage 3 starts below and never passes
-    ]
-    assert controller_overtakes(history(rows)).tolist() == [[0, 1]]
-    # The body mutation 1 -> 2 makes B from A and starts above it: no morphological one.
+def test_diverged_parents_and_children():
+    # nothing is below a diverged parent
+    rows = (life(0, -1, "init", NEG, range(3)) + life(1, 0, "body", 3.0, range(1, 3), morph=B)
+            + life(2, 1, "control", 6.0, [2], morph=B))
     assert len(morphological_overtakes(history(rows))) == 0
+    # a diverged child is below, and its readapted side can still pass
+    rows = (life(0, -1, "init", 5.0, range(3)) + life(1, 0, "body", NEG, range(1, 3), morph=B)
+            + life(2, 1, "control", 6.0, [2], morph=B))
+    assert found(morphological_overtakes(history(rows))) == [(0, 1, 2)]
 
 
-def reference_overtakes(h, kind: str) -> set[tuple[int, int]]:
-    """Per-pair loops over generations, straight from the SPEC's words."""
-    group = h.morph_id if kind == "morph" else controller_lineage(h)
-    best: dict[tuple[int, int], float] = {}
-    for g, x, f in zip(h.generation.tolist(), group.tolist(), h.fitness.tolist(), strict=True):
-        best[(g, x)] = max(best.get((g, x), -np.inf), f)
+def test_controller_overtake_through_a_new_body():
+    rows = (life(0, -1, "init", 5.0, range(4))
+            + life(1, 0, "control", 4.0, range(1, 4))  # a new controller, below
+            + life(2, 1, "body", 6.0, range(2, 4), morph=B)  # on a new body it passes 0
+            + life(3, 0, "control", 1.0, range(3, 4)))  # below, never passes
+    h = history(rows)
+    assert found(controller_overtakes(h)) == [(0, 1, 2)]
+    assert len(morphological_overtakes(h)) == 0  # 2 was born above 1
+
+
+MADE = {
+    "overtake_rows": overtake_rows(),
+    "cross": cross_rows(),
+    "diverged": life(0, -1, "init", 5.0, range(3)) + life(1, 0, "body", NEG, range(1, 3))
+    + life(2, 1, "control", 6.0, [2]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MADE))
+def test_controller_overtakes_mirror_morphological_ones(name):
+    rows = MADE[name]
+    morph = found(morphological_overtakes(history(rows)))
+    assert morph  # each case has at least one
+    assert found(controller_overtakes(history(swapped(rows)))) == morph
+    assert found(morphological_overtakes(history(swapped(rows)))) == found(
+        controller_overtakes(history(rows)))
+
+
+def test_kinds_must_be_body_and_control():
+    with pytest.raises(ValueError, match="child_kind and side_kind"):
+        lineage_overtakes(history(overtake_rows()), child_kind=BODY, side_kind=BODY)
+
+
+def reference_overtakes(h: History, child_kind: int, side_kind: int) -> list[tuple[int, int, int]]:
+    """SPEC section 5 in plain loops: each candidate's two sides as sets, then every
+    generation in order."""
     first: dict[int, int] = {}
     for row, i in enumerate(h.id.tolist()):
         first.setdefault(i, row)
-    want = BODY if kind == "morph" else CONTROL
-    gens = sorted(set(h.generation.tolist()))
-    found = set()
-    for row in first.values():
-        if h.mutation[row] != want or int(h.parent_id[row]) not in first:
+    kind = {i: int(h.mutation[r]) for i, r in first.items()}
+    fitness = {i: float(h.fitness[r]) for i, r in first.items()}
+    parent = {i: int(h.parent_id[r]) for i, r in first.items()}
+    children = defaultdict(list)
+    for i in first:
+        children[parent[i]].append(i)
+
+    def side(i: int) -> set[int]:
+        out, todo = set(), [i]
+        while todo:
+            x = todo.pop()
+            out.add(x)
+            todo += [y for y in children[x] if kind[y] == side_kind]
+        return out
+
+    living = defaultdict(list)  # generation -> [(id, fitness)]
+    for g, i, f in zip(h.generation.tolist(), h.id.tolist(), h.fitness.tolist(), strict=True):
+        if math.isfinite(f):
+            living[g].append((i, f))
+    out = []
+    for c in sorted(first):
+        p = parent[c]
+        if kind[c] != child_kind or p not in first or not fitness[c] < fitness[p]:
             continue
-        g0 = int(h.generation[row])
-        p, c = int(group[first[int(h.parent_id[row])]]), int(group[row])
-        if p == c or (g0, p) not in best or not best[(g0, c)] < best[(g0, p)]:
-            continue
-        for g in gens:
-            if g > g0 and (g, p) in best and (g, c) in best and best[(g, c)] > best[(g, p)]:
-                found.add((p, c))
+        mine, theirs = side(c), side(p)
+        for g in sorted(living):
+            a = [f for i, f in living[g] if i in mine]
+            b = [f for i, f in living[g] if i in theirs]
+            if a and b and max(a) > max(b):
+                out.append((p, c, g))
                 break
-    return found
+    return out
 
 
-def test_vectorised_overtakes_equal_the_reference(tmp_path):
+@pytest.mark.parametrize("rng_seed, step", [(3, None), (6, 0.1), (7, 0.1)])
+def test_vectorised_overtakes_equal_the_reference(tmp_path, rng_seed, step):
     path = tmp_path / "history.parquet"
-    simulate_history(path, seeds=(1, 2, 3, 4), generations=60, population=6, rng_seed=3)
-    total = 0
+    simulate_history(path, seeds=(1, 2, 3), generations=60, population=6, rng_seed=rng_seed,
+                     diverge_rate=0.05, fitness_step=step)
+    totals = {BODY: 0, CONTROL: 0}
+    late = ties = 0
     for _, h in read_history(path).trial_slices():
-        for kind, fn in (("morph", morphological_overtakes), ("control", controller_overtakes)):
-            got = {tuple(p) for p in fn(h).tolist()}
-            assert got == reference_overtakes(h, kind), kind
-            total += len(got)
-    assert total > 0  # the comparison saw some overtakes
+        ids, first = np.unique(h.id, return_index=True)
+        parent = np.searchsorted(ids, h.parent_id[first]).clip(0, len(ids) - 1)
+        ties += int(np.sum((h.parent_id[first] >= 0) & (h.fitness[first] == h.fitness[first][
+            parent])))
+        for child_kind, side_kind in ((BODY, CONTROL), (CONTROL, BODY)):
+            want = reference_overtakes(h, child_kind, side_kind)
+            got = found(lineage_overtakes(h, child_kind=child_kind, side_kind=side_kind))
+            assert got == want, (child_kind, rng_seed)
+            totals[child_kind] += len(got)
+            born: dict[int, int] = {}
+            for i, g in zip(h.id.tolist(), h.generation.tolist(), strict=True):
+                born.setdefault(i, g)
+            late += sum(g > born[c] + 1 for _, c, g in got)
+    assert totals[BODY] > 0 and totals[CONTROL] > 0  # the comparison saw overtakes
+    assert late > 0  # and some that took more than one generation
+    assert ties > 0 or step is None  # rounded fitness gives children tied with their parent

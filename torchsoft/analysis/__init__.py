@@ -24,9 +24,9 @@ from torchsoft.analysis.measures import (
     best_so_far_turnover,
 )
 from torchsoft.analysis.overtakes import (
-    controller_lineage,
+    Overtakes,
     controller_overtakes,
-    find_overtakes,
+    lineage_overtakes,
     morphological_overtakes,
 )
 from torchsoft.analysis.report import (
@@ -51,6 +51,7 @@ __all__ = [
     "Champion",
     "History",
     "MeanCI",
+    "Overtakes",
     "RunInfo",
     "Treatment",
     "TreatmentSummary",
@@ -62,11 +63,10 @@ __all__ = [
     "best_so_far_holders",
     "best_so_far_turnover",
     "champion_at",
-    "controller_lineage",
     "controller_overtakes",
-    "find_overtakes",
     "find_run_dirs",
     "fitness_curve",
+    "lineage_overtakes",
     "linear_trend",
     "mean_ci",
     "morph_colors",

@@ -1,158 +1,170 @@
-"""Overtakes (SPEC section 5; Cheney et al. 2018, "morphological innovation protection").
+"""Lineage overtakes (SPEC section 5; Cheney et al. 2018, "morphological innovation protection").
 
-A **morphological overtake**: a body mutation turns morphology P into C, and C starts
-below P; later, while both are in the population, the best fitness among individuals
-of morphology C exceeds that among individuals of P. It counts once per (P, C) pair.
+A **morphological overtake**: a body child c of parent p is born below p; c's body is
+then readapted by controller mutations, and at some generation the best of c's side
+beats the best of p's side.
 
-Precisely, with M_X(g) the best fitness among generation g's rows (the parents and
-children that took part in selection at g) whose group is X:
+- c's *side* is c and every descendant reached from c through controller mutations only
+  (the same body, new controllers); p's side is p and every descendant reached from p
+  through controller mutations only. The two sides never share an individual.
+- c is *born below* p when fitness(c) < fitness(p), strictly. Fitness is measured once,
+  at evaluation, and individuals keep it, so it is read from each one's first row. A tie
+  is not below; a parent that diverged or was non-viable (-inf) has nothing below it;
+  a child that diverged (-inf) is below any viable parent, and counts if its side later
+  leads.
+- A side's *living members* at generation g are its individuals with a row at g (they
+  took part in selection at g) and finite fitness: a diverged or non-viable robot is
+  neither a side's best nor enough to keep a side alive.
+- c overtakes when, at some generation where both sides have a living member, the best
+  living member of c's side is strictly fitter than the best living member of p's side.
+  Each child counts at most once, at the first such generation. A child born fitter than
+  its parent, or a later individual that only happens to share c's shape, is none.
 
-- a *birth* is the first row of an individual (its first generation g0);
-- C starts below P when M_C(g0) < M_P(g0) (both groups present at g0);
-- the pair (P, C) overtakes when M_C(g) > M_P(g) for some g > g0 with both present.
+A **controller overtake** is the same with the roles swapped: a controller child, and
+sides reached through body mutations only.
 
-Among the births of one pair that start below, the earliest decides: a later one only
-looks at a subset of the same generations.
-
-A **controller overtake** is the same with controller lineages in place of
-morphologies. A morphology is what a body mutation changes and a controller mutation
-keeps; symmetrically, an individual's *controller lineage* is the id of its nearest
-ancestor-or-self made by a controller mutation (or by initialisation). It passes
-unchanged through body mutations, so lineage C holds exactly the individuals that
-carry the controller that C's controller mutation made, on whatever body. Controller
-births are the first rows of controller-mutation children, P their parent's lineage.
-
-Everything is vectorised per trial: group maxima by sorting (group, generation) keys,
-and the later generations of every pair by one expanded index array.
+Vectorised per trial (no loop over individuals or generations). The edges of one kind
+form a forest whose roots are the individuals of another kind; c's side is the whole
+tree rooted at c, and p's side the subtree below p. Each row is labelled with its tree's
+root (pointer jumping); the best living member per (tree, generation) is one sorted
+segment maximum; p's side at g is the rows of p's tree at g that descend from p, tested
+by lifting each to p's depth (binary lifting over the same pointer-jumping tables). Each
+generation of c's tree is compared once, and only with the rows of p's tree alive at
+that generation, so the work grows with the rows, not with rows x candidates.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from torchsoft.analysis.history import BODY, CONTROL, History
 
 
-def find_overtakes(
-    generation: np.ndarray,
-    group: np.ndarray,
-    fitness: np.ndarray,
-    birth_generation: np.ndarray,
-    parent_group: np.ndarray,
-    child_group: np.ndarray,
-) -> np.ndarray:
-    """The (P, C) pairs that overtake, for one trial.
+@dataclass(frozen=True, slots=True)
+class Overtakes:
+    """The overtaking children of one trial, sorted by child id; K of them.
+
+    Fields:
+        parent: [K] int64, the id of each child's parent p.
+        child: [K] int64, the id of the child c.
+        generation: [K] int64, the first generation at which c's side leads p's side.
+    """
+
+    parent: np.ndarray
+    child: np.ndarray
+    generation: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.child)
+
+
+def morphological_overtakes(h: History) -> Overtakes:
+    """Body children born below their parent whose controller-readapted side passes the
+    parent's (one trial's rows, sorted by generation)."""
+    return lineage_overtakes(h, child_kind=BODY, side_kind=CONTROL)
+
+
+def controller_overtakes(h: History) -> Overtakes:
+    """Controller children born below their parent whose side, reached through body
+    mutations only, passes the parent's."""
+    return lineage_overtakes(h, child_kind=CONTROL, side_kind=BODY)
+
+
+def lineage_overtakes(h: History, *, child_kind: int, side_kind: int) -> Overtakes:
+    """The overtakes of children made by ``child_kind`` mutations, with sides reached
+    through ``side_kind`` mutations only (see the module docstring).
 
     Args:
-        generation: [R] int, the generation of each row.
-        group: [R] int64, each row's group (morph_id, or controller lineage).
-        fitness: [R] float, -inf for diverged.
-        birth_generation: [E] int, the generation g0 of each birth event.
-        parent_group: [E] int64, P of each birth.
-        child_group: [E] int64, C of each birth.
+        h: one trial's rows, sorted by generation (``History.trial_slices``).
+        child_kind, side_kind: BODY or CONTROL, different.
+    """
+    kinds = {BODY: "body", CONTROL: "control"}
+    if child_kind not in kinds or side_kind not in kinds or child_kind == side_kind:
+        raise ValueError(f"overtakes: child_kind and side_kind must be BODY ({BODY}) and "
+                         f"CONTROL ({CONTROL}) in some order, got {child_kind}, {side_kind}")
+    rows = np.flatnonzero(np.isfinite(h.fitness))  # [L] the living rows
+    if len(rows) == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return Overtakes(empty, empty, empty.copy())
+    ids, first = np.unique(h.id, return_index=True)  # [I]; rows are by generation
+    n = len(ids)
+    kind = h.mutation[first]  # [I]
+    fitness = h.fitness[first]  # [I], kept for life
+    parent = np.minimum(np.searchsorted(ids, h.parent_id[first]), n - 1)  # [I]
+    known = ids[parent] == h.parent_id[first]
+    self_ = np.arange(n)
+    up = np.where(known & (kind == side_kind), parent, self_)  # [I] side edge, or a root
+    jumps, depth = _pointer_jumping(up)
+    root = jumps[-1]  # [I] the root of each individual's tree
+    candidate = known & (kind == child_kind) & (fitness < fitness[parent])  # roots all
+
+    # Living rows, grouped by (tree, generation): [U] groups, each a slice of `rows`.
+    who = np.searchsorted(ids, h.id[rows])  # [L] individual of each living row
+    g_min = int(h.generation.min())
+    span = np.int64(int(h.generation.max()) - g_min + 1)
+    key = root[who].astype(np.int64) * span + (h.generation[rows] - g_min)  # [L]
+    order = np.argsort(key, kind="stable")
+    key, rows, who = key[order], rows[order], who[order]
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    ends = np.r_[starts[1:], len(key)]
+    group_key = key[starts]  # [U] sorted
+    group_tree = group_key // span
+    best = np.maximum.reduceat(h.fitness[rows], starts)  # [U]
+
+    # c's side at g is its whole tree: one group. p's side is p's tree's group at g,
+    # narrowed to p's descendants.
+    q = np.flatnonzero(candidate[group_tree])  # [Q] groups of candidate trees
+    c = group_tree[q]
+    p = parent[c]
+    want = root[p].astype(np.int64) * span + group_key[q] % span
+    at = np.minimum(np.searchsorted(group_key, want), len(group_key) - 1)
+    there = group_key[at] == want
+    q, c, p, at = q[there], c[there], p[there], at[there]
+    size = ends[at] - starts[at]  # [Q] rows of p's tree alive at g, each >= 1
+    head = np.cumsum(size) - size  # [Q] where each query's pairs start
+    pair = np.repeat(np.arange(len(q)), size)  # [M] the query of each (query, row) pair
+    slot = starts[at][pair] + np.arange(len(pair)) - head[pair]  # [M] its row in `rows`
+    member = who[slot]  # [M] an individual of p's tree alive at g
+    steps = depth[member] - depth[p[pair]]
+    in_p_side = (steps >= 0) & (_lift(member, np.maximum(steps, 0), jumps) == p[pair])
+    f = np.where(in_p_side, h.fitness[rows[slot]], -np.inf)  # [M]
+    p_best = np.maximum.reduceat(f, head) if len(q) else np.zeros(0)  # [Q]
+    leads = np.isfinite(p_best) & (best[q] > p_best)  # [Q]
+
+    # The first leading generation of each child: groups are sorted by (tree, generation).
+    c, first_lead = np.unique(c[leads], return_index=True)
+    generation = (group_key[q[leads]][first_lead] % span + g_min).astype(np.int64)
+    return Overtakes(ids[parent[c]], ids[c], generation)
+
+
+def _pointer_jumping(up: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Ancestor tables of a forest given as parent pointers (a root points to itself).
+
+    Args:
+        up: [I] int, each node's parent, or itself at a root; parents precede nothing
+            in particular (any order), but the pointers must form no cycle.
 
     Returns:
-        [K, 2] int64, the distinct overtaking (P, C) pairs, sorted.
+        (jumps, depth): jumps[k] [I] is each node's 2^k-th ancestor (its root if the
+        path is shorter), and jumps[-1] is its root; depth [I] its distance to the root.
     """
-    empty = np.zeros((0, 2), dtype=np.int64)
-    if len(birth_generation) == 0 or len(generation) == 0:
-        return empty
-    groups, gi = np.unique(group, return_inverse=True)
-    g_min = int(generation.min())
-    span = int(generation.max()) - g_min + 1
-    keys = gi.astype(np.int64) * span + (generation.astype(np.int64) - g_min)  # [R]
-    order = np.argsort(keys, kind="stable")
-    keys = keys[order]
-    starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-    k = keys[starts]  # [U] sorted distinct (group, generation) keys
-    best = np.maximum.reduceat(fitness[order], starts)  # [U] M_X(g)
-
-    def lookup(grp_index: np.ndarray, gen_offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        want = grp_index * span + gen_offset
-        pos = np.minimum(np.searchsorted(k, want), len(k) - 1)
-        return pos, k[pos] == want
-
-    p_idx = np.searchsorted(groups, parent_group)
-    c_idx = np.searchsorted(groups, child_group)
-    known = (p_idx < len(groups)) & (c_idx < len(groups))
-    p_idx, c_idx = np.minimum(p_idx, len(groups) - 1), np.minimum(c_idx, len(groups) - 1)
-    known &= (groups[p_idx] == parent_group) & (groups[c_idx] == child_group)
-    known &= p_idx != c_idx
-    g0 = birth_generation.astype(np.int64) - g_min
-    pp, p_there = lookup(p_idx, g0)
-    cp, c_there = lookup(c_idx, g0)
-    below = known & p_there & c_there & (best[cp] < best[pp])
-    if not below.any():
-        return empty
-    p_idx, c_idx, g0 = p_idx[below], c_idx[below], g0[below]
-    # One event per pair: the earliest birth that starts below.
-    pair_order = np.lexsort((g0, c_idx, p_idx))
-    p_idx, c_idx, g0 = p_idx[pair_order], c_idx[pair_order], g0[pair_order]
-    first = np.r_[True, (p_idx[1:] != p_idx[:-1]) | (c_idx[1:] != c_idx[:-1])]
-    p_idx, c_idx, g0 = p_idx[first], c_idx[first], g0[first]
-    # Every later generation in which C is present, pair by pair, as one flat index.
-    lo = np.searchsorted(k, c_idx * span + g0 + 1)
-    hi = np.searchsorted(k, (c_idx + 1) * span)
-    length = hi - lo  # [Q]
-    pair = np.repeat(np.arange(len(lo)), length)  # [L]
-    offsets = np.arange(len(pair)) - np.repeat(np.cumsum(length) - length, length)
-    at = lo[pair] + offsets  # [L] positions of (C, g) in k
-    gen_offset = k[at] - c_idx[pair] * span
-    pos, p_there = lookup(p_idx[pair], gen_offset)
-    over = p_there & (best[at] > best[pos])
-    hit = np.bincount(pair[over], minlength=len(lo)) > 0
-    return np.stack([groups[p_idx[hit]], groups[c_idx[hit]]], axis=1)
+    ptr = up
+    depth = (up != np.arange(len(up))).astype(np.int64)
+    jumps = [ptr]
+    while True:
+        nxt = ptr[ptr]
+        if np.array_equal(nxt, ptr):
+            return jumps, depth
+        depth = depth + depth[ptr]
+        ptr = nxt
+        jumps.append(ptr)
 
 
-def _births(h: History) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The first row of each individual: (ids [I], first row [I], parent row [I], ok [I])."""
-    ids, first = np.unique(h.id, return_index=True)  # first occurrence: rows are by generation
-    parent = h.parent_id[first]
-    pos = np.minimum(np.searchsorted(ids, parent), len(ids) - 1)
-    ok = ids[pos] == parent
-    return ids, first, first[pos], ok
-
-
-def morphological_overtakes(h: History) -> np.ndarray:
-    """The (P, C) morphology pairs of one trial that overtake: [K, 2] morph_ids."""
-    _, first, parent_row, ok = _births(h)
-    body = ok & (h.mutation[first] == BODY)
-    return find_overtakes(
-        h.generation,
-        h.morph_id,
-        h.fitness,
-        h.generation[first[body]],
-        h.morph_id[parent_row[body]],
-        h.morph_id[first[body]],
-    )
-
-
-def controller_lineage(h: History, births=None) -> np.ndarray:
-    """Each row's controller lineage: the id of its nearest controller-mutation (or
-    initial, or parentless) ancestor-or-self. Returns [R] int64."""
-    ids, first, _, ok = _births(h) if births is None else births
-    parent = np.searchsorted(ids, h.parent_id[first])
-    root = ~ok | (h.mutation[first] != BODY)
-    label = np.where(root, np.arange(len(ids)), np.minimum(parent, len(ids) - 1))
-    while True:  # pointer jumping: log2(depth) passes
-        nxt = label[label]
-        if np.array_equal(nxt, label):
-            break
-        label = nxt
-    return ids[label][np.searchsorted(ids, h.id)]
-
-
-def controller_overtakes(h: History) -> np.ndarray:
-    """The (P, C) controller-lineage pairs of one trial that overtake: [K, 2] ids."""
-    births = _births(h)
-    ids, first, parent_row, ok = births
-    lineage = controller_lineage(h, births)
-    ctrl = ok & (h.mutation[first] == CONTROL)
-    return find_overtakes(
-        h.generation,
-        lineage,
-        h.fitness,
-        h.generation[first[ctrl]],
-        lineage[parent_row[ctrl]],
-        lineage[first[ctrl]],
-    )
+def _lift(node: np.ndarray, steps: np.ndarray, jumps: list[np.ndarray]) -> np.ndarray:
+    """Each node's ancestor ``steps`` edges up ([M] each); steps <= its depth."""
+    for k, up in enumerate(jumps):
+        move = ((steps >> k) & 1).astype(bool)
+        node = np.where(move, up[node], node)
+    return node
