@@ -7,7 +7,9 @@
 Writes to --out (default ``<first path>/analysis``):
 
     results.md            the results tables (treatments; p-values between and within)
-    results.csv           one row per treatment at the last --generations entry
+    results.csv           one row per treatment at the last --generations entry: best
+                          fitness, lineage overtakes (morphological, controller), best-so-far
+                          morphologies and the age-0 trend, each counted up to that generation
     pvalues.csv           rank-sum p-values, between treatments and within each
     best_fitness.csv      mean best fitness per generation and treatment, with CI columns
     fitness.png           mean best fitness over generations, CI bands, per treatment

@@ -22,6 +22,7 @@ from torchsoft.analysis.measures import (
     best_per_generation,
     best_so_far_holders,
     best_so_far_turnover,
+    turnover_generations,
 )
 from torchsoft.analysis.overtakes import (
     Overtakes,
@@ -84,6 +85,7 @@ __all__ = [
     "results_rows",
     "summarize_runs",
     "summarize_trial",
+    "turnover_generations",
     "within_rows",
     "write_csv",
 ]

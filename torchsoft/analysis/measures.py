@@ -10,7 +10,9 @@ columns with NumPy; none loops over rows.
   survivor's fitness.
 - best-so-far turnover: how many distinct morphologies hold the best-so-far at some
   point. The best-so-far changes hands only on a strict improvement; inside a
-  generation a tie goes to the older individual (smaller id).
+  generation a tie goes to the older individual (smaller id). Each morphology counts
+  from the generation it first takes the best-so-far, so the turnover up to any
+  generation g is that of the history cut at g.
 - age-zero points: (generation, fitness) of every row with age 0 and finite fitness.
 """
 
@@ -66,9 +68,17 @@ def best_so_far_holders(h: History) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return gens[taken], h.id[rows], h.morph_id[rows]
 
 
+def turnover_generations(h: History) -> np.ndarray:
+    """The generation at which each distinct best-so-far morphology first takes it:
+    [M] int, ascending."""
+    gens, _, morphs = best_so_far_holders(h)
+    first = np.unique(morphs, return_index=True)[1]
+    return np.sort(gens[first]).astype(np.int64)
+
+
 def best_so_far_turnover(h: History) -> int:
     """The number of distinct morphologies that hold the best-so-far at some point."""
-    return int(len(np.unique(best_so_far_holders(h)[2])))
+    return int(len(turnover_generations(h)))
 
 
 def age_zero_points(h: History) -> tuple[np.ndarray, np.ndarray]:

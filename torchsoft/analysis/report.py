@@ -1,8 +1,12 @@
 """The paper's results tables (Cheney et al. 2018, tables 1-2) as rows, CSV and Markdown.
 
-:func:`results_rows` gives one row per treatment: mean best fitness at a generation with
-its bootstrap CI, mean overtakes (morphological; controller-lineage) and mean
-best-so-far turnover with CIs, and the age-zero fitness trend. :func:`pairwise_rows`
+:func:`results_rows` gives one row per treatment at a generation g: mean best fitness with
+its bootstrap CI; the mean lineage overtakes (morphological, and controller; SPEC
+section 5) and best-so-far turnover with CIs, counted over generations 0 to g; and the
+age-zero fitness trend over the same generations. At a run's last generation these are
+whole-run counts, as the paper's (76.7 / 1.4 / 1.3 morphological overtakes for
+morph / none / control protection, and 74.5 controller overtakes for control, all at
+generation 5000 of R=5, 30 trials). :func:`pairwise_rows`
 gives the Wilcoxon rank-sum p-value of the best fitness between every two treatments at
 each chosen generation, and :func:`within_rows` the p-value inside each treatment from
 generation g1 to g2 (the paper's "progress stalls" test). Rows are plain dicts, so the
@@ -51,10 +55,9 @@ def results_rows(
     for t, s in summaries.items():
         g = s.resolve(generation)
         best = _maybe_ci(s, generation, **ci)
-        over = mean_ci(s.morph_overtakes.astype(float), **ci)
-        ctrl = mean_ci(s.controller_overtakes.astype(float), **ci)
-        turn = mean_ci(s.turnover.astype(float), **ci)
-        trend = linear_trend(s.age_zero_generation, s.age_zero_fitness)
+        over, ctrl, turn = (_count_ci(s, name, generation, **ci)
+                            for name in ("morph_overtakes", "controller_overtakes", "turnover"))
+        trend = linear_trend(*s.age_zero_until(generation))
         rows.append({
             "treatment": t.label,
             "protection": t.protection,
@@ -63,14 +66,11 @@ def results_rows(
             "trials": len(s.seeds),
             "generation": g,
             "best_fitness": best[0], "best_fitness_low": best[1], "best_fitness_high": best[2],
-            "overtakes": float(over.mean), "overtakes_low": float(over.low),
-            "overtakes_high": float(over.high),
-            "controller_overtakes": float(ctrl.mean),
-            "controller_overtakes_low": float(ctrl.low),
-            "controller_overtakes_high": float(ctrl.high),
-            "best_so_far_morphologies": float(turn.mean),
-            "best_so_far_morphologies_low": float(turn.low),
-            "best_so_far_morphologies_high": float(turn.high),
+            "overtakes": over[0], "overtakes_low": over[1], "overtakes_high": over[2],
+            "controller_overtakes": ctrl[0], "controller_overtakes_low": ctrl[1],
+            "controller_overtakes_high": ctrl[2],
+            "best_so_far_morphologies": turn[0], "best_so_far_morphologies_low": turn[1],
+            "best_so_far_morphologies_high": turn[2],
             "age0_slope": trend.slope, "age0_p": trend.p, "age0_n": trend.n,
         })
     return rows
@@ -133,9 +133,11 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
         gens = sorted({r["generation"] for r in results})
         lines += [
             f"Means over trials at generation {', '.join(map(str, gens))}, "
-            "95% bootstrap CI in brackets.",
+            "95% bootstrap CI in brackets. Overtakes (lineage, SPEC §5), best-so-far "
+            "morphologies and the age-0 trend count generations 0 to that one.",
             "",
-            "| treatment | trials | mean best fitness | overtakes | controller overtakes "
+            "| treatment | trials | mean best fitness | morphological overtakes "
+            "| controller overtakes "
             "| best-so-far morphologies | age-0 fitness slope (p) |",
             "| --- | ---: | --- | --- | --- | --- | --- |",
         ]
@@ -164,6 +166,17 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
             lines.append(f"| {r['a']} | {r['a_generation']} | {r['b_generation']} "
                          f"| {_num(r['a_mean'])} | {_num(r['b_mean'])} | {_p(r['p'])} |")
     return "\n".join(lines) + "\n"
+
+
+def _count_ci(
+    s: TreatmentSummary, measure: str, generation: int, **ci: Any
+) -> tuple[float, float, float]:
+    try:
+        x = s.count_at(measure, generation).astype(float)
+    except ValueError:  # the generation was not recorded
+        return math.nan, math.nan, math.nan
+    res = mean_ci(x, **ci)
+    return float(res.mean), float(res.low), float(res.high)
 
 
 def _maybe_ci(s: TreatmentSummary, generation: int, **ci: Any) -> tuple[float, float, float]:

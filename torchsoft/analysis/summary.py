@@ -5,6 +5,10 @@ trial reduced to a :class:`TrialSummary`; the run's rows are then dropped, so me
 bounded by the largest run directory, not by the whole experiment. Trials are grouped by
 treatment into a :class:`TreatmentSummary`, whose arrays the statistics, tables and
 figures read.
+
+Counted measures (best-so-far turnover, morphological and controller overtakes) keep the
+generation of each event, so a treatment's count "at generation g" is that of its
+histories cut at g, like its best fitness at g.
 """
 
 from __future__ import annotations
@@ -17,9 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from torchsoft.analysis.history import History, read_history
-from torchsoft.analysis.measures import age_zero_points, best_per_generation, best_so_far_turnover
+from torchsoft.analysis.measures import age_zero_points, best_per_generation, turnover_generations
 from torchsoft.analysis.overtakes import controller_overtakes, morphological_overtakes
 from torchsoft.analysis.runs import RunInfo, Treatment
+
+COUNTED = ("turnover", "morph_overtakes", "controller_overtakes")
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,19 +36,23 @@ class TrialSummary:
         seed: the trial's seed.
         generations: [G] int, the generations it recorded.
         best: [G] float, the best fitness of each generation.
-        turnover: distinct morphologies that held the best-so-far.
-        morph_overtakes: distinct morphological (P, C) overtakes.
-        controller_overtakes: distinct controller-lineage (P, C) overtakes.
+        turnover: [M] int, the generation at which each distinct best-so-far morphology
+            first held the best-so-far.
+        morph_overtakes: [K] int, the generation at which each overtaking body child's
+            side first led its parent's (lineage overtakes, SPEC section 5).
+        controller_overtakes: [K'] int, the same for controller children.
         age_zero_generation: [A] int, generation of each age-zero row.
         age_zero_fitness: [A] float, its fitness.
+
+    All event generations are sorted ascending.
     """
 
     seed: int
     generations: np.ndarray
     best: np.ndarray
-    turnover: int
-    morph_overtakes: int
-    controller_overtakes: int
+    turnover: np.ndarray
+    morph_overtakes: np.ndarray
+    controller_overtakes: np.ndarray
     age_zero_generation: np.ndarray
     age_zero_fitness: np.ndarray
 
@@ -67,7 +77,8 @@ class TreatmentSummary:
         seeds: [T] int, ascending.
         generations: [G] int, the generations every trial recorded.
         best: [T, G] float, best fitness per trial and generation.
-        turnover, morph_overtakes, controller_overtakes: [T] int per trial.
+        turnover, morph_overtakes, controller_overtakes: [T, G] int, each trial's count
+            up to and including each generation (see :class:`TrialSummary`).
         age_zero_generation, age_zero_fitness: [A] pooled over trials.
         run_dirs: the run directories the trials came from.
         waterfall: the rows of the waterfall trial, if it belongs to this treatment.
@@ -92,6 +103,18 @@ class TreatmentSummary:
         """
         return self.best[:, self.generation_index(generation)]
 
+    def count_at(self, measure: str, generation: int) -> np.ndarray:
+        """[T] each trial's ``measure`` (turnover, morph_overtakes or
+        controller_overtakes) counted over generations 0 to ``generation``."""
+        if measure not in COUNTED:
+            raise ValueError(f"count_at: measure must be one of {COUNTED}, got {measure!r}")
+        return getattr(self, measure)[:, self.generation_index(generation)]
+
+    def age_zero_until(self, generation: int) -> tuple[np.ndarray, np.ndarray]:
+        """The pooled age-zero (generation [A], fitness [A]) up to ``generation``."""
+        keep = self.age_zero_generation <= self.resolve(generation)
+        return self.age_zero_generation[keep], self.age_zero_fitness[keep]
+
     def generation_index(self, generation: int) -> int:
         g = self.resolve(generation)
         i = int(np.searchsorted(self.generations, g))
@@ -114,9 +137,9 @@ def summarize_trial(h: History, seed: int) -> TrialSummary:
         seed=seed,
         generations=gens,
         best=best,
-        turnover=best_so_far_turnover(h),
-        morph_overtakes=len(morphological_overtakes(h)),
-        controller_overtakes=len(controller_overtakes(h)),
+        turnover=turnover_generations(h),
+        morph_overtakes=np.sort(morphological_overtakes(h).generation),
+        controller_overtakes=np.sort(controller_overtakes(h).generation),
         age_zero_generation=a0_gen.copy(),
         age_zero_fitness=a0_fit.copy(),
     )
@@ -191,9 +214,8 @@ def _combine(
         seeds=seeds,
         generations=common,
         best=best,
-        turnover=np.array([s.turnover for s in summaries]),
-        morph_overtakes=np.array([s.morph_overtakes for s in summaries]),
-        controller_overtakes=np.array([s.controller_overtakes for s in summaries]),
+        **{name: np.stack([np.searchsorted(getattr(s, name), common, side="right")
+                           for s in summaries]) for name in COUNTED},  # each [T, G]
         age_zero_generation=np.concatenate([s.age_zero_generation for s in summaries]),
         age_zero_fitness=np.concatenate([s.age_zero_fitness for s in summaries]),
         run_dirs=run_dirs,
