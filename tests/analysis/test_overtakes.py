@@ -232,3 +232,10 @@ def test_vectorised_overtakes_equal_the_reference(tmp_path, rng_seed, step):
     assert totals[BODY] > 0 and totals[CONTROL] > 0  # the comparison saw overtakes
     assert late > 0  # and some that took more than one generation
     assert ties > 0 or step is None  # rounded fitness gives children tied with their parent
+
+
+def test_parent_links_that_form_a_cycle_are_refused():
+    rows = (life(0, -1, "init", 5.0, range(3)) + life(1, 2, "control", 4.0, range(1, 3))
+            + life(2, 1, "control", 3.0, range(1, 3)))
+    with pytest.raises(ValueError, match="cycle"):
+        morphological_overtakes(history(rows))

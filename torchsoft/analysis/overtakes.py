@@ -80,8 +80,7 @@ def lineage_overtakes(h: History, *, child_kind: int, side_kind: int) -> Overtak
         h: one trial's rows, sorted by generation (``History.trial_slices``).
         child_kind, side_kind: BODY or CONTROL, different.
     """
-    kinds = {BODY: "body", CONTROL: "control"}
-    if child_kind not in kinds or side_kind not in kinds or child_kind == side_kind:
+    if {child_kind, side_kind} != {BODY, CONTROL}:
         raise ValueError(f"overtakes: child_kind and side_kind must be BODY ({BODY}) and "
                          f"CONTROL ({CONTROL}) in some order, got {child_kind}, {side_kind}")
     rows = np.flatnonzero(np.isfinite(h.fitness))  # [L] the living rows
@@ -143,23 +142,24 @@ def _pointer_jumping(up: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Ancestor tables of a forest given as parent pointers (a root points to itself).
 
     Args:
-        up: [I] int, each node's parent, or itself at a root; parents precede nothing
-            in particular (any order), but the pointers must form no cycle.
+        up: [I] int, each node's parent, or the node itself at a root.
 
     Returns:
         (jumps, depth): jumps[k] [I] is each node's 2^k-th ancestor (its root if the
         path is shorter), and jumps[-1] is its root; depth [I] its distance to the root.
+
+    Raises ValueError when the pointers form a cycle (no history can).
     """
     ptr = up
     depth = (up != np.arange(len(up))).astype(np.int64)
     jumps = [ptr]
-    while True:
-        nxt = ptr[ptr]
-        if np.array_equal(nxt, ptr):
+    for _ in range(len(up).bit_length() + 1):  # a path of length d takes log2(d) passes
+        if np.array_equal(up[ptr], ptr):  # every pointer is at a root
             return jumps, depth
         depth = depth + depth[ptr]
-        ptr = nxt
+        ptr = ptr[ptr]
         jumps.append(ptr)
+    raise ValueError("overtakes: the history's parent_id links form a cycle")
 
 
 def _lift(node: np.ndarray, steps: np.ndarray, jumps: list[np.ndarray]) -> np.ndarray:
