@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -44,6 +45,7 @@ def test_analyze_writes_every_output(tmp_path):
         [sys.executable, str(ROOT / "scripts" / "analyze.py"), str(multi), "--out", str(out),
          "--generations", "5", "-1", "--within", "2", "-1", "--resamples", "200",
          "--waterfall-trial", "2", "--top", "3", "--ci-points", "5"],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},  # this checkout's torchsoft
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
@@ -64,3 +66,4 @@ def test_analyze_writes_every_output(tmp_path):
         assert sum(1 for _ in csv.DictReader(f)) == 3 * 12
     md = (out / "results.md").read_text()
     assert "| morph t=0.2 R=5 | 4 |" in md and "Within a treatment" in md
+    assert "| morphological overtakes | controller overtakes |" in md

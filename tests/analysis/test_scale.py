@@ -9,6 +9,7 @@ It prints the analysis wall time and peak resident memory of the analyze.py proc
 
 from __future__ import annotations
 
+import os
 import resource
 import subprocess
 import sys
@@ -38,6 +39,7 @@ def test_paper_scale_history_is_analysed_in_two_minutes(tmp_path):
     proc = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "analyze.py"), str(multi),
          "--out", str(tmp_path / "out"), "--generations", "1000", "-1"],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},  # this checkout's torchsoft
         capture_output=True, text=True, timeout=600,
     )
     elapsed = time.perf_counter() - t0
