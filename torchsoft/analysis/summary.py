@@ -25,7 +25,12 @@ from torchsoft.analysis.measures import age_zero_points, best_per_generation, tu
 from torchsoft.analysis.overtakes import controller_overtakes, morphological_overtakes
 from torchsoft.analysis.runs import RunInfo, Treatment
 
-COUNTED = ("turnover", "morph_overtakes", "controller_overtakes")
+# Counted measures of a treatment, and the TrialSummary field of their event generations.
+COUNTED = {
+    "turnover": "turnover_generations",
+    "morph_overtakes": "morph_overtake_generations",
+    "controller_overtakes": "controller_overtake_generations",
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,11 +41,11 @@ class TrialSummary:
         seed: the trial's seed.
         generations: [G] int, the generations it recorded.
         best: [G] float, the best fitness of each generation.
-        turnover: [M] int, the generation at which each distinct best-so-far morphology
-            first held the best-so-far.
-        morph_overtakes: [K] int, the generation at which each overtaking body child's
-            side first led its parent's (lineage overtakes, SPEC section 5).
-        controller_overtakes: [K'] int, the same for controller children.
+        turnover_generations: [M] int, the generation at which each distinct
+            best-so-far morphology first held the best-so-far.
+        morph_overtake_generations: [K] int, the generation at which each overtaking
+            body child's side first led its parent's (lineage overtakes, SPEC section 5).
+        controller_overtake_generations: [K'] int, the same for controller children.
         age_zero_generation: [A] int, generation of each age-zero row.
         age_zero_fitness: [A] float, its fitness.
 
@@ -50,9 +55,9 @@ class TrialSummary:
     seed: int
     generations: np.ndarray
     best: np.ndarray
-    turnover: np.ndarray
-    morph_overtakes: np.ndarray
-    controller_overtakes: np.ndarray
+    turnover_generations: np.ndarray
+    morph_overtake_generations: np.ndarray
+    controller_overtake_generations: np.ndarray
     age_zero_generation: np.ndarray
     age_zero_fitness: np.ndarray
 
@@ -107,7 +112,8 @@ class TreatmentSummary:
         """[T] each trial's ``measure`` (turnover, morph_overtakes or
         controller_overtakes) counted over generations 0 to ``generation``."""
         if measure not in COUNTED:
-            raise ValueError(f"count_at: measure must be one of {COUNTED}, got {measure!r}")
+            raise ValueError(f"count_at: measure must be one of {tuple(COUNTED)}, "
+                             f"got {measure!r}")
         return getattr(self, measure)[:, self.generation_index(generation)]
 
     def age_zero_until(self, generation: int) -> tuple[np.ndarray, np.ndarray]:
@@ -137,9 +143,9 @@ def summarize_trial(h: History, seed: int) -> TrialSummary:
         seed=seed,
         generations=gens,
         best=best,
-        turnover=turnover_generations(h),
-        morph_overtakes=np.sort(morphological_overtakes(h).generation),
-        controller_overtakes=np.sort(controller_overtakes(h).generation),
+        turnover_generations=turnover_generations(h),
+        morph_overtake_generations=np.sort(morphological_overtakes(h).generation),
+        controller_overtake_generations=np.sort(controller_overtakes(h).generation),
         age_zero_generation=a0_gen.copy(),
         age_zero_fitness=a0_fit.copy(),
     )
@@ -214,8 +220,9 @@ def _combine(
         seeds=seeds,
         generations=common,
         best=best,
-        **{name: np.stack([np.searchsorted(getattr(s, name), common, side="right")
-                           for s in summaries]) for name in COUNTED},  # each [T, G]
+        **{name: np.stack([np.searchsorted(getattr(s, events), common, side="right")
+                           for s in summaries])
+           for name, events in COUNTED.items()},  # each [T, G]
         age_zero_generation=np.concatenate([s.age_zero_generation for s in summaries]),
         age_zero_fitness=np.concatenate([s.age_zero_fitness for s in summaries]),
         run_dirs=run_dirs,
