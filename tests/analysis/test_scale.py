@@ -4,7 +4,8 @@ Slow (about a minute to write the data, and the analysis itself); run with
 
     .venv/bin/python -m pytest tests/analysis/test_scale.py -m slow -s
 
-It prints the analysis wall time and peak resident memory of the analyze.py process.
+It prints the analysis wall and CPU time and peak resident memory of the analyze.py
+process (on a loaded machine the wall time can exceed the limit while the CPU time does not).
 """
 
 from __future__ import annotations
@@ -43,10 +44,11 @@ def test_paper_scale_history_is_analysed_in_two_minutes(tmp_path):
         capture_output=True, text=True, timeout=600,
     )
     elapsed = time.perf_counter() - t0
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    peak_mb, cpu = usage.ru_maxrss / 1024, usage.ru_utime + usage.ru_stime
     assert proc.returncode == 0, proc.stderr
     print(f"\nwrote 22.5 M rows ({size / 2**20:.0f} MiB) in {written:.0f} s; "
-          f"analyze.py took {elapsed:.1f} s, peak RSS {peak_mb:.0f} MiB")
+          f"analyze.py took {elapsed:.1f} s ({cpu:.1f} s CPU), peak RSS {peak_mb:.0f} MiB")
     print(proc.stdout[-3000:])
     assert elapsed < 120
     assert peak_mb < 4096
