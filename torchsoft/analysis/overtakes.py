@@ -10,8 +10,8 @@ beats the best of p's side.
 - c is *born below* p when fitness(c) < fitness(p), strictly. Fitness is measured once,
   at evaluation, and individuals keep it, so it is read from each one's first row. A tie
   is not below; a parent that diverged or was non-viable (-inf) has nothing below it;
-  a child that diverged (-inf) is below any viable parent, and counts if its side later
-  leads.
+  a child that diverged or was non-viable (-inf) is below any viable parent, and counts
+  if its side later leads.
 - A side's *living members* at generation g are its individuals with a row at g (they
   took part in selection at g) and finite fitness: a diverged or non-viable robot is
   neither a side's best nor enough to keep a side alive.
@@ -23,14 +23,15 @@ beats the best of p's side.
 A **controller overtake** is the same with the roles swapped: a controller child, and
 sides reached through body mutations only.
 
-Vectorised per trial (no loop over individuals or generations). The edges of one kind
-form a forest whose roots are the individuals of another kind; c's side is the whole
-tree rooted at c, and p's side the subtree below p. Each row is labelled with its tree's
-root (pointer jumping); the best living member per (tree, generation) is one sorted
-segment maximum; p's side at g is the rows of p's tree at g that descend from p, tested
-by lifting each to p's depth (binary lifting over the same pointer-jumping tables). Each
-generation of c's tree is compared once, and only with the rows of p's tree alive at
-that generation, so the work grows with the rows, not with rows x candidates.
+Vectorised per trial (no loop over individuals or generations). The parent links of one
+kind of mutation form a forest whose roots are the initial individuals and the children
+of the other kind; c's side is the whole tree rooted at c, and p's side the subtree
+below p. Each row is labelled with its tree's root (pointer jumping); the best living
+member per (tree, generation) is one sorted segment maximum; p's side at g is the rows
+of p's tree at g that descend from p, tested by lifting each to p's depth (binary
+lifting over the same pointer-jumping tables). Each generation of c's tree is compared
+once, and only with the rows of p's tree alive at that generation: the work is bounded
+by the pairs of rows alive in one generation, not by candidates x generations.
 """
 
 from __future__ import annotations
