@@ -1,10 +1,15 @@
-"""Hand-made trial histories with known answers."""
+"""Hand-made trial histories with known answers, and the plain-loop reference of SPEC §5's
+lineage overtakes that the vectorised count must equal."""
 
 from __future__ import annotations
+
+import math
+from collections import defaultdict
 
 import numpy as np
 
 from torchsoft.analysis.history import MUTATIONS, History
+from torchsoft.analysis.overtakes import Overtakes
 
 # (generation, id, parent_id, morph_id, mutation, age, fitness)
 Row = tuple[int, int, int, int, str, int, float]
@@ -57,3 +62,62 @@ def overtake_rows() -> list[Row]:
         (3, 5, 1, D, "body", 2, 0.5),
         (3, 4, 3, C, "control", 2, 7.0),
     ]
+
+
+def life(i: int, parent: int, kind: str, fitness: float, gens, morph: int = A) -> list[Row]:
+    """Rows of individual ``i`` for each generation it lives (age is not read)."""
+    return [(g, i, parent, morph, kind, 0, fitness) for g in gens]
+
+
+def found(o: Overtakes) -> list[tuple[int, int, int]]:
+    return list(zip(o.parent.tolist(), o.child.tolist(), o.generation.tolist(), strict=True))
+
+
+def cross_rows() -> list[Row]:
+    """x (A, 5) makes c1 (B, 3) and y (B, 8) makes c2 (A, 4); both readapt and pass."""
+    return (life(0, -1, "init", 5.0, range(5), morph=A)
+            + life(1, -1, "init", 8.0, range(5), morph=B)
+            + life(2, 0, "body", 3.0, range(1, 5), morph=B)
+            + life(3, 2, "control", 6.0, range(2, 5), morph=B)  # c1's side leads 2..4
+            + life(4, 1, "body", 4.0, range(1, 5), morph=A)
+            + life(5, 4, "control", 9.0, range(3, 5), morph=A))  # c2's side leads 3..4
+
+
+def reference_overtakes(h: History, child_kind: int, side_kind: int) -> list[tuple[int, int, int]]:
+    """SPEC section 5 in plain loops: each candidate's two sides as sets, then every
+    generation in order."""
+    first: dict[int, int] = {}
+    for row, i in enumerate(h.id.tolist()):
+        first.setdefault(i, row)
+    kind = {i: int(h.mutation[r]) for i, r in first.items()}
+    fitness = {i: float(h.fitness[r]) for i, r in first.items()}
+    parent = {i: int(h.parent_id[r]) for i, r in first.items()}
+    children = defaultdict(list)
+    for i in first:
+        children[parent[i]].append(i)
+
+    def side(i: int) -> set[int]:
+        out, todo = set(), [i]
+        while todo:
+            x = todo.pop()
+            out.add(x)
+            todo += [y for y in children[x] if kind[y] == side_kind]
+        return out
+
+    living = defaultdict(list)  # generation -> [(id, fitness)]
+    for g, i, f in zip(h.generation.tolist(), h.id.tolist(), h.fitness.tolist(), strict=True):
+        if math.isfinite(f):
+            living[g].append((i, f))
+    out = []
+    for c in sorted(first):
+        p = parent[c]
+        if kind[c] != child_kind or p not in first or not fitness[c] < fitness[p]:
+            continue
+        mine, theirs = side(c), side(p)
+        for g in sorted(living):
+            a = [f for i, f in living[g] if i in mine]
+            b = [f for i, f in living[g] if i in theirs]
+            if a and b and max(a) > max(b):
+                out.append((p, c, g))
+                break
+    return out

@@ -5,33 +5,33 @@ slow, obvious reference on random stand-in evolution runs."""
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 
 import numpy as np
 import pytest
 
 from torchsoft.analysis import (
-    Overtakes,
     controller_overtakes,
     lineage_overtakes,
     morphological_overtakes,
     read_history,
 )
-from torchsoft.analysis.history import BODY, CONTROL, History
+from torchsoft.analysis.history import BODY, CONTROL
 
-from .helpers import A, B, C, Row, history, overtake_rows
+from .helpers import (
+    A,
+    B,
+    C,
+    Row,
+    cross_rows,
+    found,
+    history,
+    life,
+    overtake_rows,
+    reference_overtakes,
+)
 from .synthetic import simulate_history
 
 NEG = -math.inf
-
-
-def life(i: int, parent: int, kind: str, fitness: float, gens, morph: int = A) -> list[Row]:
-    """Rows of individual ``i`` for each generation it lives (age is not read)."""
-    return [(g, i, parent, morph, kind, 0, fitness) for g in gens]
-
-
-def found(o: Overtakes) -> list[tuple[int, int, int]]:
-    return list(zip(o.parent.tolist(), o.child.tolist(), o.generation.tolist(), strict=True))
 
 
 def swapped(rows: list[Row]) -> list[Row]:
@@ -55,16 +55,6 @@ def test_a_remade_shape_that_was_never_behind_is_no_overtake():
     at2 = h.generation == 2
     assert h.fitness[at2 & (h.morph_id == C)].max() > h.fitness[at2 & (h.morph_id == A)].max()
     assert len(morphological_overtakes(h)) == 0
-
-
-def cross_rows() -> list[Row]:
-    """x (A, 5) makes c1 (B, 3) and y (B, 8) makes c2 (A, 4); both readapt and pass."""
-    return (life(0, -1, "init", 5.0, range(5), morph=A)
-            + life(1, -1, "init", 8.0, range(5), morph=B)
-            + life(2, 0, "body", 3.0, range(1, 5), morph=B)
-            + life(3, 2, "control", 6.0, range(2, 5), morph=B)  # c1's side leads 2..4
-            + life(4, 1, "body", 4.0, range(1, 5), morph=A)
-            + life(5, 4, "control", 9.0, range(3, 5), morph=A))  # c2's side leads 3..4
 
 
 def test_a_to_b_and_b_to_a_are_two_children_each_counted_once():
@@ -166,46 +156,6 @@ def test_controller_overtakes_mirror_morphological_ones(name):
 def test_kinds_must_be_body_and_control():
     with pytest.raises(ValueError, match="child_kind and side_kind"):
         lineage_overtakes(history(overtake_rows()), child_kind=BODY, side_kind=BODY)
-
-
-def reference_overtakes(h: History, child_kind: int, side_kind: int) -> list[tuple[int, int, int]]:
-    """SPEC section 5 in plain loops: each candidate's two sides as sets, then every
-    generation in order."""
-    first: dict[int, int] = {}
-    for row, i in enumerate(h.id.tolist()):
-        first.setdefault(i, row)
-    kind = {i: int(h.mutation[r]) for i, r in first.items()}
-    fitness = {i: float(h.fitness[r]) for i, r in first.items()}
-    parent = {i: int(h.parent_id[r]) for i, r in first.items()}
-    children = defaultdict(list)
-    for i in first:
-        children[parent[i]].append(i)
-
-    def side(i: int) -> set[int]:
-        out, todo = set(), [i]
-        while todo:
-            x = todo.pop()
-            out.add(x)
-            todo += [y for y in children[x] if kind[y] == side_kind]
-        return out
-
-    living = defaultdict(list)  # generation -> [(id, fitness)]
-    for g, i, f in zip(h.generation.tolist(), h.id.tolist(), h.fitness.tolist(), strict=True):
-        if math.isfinite(f):
-            living[g].append((i, f))
-    out = []
-    for c in sorted(first):
-        p = parent[c]
-        if kind[c] != child_kind or p not in first or not fitness[c] < fitness[p]:
-            continue
-        mine, theirs = side(c), side(p)
-        for g in sorted(living):
-            a = [f for i, f in living[g] if i in mine]
-            b = [f for i, f in living[g] if i in theirs]
-            if a and b and max(a) > max(b):
-                out.append((p, c, g))
-                break
-    return out
 
 
 @pytest.mark.parametrize("rng_seed, step", [(3, None), (6, 0.1), (7, 0.1)])

@@ -19,15 +19,18 @@ from tests.evolution.conftest import toy_fitness  # the physics stand-in of the 
 from torchsoft.analysis import (
     champion_at,
     find_run_dirs,
+    lineage_overtakes,
     read_champions,
     read_history,
     read_run_info,
     summarize_runs,
 )
-from torchsoft.analysis.history import INIT
+from torchsoft.analysis.history import BODY, CONTROL, INIT
 from torchsoft.analysis.runs import Treatment
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
+
+from .helpers import found, reference_overtakes
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = (4, 5, 6)
@@ -115,3 +118,14 @@ def test_analyze_script_on_the_real_multirun(multirun, tmp_path):
     assert expected <= {p.name for p in out.iterdir()}
     text = (out / "results.md").read_text()
     assert all(t in text for t in ("none R=4", "morph t=0.1 R=4", "control R=4"))
+
+
+def test_lineage_overtakes_of_real_histories_equal_the_reference(multirun):
+    children = 0
+    for d in find_run_dirs([multirun]):
+        for _, h in read_history(read_run_info(d).history).trial_slices():
+            children += int(((h.mutation == BODY) | (h.mutation == CONTROL)).sum())
+            for child_kind, side_kind in ((BODY, CONTROL), (CONTROL, BODY)):
+                got = lineage_overtakes(h, child_kind=child_kind, side_kind=side_kind)
+                assert found(got) == reference_overtakes(h, child_kind, side_kind)
+    assert children > 0

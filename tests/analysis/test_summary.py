@@ -20,9 +20,8 @@ from torchsoft.analysis import (
     turnover_generations,
 )
 
-from .helpers import as_dicts, overtake_rows
+from .helpers import as_dicts, cross_rows, overtake_rows
 from .synthetic import simulate_history, write_history, write_run_json
-from .test_overtakes import cross_rows
 
 MEASURES = {
     "turnover": best_so_far_turnover,
