@@ -22,11 +22,12 @@ from torchsoft.analysis.measures import (
     best_per_generation,
     best_so_far_holders,
     best_so_far_turnover,
+    turnover_generations,
 )
 from torchsoft.analysis.overtakes import (
-    controller_lineage,
+    Overtakes,
     controller_overtakes,
-    find_overtakes,
+    lineage_overtakes,
     morphological_overtakes,
 )
 from torchsoft.analysis.report import (
@@ -57,6 +58,7 @@ __all__ = [
     "Champion",
     "History",
     "MeanCI",
+    "Overtakes",
     "RunInfo",
     "Treatment",
     "TreatmentSummary",
@@ -68,11 +70,10 @@ __all__ = [
     "best_so_far_holders",
     "best_so_far_turnover",
     "champion_at",
-    "controller_lineage",
     "controller_overtakes",
-    "find_overtakes",
     "find_run_dirs",
     "fitness_curve",
+    "lineage_overtakes",
     "linear_trend",
     "mean_ci",
     "morph_colors",
@@ -91,6 +92,7 @@ __all__ = [
     "results_rows",
     "summarize_runs",
     "summarize_trial",
+    "turnover_generations",
     "within_rows",
     "write_csv",
 ]
