@@ -24,7 +24,7 @@ if os.environ.get("TRITON_INTERPRET") == "1":
 
 import torch  # noqa: E402
 
-from torchsoft.physics.triton_step import BLOCK, WARPS, compile_for  # noqa: E402
+from torchsoft.physics.lattice.triton_step import BLOCK, WARPS, compile_for  # noqa: E402
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 

@@ -8,8 +8,8 @@ import torch
 
 import torchsoft as ts
 from tests.physics.helpers import random_robots
-from torchsoft.physics.lattice import build_lattice
-from torchsoft.physics.simulate import _stepper
+from torchsoft.physics.lattice.lattice import build_lattice
+from torchsoft.physics.lattice.model import _stepper
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 

@@ -7,9 +7,9 @@ import torch
 
 import torchsoft as ts
 from tests.physics.helpers import L, block, random_robots, robots, vacuum
-from torchsoft.physics.energy import energy
-from torchsoft.physics.lattice import build_lattice
-from torchsoft.physics.step import make_step
+from torchsoft.physics.lattice.energy import energy
+from torchsoft.physics.lattice.lattice import build_lattice
+from torchsoft.physics.lattice.step import make_step
 
 
 @pytest.mark.parametrize("backend", ["eager", "native"])

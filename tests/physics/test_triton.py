@@ -19,8 +19,9 @@ import torch
 import torchsoft as ts
 from tests.physics.helpers import L, block, random_robots, robots
 from torchsoft.physics import simulate as sim
-from torchsoft.physics.lattice import build_lattice
-from torchsoft.physics.simulate import _stepper
+from torchsoft.physics.lattice import model as lattice_model
+from torchsoft.physics.lattice.lattice import build_lattice
+from torchsoft.physics.lattice.model import _stepper
 
 pytest.importorskip("triton")
 DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
@@ -112,7 +113,7 @@ def test_triton_on_the_cpu_needs_the_interpreter(monkeypatch):
     monkeypatch.delenv("TRITON_INTERPRET", raising=False)
     with pytest.raises(ValueError, match="^backend: 'triton' runs on CUDA"):
         sim.resolve_backend(ts.SimConfig(backend="triton"))
-    monkeypatch.setattr(sim, "_triton_installed", lambda: False)
+    monkeypatch.setattr(lattice_model, "_triton_installed", lambda: False)
     with pytest.raises(ValueError, match="^backend: 'triton' needs the triton package"):
         sim.resolve_backend(ts.SimConfig(backend="triton"))
 
@@ -136,7 +137,7 @@ def test_the_kernel_compiles_for_an_h100_in_registers():
 def test_triton_stepping_never_waits_for_the_device(monkeypatch):
     # The host side of a launch must not read device values (that would stall the GPU
     # at every launch). The kernel itself is replaced by a recorder here.
-    from torchsoft.physics import triton_step
+    from torchsoft.physics.lattice import triton_step
 
     cfg = ts.SimConfig(backend="triton", device=DEVICE)
     lat = build_lattice(random_robots(3, (3, 3, 3)), cfg)
@@ -164,7 +165,7 @@ def test_triton_stepping_never_waits_for_the_device(monkeypatch):
 
 
 def test_a_bad_launch_shape_is_a_clear_error():
-    from torchsoft.physics.triton_step import TritonStepper
+    from torchsoft.physics.lattice.triton_step import TritonStepper
 
     cfg = ts.SimConfig(backend="triton", device=DEVICE)
     lat = build_lattice(random_robots(1, (2, 2, 2)), cfg)
@@ -176,13 +177,13 @@ def test_a_bad_launch_shape_is_a_clear_error():
 
 @pytest.mark.parametrize("backend", ["auto", "triton"])
 def test_auto_falls_back_to_eager_when_the_kernel_cannot_build(monkeypatch, backend):
-    from torchsoft.physics import triton_step
+    from torchsoft.physics.lattice import triton_step
 
     def broken(self, *args):
         raise RuntimeError("no kernel today")
 
     monkeypatch.setattr(triton_step.TritonStepper, "advance", broken)
-    monkeypatch.setattr(sim, "_triton_failed", False)
+    monkeypatch.setattr(lattice_model, "_triton_failed", False)
     cfg = ts.SimConfig(backend=backend, device=DEVICE)
     lat = build_lattice(random_robots(2, (3, 3, 3)), cfg)
     x, v = lat.rest_x.clone(), torch.zeros_like(lat.rest_x)
@@ -197,4 +198,4 @@ def test_auto_falls_back_to_eager_when_the_kernel_cannot_build(monkeypatch, back
     x2, _ = _stepper(lat, cfg.replace(backend="eager"), "eager")(x.clone(), v.clone(), frozen,
                                                                  0, 10)
     assert torch.equal(x1, x2) and not torch.equal(x1, x)
-    assert sim._triton_failed  # later simulations on CUDA go straight to eager
+    assert lattice_model._triton_failed  # later simulations on CUDA go straight to eager

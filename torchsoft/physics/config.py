@@ -11,6 +11,9 @@ from torchsoft.physics.robots import resolve_device
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "eager", "native", "triton")
+MODELS = ("beam", "lattice")
+# The backends each model has; 'auto' picks the fastest that works on the device.
+MODEL_BACKENDS = {"beam": ("auto", "eager"), "lattice": BACKENDS}
 
 
 def _positive(name: str, value: float) -> None:
@@ -31,6 +34,9 @@ class SimConfig:
     the field and the allowed range.
 
     Attributes:
+        model: 'beam' (the default: Voxelyze's rigid voxels joined by beam elements, the
+            paper's physics; docs/beam.md) or 'lattice' (the 8-corner-node spring
+            lattice; docs/physics.md).
         voxel_size: voxel edge L in metres.
         youngs_modulus: E of passive tissue and muscle, Pa.
         hard_modulus: E of the optional hard material, Pa.
@@ -53,10 +59,12 @@ class SimConfig:
         backend: 'eager' (tensor ops, the reference, any device), 'native' (the fused
             C++ CPU kernel), 'triton' (the fused GPU kernel; on CPU only under
             TRITON_INTERPRET=1, for testing), or 'auto' (native on CPU when it builds,
-            triton on CUDA when triton is installed, else eager).
+            triton on CUDA when triton is installed, else eager). The beam model has
+            only 'eager' so far ('auto' runs it); the kernels are the lattice's.
         chunk_size: robots simulated together; larger batches are split to bound memory.
     """
 
+    model: str = "lattice"
     voxel_size: float = 0.01
     youngs_modulus: float = 5e6
     hard_modulus: float = 5e8
@@ -68,6 +76,9 @@ class SimConfig:
     internal_damping: float = 1.0
     global_damping: float = 0.01
     floor_damping: float = 0.8
+    poisson_ratio: float = 0.35
+    self_collision: bool = True
+    collision_rebuild: int = 10
     dt_fraction: float = 0.9
     dt: float | None = None
     settle_time: float = 0.5
@@ -106,9 +117,21 @@ class SimConfig:
             raise ValueError(f"fitness: must be 'xy' or 'x', got {self.fitness!r}")
         if self.dtype not in _DTYPES:
             raise ValueError(f"dtype: must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
+        if self.model not in MODELS:
+            raise ValueError(f"model: must be one of {list(MODELS)}, got {self.model!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: must be one of {list(BACKENDS)}, got {self.backend!r}")
-        for name in ("check_every", "chunk_size"):
+        if self.backend not in MODEL_BACKENDS[self.model]:
+            having = [m for m in MODELS if self.backend in MODEL_BACKENDS[m]]
+            raise ValueError(
+                f"backend: {self.backend!r} does not exist for model={self.model!r} (it has "
+                f"{list(MODEL_BACKENDS[self.model])}); {self.backend!r} exists for "
+                f"model={having[0]!r}")
+        if not (isinstance(self.poisson_ratio, (int, float)) and 0 <= self.poisson_ratio < 0.5):
+            raise ValueError(f"poisson_ratio: must be in [0, 0.5), got {self.poisson_ratio!r}")
+        if not isinstance(self.self_collision, bool):
+            raise ValueError(f"self_collision: must be True or False, got {self.self_collision!r}")
+        for name in ("check_every", "chunk_size", "collision_rebuild"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name}: must be an int >= 1, got {value!r}")

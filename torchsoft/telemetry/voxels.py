@@ -15,7 +15,7 @@ import numpy as np
 import rerun as rr
 
 import torchsoft as ts
-from torchsoft.physics.lattice import build_lattice
+from torchsoft.physics.model import evaluation_steps
 from torchsoft.types import HARD, MUSCLE, PASSIVE
 
 MATERIAL_COLORS = {PASSIVE: (60, 130, 230), MUSCLE: (225, 60, 50), HARD: (130, 130, 130)}
@@ -41,7 +41,7 @@ def morphology_boxes(material: np.ndarray,
 
 def record_every_for(robots: ts.Robots, sim: ts.SimConfig, frames: int) -> int:
     """Steps between recorded frames so the longest robot gives about ``frames`` frames."""
-    steps = int(build_lattice(robots.to(sim.torch_device), sim).end_steps.max())
+    steps = int(evaluation_steps(robots, sim).max())
     return max(1, math.ceil(steps / max(frames, 1)))
 
 

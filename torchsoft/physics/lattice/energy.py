@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import DIRECTION_LENGTHS, Lattice, spring_slices, spring_sums
+from torchsoft.physics.lattice.lattice import DIRECTION_LENGTHS, Lattice, spring_slices, spring_sums
 from torchsoft.types import Tensor
 
 

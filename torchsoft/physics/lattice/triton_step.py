@@ -33,7 +33,7 @@ import triton
 import triton.language as tl
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import DIRECTIONS, Lattice, pad_cells
+from torchsoft.physics.lattice.lattice import DIRECTIONS, Lattice, pad_cells
 
 SQRT2 = tl.constexpr(1.4142135623730951)
 SQRT3 = tl.constexpr(1.7320508075688772)

@@ -16,7 +16,7 @@ from collections.abc import Callable
 import torch
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import DIRECTION_LENGTHS, Lattice, spring_slices, spring_sums
+from torchsoft.physics.lattice.lattice import DIRECTION_LENGTHS, Lattice, spring_slices, spring_sums
 from torchsoft.types import Tensor
 
 StepFn = Callable[[Lattice, Tensor, Tensor, Tensor, Tensor, Tensor, Tensor],

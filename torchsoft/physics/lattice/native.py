@@ -23,7 +23,7 @@ from pathlib import Path
 import torch
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import Lattice, pad_cells
+from torchsoft.physics.lattice.lattice import Lattice, pad_cells
 
 SOURCE = Path(__file__).with_name("native_step.cpp")
 # -fopenmp-simd honours the kernel's `omp simd` loops without an OpenMP runtime;

@@ -1,0 +1,145 @@
+"""The beam model against textbook mechanics: free fall, Euler-Bernoulli, Hooke, torsion."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+import torchsoft as ts
+from tests.physics.helpers import L, block, robots, vacuum
+from torchsoft.physics.beam import quaternion as qt
+from torchsoft.physics.beam.links import LinkTerms, link_forces, rest_history
+from torchsoft.physics.beam.model import BeamModel
+
+E, RHO = 5e6, 1e6
+EI = E * L**4 / 12
+M = RHO * L**3
+
+
+def beam_vacuum(**changes) -> ts.SimConfig:
+    return vacuum(model="beam", self_collision=False, **changes)
+
+
+def test_free_fall_matches_symplectic_euler_and_half_g_t_squared():
+    g, duration = 9.81, 0.5
+    cfg = beam_vacuum(gravity=(0.0, 0.0, -g), settle_time=0.0, cycles=1.0)
+    res = ts.simulate(robots(block(1, 1, 1), frequency=1 / duration), cfg)
+    n, dt = int(res.steps[0]), float(res.dt[0])
+    drop = float(res.displacement[0, 2]) * L
+    assert drop == pytest.approx(-g * dt * dt * n * (n + 1) / 2, rel=1e-9)
+    assert drop == pytest.approx(-0.5 * g * (n * dt) ** 2, rel=2.0 / n)
+    assert n * dt == pytest.approx(duration, abs=dt)
+
+
+def test_time_step_is_voxelyze_recommended_step_times_the_fraction():
+    # One radian of the stiffest axial mode, with E_hat = E / ((1 - 2 nu)(1 + nu)).
+    res = ts.simulate(robots(block(2, 1, 1)), ts.SimConfig(model="beam", cycles=0.0,
+                                                           settle_time=0.0))
+    e_hat = E / ((1 - 0.7) * 1.35)
+    assert float(res.dt[0]) == pytest.approx(0.9 / (2 * math.pi * math.sqrt(e_hat * L / M)),
+                                             rel=1e-6)
+    assert float(res.dt[0]) == pytest.approx(4.08e-4, abs=0.005e-4)
+
+
+def cantilever_tip(free: int, g: float, settle: float) -> float:
+    """Static sag of the tip voxel's centre of a one-voxel bar whose first voxel is clamped."""
+    material = block(free + 1, 1, 1)
+    fixed = torch.zeros_like(material, dtype=torch.bool)
+    fixed[0] = True
+    cfg = beam_vacuum(gravity=(0.0, 0.0, -g), internal_damping=1.0, global_damping=0.05,
+                      settle_time=settle, cycles=0.0)
+    res = ts.simulate(robots(material, fixed=fixed), cfg)
+    return float(L / 2 - res.voxel_centers[0, -1, 0, 0, 2])
+
+
+def euler_bernoulli_tip(free: int, g: float, clamp_offset: float) -> float:
+    """Tip deflection of an Euler-Bernoulli cantilever loaded by each voxel's weight at its
+    centre, clamped ``clamp_offset`` voxels beyond the clamped voxel's centre (0: at the
+    centre, 0.5: at its face)."""
+    w = M * g
+    ell = (free - clamp_offset) * L
+    return sum(w * a * a * (3 * ell - a) / (6 * EI)
+               for a in ((i - clamp_offset) * L for i in range(1, free + 1)))
+
+
+@pytest.mark.parametrize("free", [1, 3])
+def test_cantilever_matches_euler_bernoulli_from_the_clamped_voxel_centre(free):
+    # Beam elements between voxel centres carry exact Euler-Bernoulli bending, so the
+    # statics against a clamp at the clamped voxel's centre are exact (Voxelyze: 1.00);
+    # against a clamp at its face the bar looks softer, by ((n)/(n - 1/2))^3 roughly.
+    g = 0.05
+    tip = cantilever_tip(free, g, settle=0.8)
+    assert tip / euler_bernoulli_tip(free, g, 0.0) == pytest.approx(1.0, abs=0.005)
+    assert tip / euler_bernoulli_tip(free, g, 0.5) > 1.5
+
+
+def test_column_under_self_weight_shortens_as_hooke_says():
+    # A vertical one-voxel column on a clamped base voxel: link j carries the weight of
+    # the voxels above it, and each shortens by F L / (E A).
+    free, g = 6, 0.5
+    material = block(1, 1, free + 1)
+    fixed = torch.zeros_like(material, dtype=torch.bool)
+    fixed[:, :, 0] = True
+    cfg = beam_vacuum(gravity=(0.0, 0.0, -g), internal_damping=1.0, global_damping=0.05,
+                      settle_time=0.3, cycles=0.0)
+    res = ts.simulate(robots(material, fixed=fixed), cfg)
+    drop = (free + 0.5) * L - float(res.voxel_centers[0, 0, 0, -1, 2])
+    expected = M * g * L / (E * L * L) * free * (free + 1) / 2
+    assert drop == pytest.approx(expected, rel=0.005)
+
+
+def test_torsion_of_a_one_voxel_bar_oscillates_with_gj_over_l():
+    # A voxel twisted about its link to a clamped voxel rings at omega^2 = (GJ/L) / I,
+    # GJ/L = E L^3 / (12 (1 + nu)) (J = L^4/6) and I = m L^2 / 6.
+    material = block(2, 1, 1)
+    fixed = torch.zeros_like(material, dtype=torch.bool)
+    fixed[0] = True
+    cfg = beam_vacuum(settle_time=1.0, cycles=0.0)
+    model = BeamModel.build(robots(material, fixed=fixed), cfg)
+    state = model.rest_state()
+    twist = 0.01
+    q = state.q.clone()
+    q[0, 1, 0, 0], q[1, 1, 0, 0] = math.cos(twist / 2), math.sin(twist / 2)
+    state = dataclasses.replace(state, q=q)
+    frozen = torch.zeros(1, dtype=torch.bool)
+    angles = []
+    for k in range(400):
+        state = model.advance(state, frozen, k, 1)
+        angles.append(2 * math.atan2(float(state.q[1, 1, 0, 0]), float(state.q[0, 1, 0, 0])))
+    a = torch.tensor(angles)
+    s = torch.sign(a)
+    up = torch.nonzero((s[:-1] < 0) & (s[1:] >= 0)).flatten()
+    period = float(up[-1] - up[0]) / (len(up) - 1) * float(model.dt[0])
+    gj_over_l = E * L**3 / (12 * 1.35)
+    expected = 2 * math.pi / math.sqrt(gj_over_l / (M * L * L / 6))
+    assert period == pytest.approx(expected, rel=0.01)
+    assert float(a.abs().max()) == pytest.approx(twist, rel=1e-3)  # undamped
+
+
+def test_a_rigid_quarter_turn_gives_no_internal_force():
+    material = torch.zeros(3, 3, 2, dtype=torch.long)
+    material[:, 0, 0] = 1
+    material[0, :, 0] = 2
+    material[0, 0, 1] = 1
+    cfg = ts.SimConfig(model="beam", dtype="float64", floor=False)
+    model = BeamModel.build(robots(material), cfg)
+    state = model.rest_state()
+    # Turn the whole body 90 degrees about an oblique axis through a point.
+    axis = torch.tensor([1.0, 2.0, 2.0], dtype=torch.float64) / 3.0
+    half = math.pi / 4
+    turn = (torch.tensor(math.cos(half), dtype=torch.float64), *(axis * math.sin(half)))
+    x = tuple((state.x - 0.013).unbind(0))
+    x = torch.stack(qt.rotate(turn, x)) + 0.013
+    q = torch.stack(qt.multiply(turn, tuple(state.q.unbind(0))))
+    size = torch.ones_like(state.x[0])
+    f_a, m_a, f_b, m_b, _, strain = link_forces(model.body, LinkTerms.of(L, 0.35), x, q, size,
+                                                rest_history(model.body), L)
+    scale = E * L * L * 1e-12  # a force of E A times a strain of 1e-12
+    for vec in (f_a, f_b):
+        assert max(float(c.abs().max()) for c in vec) < scale
+    for vec in (m_a, m_b):
+        assert max(float(c.abs().max()) for c in vec) < scale * L
+    assert float(strain.abs().max()) < 1e-12

@@ -1,0 +1,226 @@
+"""Grid -> beam model: rigid voxels, face links, their stiffness, damping and time step.
+
+Each voxel is a rigid body of mass m = rho L^3 and moment of inertia I = m L^2 / 6
+(Voxelyze's isotropic approximation). Every pair of face neighbours is joined by one
+link, a linear 12-degree-of-freedom beam of length L and square cross-section L^2 with
+Young's modulus E_link = 2 E1 E2 / (E1 + E2) (the two halves in series) and
+G = E_link / (2 (1 + nu)). Its stiffness terms (Hiller & Lipson 2014; Voxelyze's
+CVX_MaterialLink) are
+
+    a1 = E A / L   = E L          axial                           [N/m]
+    a2 = G J / L   = E L^3 / (12 (1 + nu))  torsion, J = L^4 / 6   [N m]
+    b1 = 12 E I / L^3 = E L       transverse shear, I = L^4 / 12   [N/m]
+    b2 = 6 E I / L^2  = E L^2 / 2  shear-bending coupling          [N]
+    b3 = 2 E I / L    = E L^3 / 6  bending (4 E I / L = 2 b3)       [N m]
+
+Layout: the batch axis is innermost. Voxel fields live on a grid padded by one empty
+cell at the high end of each axis, ``[X+1, Y+1, Z+1, B]`` ("cells"), so that the link of
+every voxel towards +axis is one dense slice; link fields are ``[3, X, Y, Z, B]``, the
+first axis being the link's direction (0: +x, 1: +y, 2: +z) from cell (i, j, k).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+import torch.nn.functional as F
+
+from torchsoft.physics.config import SimConfig
+from torchsoft.physics.robots import Robots
+from torchsoft.types import HARD, MUSCLE, Tensor
+
+
+def pad_high(field: Tensor) -> Tensor:
+    """[X, Y, Z, ...] -> [X+1, Y+1, Z+1, ...], one zero cell appended along each grid axis."""
+    extra = field.dim() - 3
+    return F.pad(field, (0, 0) * extra + (0, 1, 0, 1, 0, 1))
+
+
+def neighbour(cells: Tensor, axis: int, grid: tuple[int, int, int]) -> Tensor:
+    """The padded-cell field of each link's +axis voxel: [..., X, Y, Z, B] slices of
+    ``cells`` [..., X+1, Y+1, Z+1, B] shifted by one along ``axis``."""
+    X, Y, Z = grid
+    lead = cells.dim() - 4
+    start = [0, 0, 0]
+    start[axis] = 1
+    index = (slice(None),) * lead + tuple(slice(s, s + n) for s, n in zip(start, grid,
+                                                                          strict=True))
+    return cells[index]
+
+
+def own(cells: Tensor, grid: tuple[int, int, int]) -> Tensor:
+    """The padded-cell field of each link's own (-axis end) voxel: [..., X, Y, Z, B]."""
+    lead = cells.dim() - 4
+    return cells[(slice(None),) * lead + tuple(slice(0, n) for n in grid)]
+
+
+def link_pairs(cells: Tensor, grid: tuple[int, int, int]) -> tuple[Tensor, Tensor]:
+    """(own end broadcast over the link axis, +axis ends stacked): [..., 1 | 3, X, Y, Z, B]."""
+    lead = cells.dim() - 4
+    a = own(cells, grid).unsqueeze(lead)
+    b = torch.stack([neighbour(cells, d, grid) for d in range(3)], dim=lead)
+    return a, b
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class BeamBody:
+    """Static per-robot quantities of B robots, batch axis innermost.
+
+    Attributes:
+        rest_x: [3, X+1, Y+1, Z+1, B] metres, voxel centres at rest (body on the floor).
+        present: [X+1, Y+1, Z+1, B] bool, the voxels (padding cells are empty).
+        movable: [X+1, Y+1, Z+1, B] 1.0 for free voxels, 0.0 for empty or clamped ones.
+        link_E: [3, X, Y, Z, B] Pa, each link's E (0 where no link).
+        link_sqrt_E: [3, X, Y, Z, B] sqrt(Pa), its square root (for the dashpots).
+        damping_rate: [X+1, Y+1, Z+1, B] 1/(s sqrt(kg)) ... Voxelyze's link damping multiplier
+            2 zeta_int sqrt(m) / dt, per voxel (kg^0.5 / s).
+        global_c: [X+1, Y+1, Z+1, B] N s/m, zeta_g 2 sqrt(m E L) on the velocity.
+        global_c_rot: [X+1, Y+1, Z+1, B] N m s, zeta_g 2 sqrt(I E L^3) on the angular velocity.
+        floor_k: [X+1, Y+1, Z+1, B] N/m, the floor's penetration stiffness 2 E L (0 without).
+        floor_c: [X+1, Y+1, Z+1, B] N s/m, zeta_c 2 sqrt(m E L) on the normal velocity.
+        actuation: [X+1, Y+1, Z+1, B] muscle amplitude (0 elsewhere).
+        sin_phase, cos_phase: [X+1, Y+1, Z+1, B] sin and cos of 2 pi phase (0 for non-muscle).
+        dt: [B] s, time step per robot.
+        frequency: [B] Hz.
+        settle_steps: [B] long, the step at which the settle ends.
+        end_steps: [B] long, the step at which the robot's evaluation ends.
+        exists: [B] bool, robots with at least one voxel.
+    """
+
+    rest_x: Tensor
+    present: Tensor
+    movable: Tensor
+    link_E: Tensor
+    link_sqrt_E: Tensor
+    damping_rate: Tensor
+    global_c: Tensor
+    global_c_rot: Tensor
+    floor_k: Tensor
+    floor_c: Tensor
+    actuation: Tensor
+    sin_phase: Tensor
+    cos_phase: Tensor
+    dt: Tensor
+    frequency: Tensor
+    settle_steps: Tensor
+    end_steps: Tensor
+    exists: Tensor
+
+    @property
+    def batch_size(self) -> int:
+        return self.dt.shape[0]
+
+    @property
+    def grid(self) -> tuple[int, int, int]:
+        return tuple(self.link_E.shape[1:4])  # type: ignore[return-value]
+
+    @property
+    def link_mask(self) -> Tensor:
+        """[3, X, Y, Z, B] bool, the links that exist."""
+        return self.link_E > 0
+
+    def take(self, index: Tensor) -> BeamBody:
+        """The robots ``index`` ([B'] long), in that order (every field's last axis)."""
+        return BeamBody(**{f.name: getattr(self, f.name)[..., index].contiguous()
+                           for f in dataclasses.fields(self)})
+
+
+def recommended_dt(link_E: Tensor, cell_E: Tensor, mass: float, voxel_size: float,
+                   poisson_ratio: float) -> Tensor:
+    """Voxelyze's recommended step per robot: one radian of its stiffest axial mode.
+
+    dt = 1 / (2 pi sqrt(k_max / m)), with k = E_hat L^2 / L the link's axial stiffness at
+    rest, E_hat = E / ((1 - 2 nu)(1 + nu)) the constrained (p-wave) modulus, and m the
+    smaller of the two voxel masses. A robot without links uses E L / m of its voxels.
+    At E = 5 MPa, nu = 0.35, L = 1 cm, m = 1 kg: E_hat = 12.35 MPa, k = 1.235e5 N/m,
+    dt = 4.53e-4 s, and 0.9 of that is 4.08e-4 s.
+
+    Args:
+        link_E: [3, X, Y, Z, B] Pa (0 where no link).
+        cell_E: [X, Y, Z, B] Pa (0 where empty).
+
+    Returns:
+        [B] seconds (1.0 for a robot without voxels).
+    """
+    e_hat = 1.0 / ((1.0 - 2.0 * poisson_ratio) * (1.0 + poisson_ratio))
+    k_link = (link_E * e_hat * voxel_size).flatten(0, 3).amax(0)  # [B]
+    k_voxel = (cell_E * voxel_size).flatten(0, 2).amax(0)
+    k = torch.where(k_link > 0, k_link, k_voxel)
+    dt = 1.0 / (2.0 * math.pi * torch.sqrt(k / mass).clamp_min(1e-300))
+    return torch.where(k > 0, dt, torch.ones_like(dt))
+
+
+def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
+    """The beam model of a batch of robots under ``cfg`` (dtype and device from cfg)."""
+    dev, dt_ = cfg.torch_device, cfg.torch_dtype
+    L = cfg.voxel_size
+    material = robots.material.to(dev).permute(1, 2, 3, 0)  # [X, Y, Z, B]
+    X, Y, Z, B = material.shape
+    grid = (X, Y, Z)
+    present = material > 0
+    cell_E = torch.where(material == HARD, cfg.hard_modulus, cfg.youngs_modulus).to(dt_) * present
+    m = cfg.density * L**3
+    inertia = m * L * L / 6.0
+
+    cells_E = pad_high(cell_E)  # [X+1, Y+1, Z+1, B]
+    e_a, e_b = link_pairs(cells_E, grid)  # [1, X, Y, Z, B], [3, X, Y, Z, B]
+    link_E = torch.where((e_a > 0) & (e_b > 0), 2 * e_a * e_b / (e_a + e_b).clamp_min(1e-30),
+                         torch.zeros_like(e_b))
+
+    cells_present = pad_high(present)
+    fixed = torch.zeros_like(present) if robots.fixed is None else (
+        robots.fixed.to(dev).permute(1, 2, 3, 0) & present)
+    movable = (cells_present & ~pad_high(fixed)).to(dt_)
+
+    if cfg.dt is not None:
+        dt = torch.full((B,), cfg.dt, device=dev, dtype=dt_)
+    else:
+        dt = cfg.dt_fraction * recommended_dt(link_E, cell_E, m, L, cfg.poisson_ratio)
+    frequency = robots.frequency.to(dev, dt_)
+    exists = present.flatten(0, 2).any(0)
+    duration = cfg.settle_time + cfg.cycles / frequency.double()
+    end_steps = torch.ceil(duration / dt.double() - 1e-9).long()
+    settle_steps = torch.round(cfg.settle_time / dt.double()).long()
+    end_steps = torch.where(exists, end_steps, 0)
+
+    sqrt_mel = torch.sqrt(m * cells_E * L)  # sqrt(m E L), 0 where empty
+    sqrt_iel3 = torch.sqrt(inertia * cells_E * L**3)
+    floor_k = 2.0 * cells_E * L if cfg.floor else torch.zeros_like(cells_E)
+    floor_c = cfg.floor_damping * 2.0 * sqrt_mel if cfg.floor else torch.zeros_like(cells_E)
+    damping_rate = (2.0 * math.sqrt(m) * cfg.internal_damping) * cells_present.to(dt_) / dt
+
+    # Rest positions: cell (i, j, k) centred at ((i+.5)L, (j+.5)L, (k+.5)L); with a floor,
+    # the body is lowered so that its lowest voxel rests on z = 0. Padding cells sit at
+    # their grid places too, so that every link slice holds finite numbers.
+    axes = [(torch.arange(n + 1, device=dev, dtype=dt_) + 0.5) * L for n in grid]
+    gx, gy, gz = torch.meshgrid(*axes, indexing="ij")
+    rest_x = torch.stack([gx, gy, gz])[..., None].expand(3, X + 1, Y + 1, Z + 1, B).clone()
+    if cfg.floor:
+        kz = torch.arange(Z, device=dev).view(1, 1, Z, 1).expand_as(material)
+        lowest = torch.where(present, kz, Z).flatten(0, 2).amin(0)
+        rest_x[2] -= torch.where(exists, lowest, 0).to(dt_) * L
+
+    muscle = pad_high((material == MUSCLE).to(dt_))
+    angle = (2 * math.pi) * pad_high(robots.phase.to(dev, torch.float64).permute(1, 2, 3, 0))
+    return BeamBody(
+        rest_x=rest_x,
+        present=cells_present,
+        movable=movable,
+        link_E=link_E,
+        link_sqrt_E=torch.sqrt(link_E),
+        damping_rate=damping_rate,
+        global_c=cfg.global_damping * 2.0 * sqrt_mel,
+        global_c_rot=cfg.global_damping * 2.0 * sqrt_iel3,
+        floor_k=floor_k,
+        floor_c=floor_c,
+        actuation=cfg.amplitude * muscle,
+        sin_phase=torch.sin(angle).to(dt_) * muscle,
+        cos_phase=torch.cos(angle).to(dt_) * muscle,
+        dt=dt,
+        frequency=frequency,
+        settle_steps=settle_steps,
+        end_steps=end_steps,
+        exists=exists,
+    )

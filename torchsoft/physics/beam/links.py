@@ -1,0 +1,176 @@
+"""Forces and moments of the face links, computed in each link's own frame.
+
+For a link from voxel a (at the -axis end) to voxel b (+axis), every quantity is taken
+into the frame of voxel a with the link's axis turned onto +x (Voxelyze's ``toAxisX``),
+then turned once more by the shortest rotation that puts the chord from a to b on +x.
+In that frame the common rigid rotation of the pair is gone and what is left is small
+whenever the material is strained little, however far the pair has turned:
+
+    e  = |d| - L0            axial extension, L0 = (s_a + s_b) L / 2 (rest size from
+                             the two voxels' actuation factors)
+    t1 = rotvec(q_align)                   voxel a's rotation relative to the chord
+    t2 = rotvec(q_align conj(qa') qb')     voxel b's rotation relative to the chord
+
+with the beam terms of body.py (chord offsets are zero in this frame):
+
+    F_a = ( E A e / L0,  -b2 (t1z + t2z),  b2 (t1y + t2y) ),   F_b = -F_a
+    M_a = ( a2 (t2x - t1x),  -b3 (2 t1y + t2y),  -b3 (2 t1z + t2z) )
+    M_b = ( a2 (t1x - t2x),  -b3 (t1y + 2 t2y),  -b3 (t1z + 2 t2z) )
+
+Damping (Voxelyze's "bond" damping) acts on the change of (e, t1, t2) since the last
+step, a finite-difference rate in the link's co-rotating frame, so rigid motion is never
+damped: with half-deltas de = (e - e_old)/2 and dt_i = (t_i - t_i,old)/2 and each end's
+multiplier D = 2 zeta_int sqrt(m) / dt,
+
+    p   = ( sqrt(a1) de,  -sqrt(b2 L/2) (dt1z + dt2z),  sqrt(b2 L/2) (dt1y + dt2y) )
+    F_a += D_a p,  F_b -= D_b p
+    M_a -= D_a/2 ( -sqrt(a2 L^2/6) (dt2x - dt1x),  sqrt(b3 L^2/6) (2 dt1y + dt2y),
+                   sqrt(b3 L^2/6) (2 dt1z + dt2z) )
+    M_b -= D_b/2 (  sqrt(a2 L^2/6) (dt2x - dt1x),  sqrt(b3 L^2/6) (dt1y + 2 dt2y),
+                   sqrt(b3 L^2/6) (dt1z + 2 dt2z) )
+
+Finally all four vectors are turned back to the world frame by the link frame's
+orientation (qa' conj(q_align)). Where Voxelyze switches between a small-angle frame
+(voxel a's) and this chord frame with hysteresis, this model always uses the chord
+frame: the two agree to first order, and one formula has no per-link branch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+
+from torchsoft.physics.beam import quaternion as qt
+from torchsoft.physics.beam.body import BeamBody, link_pairs
+from torchsoft.physics.beam.quaternion import Quat, Vec
+from torchsoft.types import Tensor
+
+_H = math.sqrt(0.5)
+# Per link axis, the rotation P from the "link along +x" frame to the voxel's own frame:
+# identity for x, +90 degrees about z for y (x -> y), -90 degrees about y for z (x -> z).
+AXIS_FRAMES = ((1.0, 0.0, 0.0, 0.0), (_H, 0.0, 0.0, _H), (_H, 0.0, -_H, 0.0))
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class LinkTerms:
+    """Beam coefficients of one material, per unit Young's modulus (multiply by E or sqrt E).
+
+    a1, b1 [m], b2 [m^2], b3, a2 [m^3]; the dashpot terms are sqrt(k * inertia/mass) per
+    sqrt(E): sq_a1 = sqrt(a1), sq_b2 = sqrt(b2 L / 2), sq_a2 = sqrt(a2 L^2 / 6),
+    sq_b3 = sqrt(b3 L^2 / 6).
+    """
+
+    area: float
+    a2: float
+    b2: float
+    b3: float
+    sq_a1: float
+    sq_a2: float
+    sq_b2: float
+    sq_b3: float
+
+    @staticmethod
+    def of(voxel_size: float, poisson_ratio: float) -> LinkTerms:
+        L = voxel_size
+        a1, b2, b3 = L, L * L / 2.0, L**3 / 6.0
+        a2 = L**3 / (12.0 * (1.0 + poisson_ratio))
+        return LinkTerms(area=L * L, a2=a2, b2=b2, b3=b3, sq_a1=math.sqrt(a1),
+                         sq_a2=math.sqrt(a2 * L * L / 6.0), sq_b2=math.sqrt(b2 * L / 2.0),
+                         sq_b3=math.sqrt(b3 * L * L / 6.0))
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class LinkHistory:
+    """Each link's deformation at the previous step, for the finite-difference damping.
+
+    Attributes:
+        extension: [3, X, Y, Z, B] metres, e = |d| - L0.
+        rot_a: [3 (xyz), 3, X, Y, Z, B] radians, t1.
+        rot_b: [3 (xyz), 3, X, Y, Z, B] radians, t2.
+    """
+
+    extension: Tensor
+    rot_a: Tensor
+    rot_b: Tensor
+
+
+def rest_history(body: BeamBody) -> LinkHistory:
+    """The history of an unstrained body: zero extension and rotations."""
+    e = torch.zeros_like(body.link_E)
+    return LinkHistory(extension=e, rot_a=torch.zeros((3, *e.shape), dtype=e.dtype,
+                                                      device=e.device),
+                       rot_b=torch.zeros((3, *e.shape), dtype=e.dtype, device=e.device))
+
+
+def _axis_frames(like: Tensor) -> Quat:
+    """The AXIS_FRAMES as four [3, 1, 1, 1, 1] tensors."""
+    t = torch.tensor(AXIS_FRAMES, dtype=like.dtype, device=like.device).T.reshape(4, 3, 1, 1, 1, 1)
+    return tuple(t.unbind(0))  # type: ignore[return-value]
+
+
+def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Tensor,
+                history: LinkHistory, voxel_size: float
+                ) -> tuple[Vec, Vec, Vec, Vec, LinkHistory, Tensor]:
+    """World-frame forces and moments of every link on its two voxels.
+
+    Args:
+        x: [3, X+1, Y+1, Z+1, B] voxel centres, metres.
+        q: [4, X+1, Y+1, Z+1, B] voxel orientations (w, x, y, z).
+        size: [X+1, Y+1, Z+1, B] each voxel's rest-size factor s(t).
+        history: the links' deformation at the previous step.
+
+    Returns:
+        F_a, M_a (on the -axis voxel), F_b, M_b (on the +axis voxel): vectors of
+        [3, X, Y, Z, B] tensors; the new history; and each link's axial strain e/L0
+        [3, X, Y, Z, B].
+    """
+    grid = body.grid
+    x_a, x_b = link_pairs(x, grid)  # [3, 1 | 3, X, Y, Z, B]
+    q_a, q_b = link_pairs(q, grid)
+    s_a, s_b = link_pairs(size, grid)
+    frame = _axis_frames(x)
+    qa = qt.multiply(tuple(q_a.unbind(0)), frame)  # voxel a's frame, link axis on +x
+    qb = qt.multiply(tuple(q_b.unbind(0)), frame)
+    d = qt.rotate_inverse(qa, tuple((x_b - x_a).unbind(0)))  # b from a, in qa's frame
+    q_rel = qt.multiply(qt.conjugate(qa), qb)
+
+    length = torch.sqrt((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).clamp_min(qt.TINY))
+    inv_len = 1.0 / length
+    q_align = qt.align_to_x((d[0] * inv_len, d[1] * inv_len, d[2] * inv_len))
+    t1 = qt.to_rotation_vector(q_align)
+    t2 = qt.to_rotation_vector(qt.multiply(q_align, q_rel))
+    rest = 0.5 * voxel_size * (s_a + s_b)  # [3, X, Y, Z, B]
+    e = length - rest
+    strain = e / rest
+
+    E, sE = body.link_E, body.link_sqrt_E
+    b2, b3, a2 = E * terms.b2, E * terms.b3, E * terms.a2
+    f_a = [E * terms.area * strain, -b2 * (t1[2] + t2[2]), b2 * (t1[1] + t2[1])]
+    m_a = [a2 * (t2[0] - t1[0]), -b3 * (2 * t1[1] + t2[1]), -b3 * (2 * t1[2] + t2[2])]
+    m_b = [a2 * (t1[0] - t2[0]), -b3 * (t1[1] + 2 * t2[1]), -b3 * (t1[2] + 2 * t2[2])]
+    f_b = [-f for f in f_a]
+
+    de = 0.5 * (e - history.extension)
+    r1 = [0.5 * (t1[i] - history.rot_a[i]) for i in range(3)]
+    r2 = [0.5 * (t2[i] - history.rot_b[i]) for i in range(3)]
+    sq_b2 = sE * terms.sq_b2
+    sq_b3 = sE * terms.sq_b3
+    sq_a2 = sE * terms.sq_a2
+    p = (sE * terms.sq_a1 * de, -sq_b2 * (r1[2] + r2[2]), sq_b2 * (r1[1] + r2[1]))
+    ra, rb = link_pairs(body.damping_rate, grid)  # [1 | 3, X, Y, Z, B]
+    twist = sq_a2 * (r2[0] - r1[0])
+    damp_ma = (-twist, sq_b3 * (2 * r1[1] + r2[1]), sq_b3 * (2 * r1[2] + r2[2]))
+    damp_mb = (twist, sq_b3 * (r1[1] + 2 * r2[1]), sq_b3 * (r1[2] + 2 * r2[2]))
+    half_a, half_b = 0.5 * ra, 0.5 * rb
+    for i in range(3):
+        f_a[i] = f_a[i] + ra * p[i]
+        f_b[i] = f_b[i] - rb * p[i]
+        m_a[i] = m_a[i] - half_a * damp_ma[i]
+        m_b[i] = m_b[i] - half_b * damp_mb[i]
+
+    to_world = qt.multiply(qa, qt.conjugate(q_align))
+    history = LinkHistory(extension=e, rot_a=torch.stack(t1), rot_b=torch.stack(t2))
+    return (qt.rotate(to_world, tuple(f_a)), qt.rotate(to_world, tuple(m_a)),
+            qt.rotate(to_world, tuple(f_b)), qt.rotate(to_world, tuple(m_b)), history, strain)

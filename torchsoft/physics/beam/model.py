@@ -1,0 +1,141 @@
+"""The beam model behind simulate.py's model interface: build, advance, read out.
+
+simulate.py drives every model through the same small surface (see
+torchsoft/physics/model.py): per-robot dt and step counts, a rest state, ``advance``
+by n steps with some robots frozen, the centre of mass, voxel centres, divergence
+containment and trace frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from torchsoft.physics.beam import collision
+from torchsoft.physics.beam.body import BeamBody, build_body, link_pairs, own
+from torchsoft.physics.beam.step import BeamState, make_step, rest_state
+from torchsoft.physics.config import SimConfig
+from torchsoft.physics.robots import Robots
+from torchsoft.types import Tensor
+
+
+class BeamModel:
+    """B robots as rigid voxels joined by beams (one chunk of a batch)."""
+
+    name = "beam"
+
+    def __init__(self, body: BeamBody, cfg: SimConfig,
+                 pairs: collision.CollisionPairs | None) -> None:
+        self.body = body
+        self.cfg = cfg
+        self.pairs = pairs
+        self._step = make_step(body, cfg)
+        self._near: collision.NearList | None = None
+
+    @staticmethod
+    def build(robots: Robots, cfg: SimConfig) -> BeamModel:
+        body = build_body(robots, cfg)
+        pairs = collision.candidate_pairs(robots, cfg) if cfg.self_collision else None
+        return BeamModel(body, cfg, pairs)
+
+    # -- per-robot schedule ----------------------------------------------------------------
+    @property
+    def batch_size(self) -> int:
+        return self.body.batch_size
+
+    @property
+    def dt(self) -> Tensor:
+        return self.body.dt
+
+    @property
+    def end_steps(self) -> Tensor:
+        return self.body.end_steps
+
+    @property
+    def settle_steps(self) -> Tensor:
+        return self.body.settle_steps
+
+    @property
+    def exists(self) -> Tensor:
+        return self.body.exists
+
+    def take(self, index: Tensor) -> BeamModel:
+        pairs = None if self.pairs is None else self.pairs.take(index)
+        return BeamModel(self.body.take(index), self.cfg, pairs)
+
+    # -- dynamics --------------------------------------------------------------------------
+    def rest_state(self) -> BeamState:
+        return rest_state(self.body)
+
+    def advance(self, state: BeamState, frozen: Tensor, k0: int, n: int) -> BeamState:
+        """Advance from step k0 by n steps; frozen robots ([B] bool) do not move."""
+        body, cfg = self.body, self.cfg
+        dt64, f64 = body.dt.double(), body.frequency.double()
+        for k in range(k0, k0 + n):
+            t = k * dt64
+            running = (k < body.end_steps) & ~frozen
+            angle = (2 * torch.pi) * torch.frac(f64 * t)
+            actuating = (t >= cfg.settle_time - 1e-12).to(body.dt.dtype)
+            contact = None
+            if self.pairs is not None:
+                if self._near is None or k % cfg.collision_rebuild == 0:
+                    self._near = collision.near_list(self.pairs, state.x, cfg)
+                near = self._near
+
+                def contact(x, v, size, near=near):
+                    return collision.contact_forces(near, x, v, size, cfg)
+
+            state = self._step(state, torch.sin(angle).to(body.dt.dtype),
+                               torch.cos(angle).to(body.dt.dtype), actuating,
+                               body.dt * running, contact)
+        return state
+
+    # -- read-out --------------------------------------------------------------------------
+    def center_of_mass(self, state: BeamState) -> Tensor:
+        """[3, B] mean voxel centre (equal voxel masses), float64, with a sequential sum so
+        that a robot's result is bit-identical whatever else is in the batch."""
+        present = own(self.body.present, self.body.grid).flatten(0, 2).double()  # [N, B]
+        x = own(state.x, self.body.grid).flatten(1, 3).double()  # [3, N, B]
+        count = present.cumsum(0)[-1].clamp_min(1.0)
+        return (x * present).cumsum(1)[:, -1] / count
+
+    def voxel_centers(self, state: BeamState) -> Tensor:
+        """[3, X, Y, Z, B] voxel centres, NaN where empty."""
+        grid = self.body.grid
+        return torch.where(own(self.body.present, grid), own(state.x, grid), torch.nan)
+
+    def max_strain(self, x: Tensor) -> Tensor:
+        """[B] the largest |length / L - 1| over each robot's links."""
+        a, b = link_pairs(x, self.body.grid)
+        d = b - a
+        strain = ((d * d).sum(0).sqrt() / self.cfg.voxel_size - 1).abs()
+        strain = torch.where(self.body.link_mask, strain, 0.0)
+        return strain.flatten(0, 3).amax(0)
+
+    def contain(self, state: BeamState, diverged: Tensor) -> tuple[BeamState, Tensor]:
+        """Mark robots with non-finite state or runaway strain diverged; reset and freeze them."""
+        finite = torch.ones_like(diverged)
+        for t in (state.x, state.v, state.q, state.w):
+            finite &= torch.isfinite(t).flatten(0, -2).all(0)
+        safe_x = torch.where(finite, state.x, self.body.rest_x)
+        diverged = diverged | ~finite | (self.max_strain(safe_x) > self.cfg.max_strain)
+        rest = self.rest_state()
+
+        def reset(now, initial):
+            return torch.where(diverged, initial, now)
+
+        history = dataclasses.replace(
+            state.history, **{f.name: reset(getattr(state.history, f.name),
+                                            getattr(rest.history, f.name))
+                              for f in dataclasses.fields(state.history)})
+        state = BeamState(x=reset(state.x, rest.x), v=reset(state.v, rest.v),
+                          q=reset(state.q, rest.q), w=reset(state.w, rest.w),
+                          static=reset(state.static, rest.static), history=history)
+        return state, diverged
+
+    def frame(self, state: BeamState) -> dict[str, Tensor]:
+        """One trace frame: voxel centres [3, X, Y, Z, B] and orientations [4, X, Y, Z, B]."""
+        grid = self.body.grid
+        return {"positions": own(state.x, grid).clone(),
+                "orientations": own(state.q, grid).clone()}

@@ -1,0 +1,64 @@
+"""The shape every physics model presents to simulate.py, and the table of models.
+
+A model is built from a chunk of robots and a SimConfig; simulate.py then runs the
+evaluation (settle, events, divergence, fitness) through this small surface only:
+
+    model.dt, model.end_steps, model.settle_steps, model.exists   [B] per robot
+    model.take(index)                     the robots `index`, in that order
+    state = model.rest_state()            every robot at rest on the floor
+    state = model.advance(state, frozen, k0, n)   n steps from step k0
+    model.center_of_mass(state)           [3, B] float64
+    model.voxel_centers(state)            [3, X, Y, Z, B], NaN where empty
+    state, diverged = model.contain(state, diverged)
+    model.frame(state)                    a trace frame: dict of [..., B] tensors
+
+Models: 'beam' (physics/beam/, the default: Voxelyze's rigid voxels and beams) and
+'lattice' (physics/lattice/: the 8-corner-node spring lattice).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from torchsoft.physics.config import SimConfig
+from torchsoft.physics.robots import Robots
+from torchsoft.types import Tensor
+
+
+class Model(Protocol):
+    name: str
+
+    @property
+    def batch_size(self) -> int: ...
+    @property
+    def dt(self) -> Tensor: ...
+    @property
+    def end_steps(self) -> Tensor: ...
+    @property
+    def settle_steps(self) -> Tensor: ...
+    @property
+    def exists(self) -> Tensor: ...
+
+    def take(self, index: Tensor) -> Model: ...
+    def rest_state(self) -> Any: ...
+    def advance(self, state: Any, frozen: Tensor, k0: int, n: int) -> Any: ...
+    def center_of_mass(self, state: Any) -> Tensor: ...
+    def voxel_centers(self, state: Any) -> Tensor: ...
+    def contain(self, state: Any, diverged: Tensor) -> tuple[Any, Tensor]: ...
+    def frame(self, state: Any) -> dict[str, Tensor]: ...
+
+
+def build_model(robots: Robots, cfg: SimConfig) -> Model:
+    """The model ``cfg.model`` of a chunk of robots."""
+    if cfg.model == "beam":
+        from torchsoft.physics.beam.model import BeamModel
+
+        return BeamModel.build(robots, cfg)
+    from torchsoft.physics.lattice.model import LatticeModel
+
+    return LatticeModel.build(robots, cfg)
+
+
+def evaluation_steps(robots: Robots, cfg: SimConfig) -> Tensor:
+    """[B] long, the number of steps of each robot's evaluation under ``cfg``."""
+    return build_model(robots.to(cfg.torch_device), cfg).end_steps
