@@ -1,13 +1,15 @@
 #!/usr/bin/env python
 """Physics (and genome) throughput at the paper's settings, printed as JSON.
 
-    python scripts/bench.py [--quick] [--threads N] [--backend auto|eager|native]
-                            [--device cpu|cuda] [--dtype float32|float64] [--no-genome]
+    python scripts/bench.py [--quick] [--threads N] [--model beam|lattice]
+                            [--backend auto|eager|native] [--device cpu|cuda]
+                            [--dtype float32|float64] [--no-genome]
 
 Bodies are random viable CPPN bodies (the initial population of the evolution), with
 random controllers. An evaluation is the paper's: 0.5 s settle, then 20 cycles at each
 robot's own frequency. ``--quick`` runs 2 cycles and scales evaluations/s by the
-step count, so the figure stays an estimate of full evaluations.
+step count, so the figure stays an estimate of full evaluations. "Nodes" are what the
+model integrates: corner nodes for the lattice, voxels (rigid bodies) for the beam model.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import torchsoft as ts  # noqa: E402
 from torchsoft.body import express  # noqa: E402
 from torchsoft.genome import GenomeConfig, init_population  # noqa: E402
 from torchsoft.physics.lattice.lattice import build_lattice  # noqa: E402
+from torchsoft.physics.model import evaluation_steps  # noqa: E402
 from torchsoft.physics.simulate import resolve_backend  # noqa: E402
 
 CASES = ((5, 25), (5, 750), (10, 25))
@@ -45,8 +48,12 @@ def random_bodies(resolution: int, count: int, seed: int = 0) -> ts.Robots:
 def bench_physics(resolution: int, count: int, cfg: ts.SimConfig, repeats: int) -> dict:
     robots = random_bodies(resolution, count)
     full = ts.SimConfig(**{**cfg.__dict__, "cycles": 20.0})
-    lat = build_lattice(robots, full.replace(device="cpu"))
-    nodes = (lat.mass > 0).flatten(0, 2).sum(0).double()  # [B]
+    if cfg.model == "lattice":
+        lat = build_lattice(robots, full.replace(device="cpu"))
+        nodes = (lat.mass > 0).flatten(0, 2).sum(0).double()  # [B]
+    else:
+        nodes = robots.present.flatten(1).sum(1).double()  # [B] voxels
+    full_steps = evaluation_steps(robots, full.replace(device="cpu")).double()
     ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
     times, res = [], None
     for _ in range(repeats):
@@ -57,7 +64,6 @@ def bench_physics(resolution: int, count: int, cfg: ts.SimConfig, repeats: int) 
         times.append(time.perf_counter() - t0)
     wall = statistics.median(times)
     steps = res.steps.double().cpu()
-    full_steps = lat.end_steps.double()
     scale = float(full_steps.sum() / steps.sum())  # quick runs -> full evaluations
     node_steps = float((nodes * steps).sum())
     return {
@@ -78,6 +84,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="2 cycles instead of 20")
     ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    ap.add_argument("--model", default="beam", choices=["beam", "lattice"])
     ap.add_argument("--backend", default="auto")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--dtype", default="float32")
@@ -87,13 +94,14 @@ def main() -> None:
     ap.add_argument("--no-genome", action="store_true", help="skip the genome figures")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    cfg = ts.SimConfig(backend=args.backend, device=args.device, dtype=args.dtype,
-                       cycles=2.0 if args.quick else 20.0)
+    cfg = ts.SimConfig(model=args.model, backend=args.backend, device=args.device,
+                       dtype=args.dtype, cycles=2.0 if args.quick else 20.0)
     out = {
         "machine": {"cpu": _cpu_name(), "cores": _cores(), "torch_threads": args.threads,
                     "torch": torch.__version__, "python": platform.python_version()},
-        "settings": {"backend": args.backend, "device": args.device, "dtype": args.dtype,
-                     "quick": args.quick, "cycles": cfg.cycles, "settle_time": cfg.settle_time},
+        "settings": {"model": args.model, "backend": args.backend, "device": args.device,
+                     "dtype": args.dtype, "quick": args.quick, "cycles": cfg.cycles,
+                     "settle_time": cfg.settle_time},
         "physics": [],
     }
     for case in args.cases.split(","):

@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     sim_fields = {f.name for f in dataclasses.fields(ts.SimConfig)}
     sim_meta = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["sim"].items()
                 if k in sim_fields}
+    sim_meta.setdefault("model", "lattice")  # champions saved before the beam model existed
     if args.device is not None:
         sim_meta["device"] = args.device
     sim = ts.SimConfig(**sim_meta)

@@ -1,5 +1,6 @@
 """A run killed with SIGKILL at arbitrary moments and relaunched equals an uninterrupted run."""
 
+import json
 import os
 import signal
 import subprocess
@@ -140,6 +141,14 @@ def test_resume_with_other_settings_names_the_key(tmp_path, settings, toy):
     run_evolution(settings(generations=2), tmp_path, evaluate=toy)
     with pytest.raises(ValueError, match="protection: the checkpoint"):
         run_evolution(settings(generations=4, protection="none"), tmp_path, evaluate=toy)
+
+
+def test_resume_with_another_physics_model_names_sim_model(tmp_path, settings, toy):
+    run_evolution(settings(generations=2), tmp_path, evaluate=toy)
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["model"] == run["sim"]["model"] == "beam"  # the default
+    with pytest.raises(ValueError, match="^sim.model: the checkpoint .* sim.model='beam'"):
+        run_evolution(settings(generations=4, sim={"model": "lattice"}), tmp_path, evaluate=toy)
 
 
 def test_unreadable_checkpoint_is_a_clear_error(tmp_path, settings, toy):

@@ -130,16 +130,16 @@ def test_a_rigid_quarter_turn_gives_no_internal_force():
     # Turn the whole body 90 degrees about an oblique axis through a point.
     axis = torch.tensor([1.0, 2.0, 2.0], dtype=torch.float64) / 3.0
     half = math.pi / 4
-    turn = (torch.tensor(math.cos(half), dtype=torch.float64), *(axis * math.sin(half)))
-    x = tuple((state.x - 0.013).unbind(0))
-    x = torch.stack(qt.rotate(turn, x)) + 0.013
-    q = torch.stack(qt.multiply(turn, tuple(state.q.unbind(0))))
+    turn = torch.cat([torch.tensor([math.cos(half)], dtype=torch.float64), axis * math.sin(half)])
+    turn = turn.view(4, 1, 1, 1, 1)
+    x = qt.rotate(turn, state.x - 0.013) + 0.013
+    q = qt.multiply(turn, state.q)
     size = torch.ones_like(state.x[0])
     f_a, m_a, f_b, m_b, _, strain = link_forces(model.body, LinkTerms.of(L, 0.35), x, q, size,
                                                 rest_history(model.body), L)
     scale = E * L * L * 1e-12  # a force of E A times a strain of 1e-12
-    for vec in (f_a, f_b):
-        assert max(float(c.abs().max()) for c in vec) < scale
-    for vec in (m_a, m_b):
-        assert max(float(c.abs().max()) for c in vec) < scale * L
+    for force in (f_a, f_b):
+        assert float(force.abs().max()) < scale
+    for moment in (m_a, m_b):
+        assert float(moment.abs().max()) < scale * L
     assert float(strain.abs().max()) < 1e-12

@@ -5,15 +5,19 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench.py"
 
 
-def test_bench_prints_consistent_json():
+@pytest.mark.parametrize("model", ["beam", "lattice"])
+def test_bench_prints_consistent_json(model):
     out = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--no-genome", "--threads", "1",
-                          "--cases", "3x4", "--repeats", "1"],
+                          "--cases", "3x4", "--repeats", "1", "--model", model],
                          capture_output=True, text=True, check=True).stdout
     report = json.loads(out)
-    assert report["settings"]["ran"] in ("native", "eager")
+    assert report["settings"]["model"] == model
+    assert report["settings"]["ran"] in (("eager",) if model == "beam" else ("native", "eager"))
     (case,) = report["physics"]
     assert (case["R"], case["B"], case["diverged"]) == (3, 4, 0)
     assert case["evaluations_per_s"] > 0 and case["node_steps_per_s"] > 0

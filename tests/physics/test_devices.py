@@ -17,7 +17,8 @@ cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA de
 @pytest.mark.parametrize("dtype, torch_dtype", [("float32", torch.float32),
                                                  ("float64", torch.float64)])
 def test_results_come_in_the_requested_dtype(dtype, torch_dtype):
-    res = ts.simulate(random_robots(2, (3, 3, 3)), ts.SimConfig(dtype=dtype, cycles=1.0,
+    res = ts.simulate(random_robots(2, (3, 3, 3)), ts.SimConfig(model="lattice",
+                                                                dtype=dtype, cycles=1.0,
                                                                 settle_time=0.05))
     assert res.fitness.dtype == torch_dtype and res.voxel_centers.dtype == torch_dtype
 
@@ -25,7 +26,7 @@ def test_results_come_in_the_requested_dtype(dtype, torch_dtype):
 def test_eager_stepping_never_waits_for_the_device(monkeypatch):
     # On CUDA a .item(), bool() or .tolist() in the step loop would stall the GPU every
     # step. Forbid them while the eager backend advances 20 steps.
-    cfg = ts.SimConfig(backend="eager")
+    cfg = ts.SimConfig(model="lattice", backend="eager")
     lat = build_lattice(random_robots(3, (3, 3, 3)), cfg)
     advance = _stepper(lat, cfg, "eager")
     x, v = lat.rest_x.clone(), torch.zeros_like(lat.rest_x)
@@ -45,7 +46,7 @@ def test_eager_stepping_never_waits_for_the_device(monkeypatch):
 @pytest.mark.parametrize("backend", ["triton", "eager"])
 def test_cuda_matches_the_cpu_kernel(backend):
     bots = random_robots(40, (5, 5, 5), seed=3)
-    cfg = ts.SimConfig(cycles=2.0, settle_time=0.2, dtype="float64")
+    cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.2, dtype="float64")
     cpu = ts.simulate(bots, cfg)
     gpu = ts.simulate(bots, cfg.replace(device="cuda", backend=backend))
     assert gpu.fitness.device.type == "cuda"
@@ -58,7 +59,7 @@ def test_cuda_matches_the_cpu_kernel(backend):
 @pytest.mark.parametrize("backend", ["triton", "eager"])
 def test_cuda_float32_batch_invariance_within_tolerance(backend):
     bots = random_robots(30, (4, 4, 4), seed=4)
-    cfg = ts.SimConfig(cycles=2.0, settle_time=0.1, device="cuda", backend=backend)
+    cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.1, device="cuda", backend=backend)
     together = ts.simulate(bots, cfg)
     alone = ts.simulate(bots[7], cfg)
     torch.testing.assert_close(alone.fitness, together.fitness[7:8], rtol=1e-4, atol=1e-5)
@@ -67,7 +68,8 @@ def test_cuda_float32_batch_invariance_within_tolerance(backend):
 def test_native_backend_refuses_cuda():
     if torch.cuda.is_available():
         with pytest.raises(ValueError, match="^backend: 'native' runs on the CPU"):
-            ts.simulate(random_robots(1, (2, 2, 2)), ts.SimConfig(device="cuda", backend="native"))
+            ts.simulate(random_robots(1, (2, 2, 2)), ts.SimConfig(model="lattice",
+                                                                  device="cuda", backend="native"))
     else:
         with pytest.raises(ValueError, match="^device:"):
-            ts.SimConfig(device="cuda", backend="native")
+            ts.SimConfig(model="lattice", device="cuda", backend="native")

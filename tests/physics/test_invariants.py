@@ -15,7 +15,8 @@ from torchsoft.physics.lattice.step import make_step
 @pytest.mark.parametrize("backend", ["eager", "native"])
 def test_actuated_robot_in_vacuum_does_not_self_propel(backend):
     bots = random_robots(3, (4, 4, 4), seed=3)
-    cfg = ts.SimConfig(floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64", backend=backend,
+    cfg = ts.SimConfig(model="lattice",
+                       floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64", backend=backend,
                        settle_time=0.05, cycles=4.0)
     res = ts.simulate(bots, cfg, record_every=25)
     assert not res.diverged.any()
@@ -31,7 +32,7 @@ def test_actuated_robot_in_vacuum_does_not_self_propel(backend):
                          [(True, 0.3, 0.003, 0.02), (False, 0.9, 0.01, None)])
 def test_energy_is_conserved_without_damping(floor, dt_fraction, drift_tol, swing_tol):
     bots = random_robots(2, (3, 3, 3), seed=5, fill=0.9)
-    cfg = vacuum(gravity=(0.0, 0.0, -9.81 if floor else 0.0), floor=floor,
+    cfg = vacuum(model="lattice", gravity=(0.0, 0.0, -9.81 if floor else 0.0), floor=floor,
                  static_friction=0.0, kinetic_friction=0.0, dt_fraction=dt_fraction)
     lat = build_lattice(bots, cfg)
     step = make_step(lat.grid, cfg)
@@ -55,7 +56,8 @@ def test_energy_is_conserved_without_damping(floor, dt_fraction, drift_tol, swin
 
 def test_energy_decays_with_damping():
     bots = random_robots(1, (3, 3, 3), seed=5, fill=0.9)
-    cfg = ts.SimConfig(floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64", backend="eager")
+    cfg = ts.SimConfig(model="lattice",
+                       floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64", backend="eager")
     lat = build_lattice(bots, cfg)
     step = make_step(lat.grid, cfg)
     v = 0.05 * torch.randn(lat.rest_x.shape, generator=torch.Generator().manual_seed(1),
@@ -71,7 +73,7 @@ def test_energy_decays_with_damping():
 
 def test_fitness_is_invariant_to_where_the_body_sits_in_its_grid():
     bots = random_robots(2, (4, 4, 4), seed=11)
-    cfg = ts.SimConfig(dtype="float64", cycles=3.0, settle_time=0.2)
+    cfg = ts.SimConfig(model="lattice", dtype="float64", cycles=3.0, settle_time=0.2)
     base = ts.simulate(bots, cfg)
     shifted_material = torch.zeros(2, 7, 6, 5, dtype=torch.long)
     shifted_material[:, 2:6, 1:5, 1:5] = bots.material
@@ -86,7 +88,7 @@ def test_fitness_is_invariant_to_where_the_body_sits_in_its_grid():
 @pytest.mark.parametrize("backend", ["eager", "native"])
 def test_a_robot_alone_equals_the_same_robot_in_a_batch(backend):
     crowd = random_robots(40, (4, 4, 4), seed=2)
-    cfg = ts.SimConfig(cycles=2.0, settle_time=0.1, backend=backend)
+    cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.1, backend=backend)
     together = ts.simulate(crowd, cfg)
     for i in (0, 17, 39):
         alone = ts.simulate(crowd[i], cfg)
@@ -104,7 +106,7 @@ def test_a_robot_alone_equals_the_same_robot_in_a_batch(backend):
 def test_native_kernel_equals_the_eager_reference():
     bots = random_robots(6, (5, 4, 3), seed=8)
     for dtype, tol in (("float64", 1e-10), ("float32", 2e-4)):
-        cfg = ts.SimConfig(cycles=2.0, settle_time=0.1, dtype=dtype)
+        cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.1, dtype=dtype)
         eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=50)
         fast = ts.simulate(bots, cfg.replace(backend="native"), record_every=50)
         torch.testing.assert_close(fast.fitness, eager.fitness, rtol=tol, atol=tol)
@@ -116,7 +118,8 @@ def test_native_kernel_equals_the_eager_reference_on_a_slope_with_hard_voxels():
     material[1, 1, 1] = 3
     material[0, :, 1] = 2
     bots = robots(material, frequency=6.0)
-    cfg = ts.SimConfig(dtype="float64", cycles=2.0, settle_time=0.1, gravity=(7.0, 2.0, -6.5))
+    cfg = ts.SimConfig(model="lattice",
+                       dtype="float64", cycles=2.0, settle_time=0.1, gravity=(7.0, 2.0, -6.5))
     eager = ts.simulate(bots, cfg.replace(backend="eager"))
     fast = ts.simulate(bots, cfg.replace(backend="native"))
     torch.testing.assert_close(fast.voxel_centers, eager.voxel_centers, rtol=1e-9, atol=1e-12)
@@ -126,7 +129,7 @@ def test_native_kernel_equals_the_eager_reference_on_a_slope_with_hard_voxels():
 @pytest.mark.parametrize("backend", ["eager", "native"])
 def test_simulation_is_deterministic(backend):
     bots = random_robots(5, (4, 4, 4), seed=4)
-    cfg = ts.SimConfig(cycles=2.0, settle_time=0.1, backend=backend)
+    cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.1, backend=backend)
     a, b = ts.simulate(bots, cfg), ts.simulate(bots, cfg)
     assert torch.equal(a.fitness, b.fitness)
     assert torch.equal(a.voxel_centers.nan_to_num(), b.voxel_centers.nan_to_num())
@@ -136,7 +139,7 @@ def test_each_robot_runs_for_its_own_frequency():
     bots = random_robots(2, (3, 3, 3), seed=1)
     bots = ts.Robots(material=bots.material, phase=bots.phase,
                      frequency=torch.tensor([5.0, 10.0], dtype=torch.float64))
-    cfg = ts.SimConfig(cycles=4.0, settle_time=0.1)
+    cfg = ts.SimConfig(model="lattice", cycles=4.0, settle_time=0.1)
     res = ts.simulate(bots, cfg)
     duration = res.steps.double() * res.dt.double()
     torch.testing.assert_close(duration, torch.tensor([0.1 + 4 / 5, 0.1 + 4 / 10],

@@ -24,7 +24,7 @@ def test_an_unstable_robot_is_marked_diverged_and_the_others_are_untouched(backe
     hard[hard > 0] = 3  # 100x stiffer: the soft robots' time step is 10x too long for it
     batch = ts.Robots.cat([soft[0], ts.Robots(material=hard, phase=soft[1].phase,
                                               frequency=soft[1].frequency), soft[2]])
-    base = ts.SimConfig(cycles=2.0, settle_time=0.1, backend=backend)
+    base = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.1, backend=backend)
     dt = float(ts.simulate(soft[0], base).dt[0])
     cfg = base.replace(dt=dt)
     res = ts.simulate(batch, cfg)
@@ -39,14 +39,15 @@ def test_every_robot_gets_a_stable_step_of_its_own():
     soft = random_robots(1, (3, 3, 3), seed=6, fill=0.9)
     hard = ts.Robots(material=torch.where(soft.material > 0, 3, 0), phase=soft.phase,
                      frequency=soft.frequency)
-    res = ts.simulate(ts.Robots.cat([soft, hard]), ts.SimConfig(cycles=1.0, settle_time=0.1))
+    res = ts.simulate(ts.Robots.cat([soft, hard]), ts.SimConfig(model="lattice",
+                                                                cycles=1.0, settle_time=0.1))
     assert not res.diverged.any()
     assert float(res.dt[0] / res.dt[1]) == pytest.approx(10.0, rel=0.05)  # dt ~ 1/sqrt(E)
 
 
 def test_an_empty_robot_is_harmless():
     material = torch.stack([block(2, 2, 2), torch.zeros(2, 2, 2, dtype=torch.long)])
-    res = ts.simulate(robots(material), ts.SimConfig(cycles=1.0, settle_time=0.05))
+    res = ts.simulate(robots(material), ts.SimConfig(model="lattice", cycles=1.0, settle_time=0.05))
     assert res.fitness[1] == 0 and not res.diverged.any()
     assert torch.isnan(res.voxel_centers[1]).all()
 
@@ -89,18 +90,18 @@ def test_bad_robots_raise_errors_naming_the_field(change, field):
 ])
 def test_bad_settings_raise_errors_naming_the_field(change, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
-        ts.SimConfig(**change)
+        ts.SimConfig(model="lattice", **change)
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message without CUDA")
 def test_cuda_without_a_gpu_is_a_clear_error():
     with pytest.raises(ValueError, match="^device: 'cuda' requested but CUDA is not available"):
-        ts.SimConfig(device="cuda")
+        ts.SimConfig(model="lattice", device="cuda")
 
 
 def test_record_every_must_be_positive():
     with pytest.raises(ValueError, match="^record_every:"):
-        ts.simulate(robots(block(1, 1, 1)), ts.SimConfig(), record_every=0)
+        ts.simulate(robots(block(1, 1, 1)), ts.SimConfig(model="lattice"), record_every=0)
 
 
 def test_robot_file_round_trip(tmp_path):
@@ -142,7 +143,7 @@ def test_simulate_script_prints_each_robots_result_as_json(tmp_path):
                           "settle_time=0.05", "cycles=1"],
                          capture_output=True, text=True, check=True, cwd=ROOT)
     rows = [json.loads(line) for line in out.stdout.splitlines()]
-    expected = ts.simulate(bots, ts.SimConfig(settle_time=0.05, cycles=1.0))
+    expected = ts.simulate(bots, ts.SimConfig(model="lattice", settle_time=0.05, cycles=1.0))
     assert [r["robot"] for r in rows] == [0, 1]
     assert [r["fitness"] for r in rows] == pytest.approx(expected.fitness.tolist(), rel=1e-6)
     assert all(r["diverged"] is False and len(r["displacement"]) == 3 for r in rows)

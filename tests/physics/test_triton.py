@@ -65,7 +65,8 @@ def _advance(lat, cfg, x, v, frozen, n):
 
 def test_triton_kernel_equals_the_eager_reference():
     bots = random_robots(4, (5, 4, 3), seed=8)
-    cfg = ts.SimConfig(cycles=0.2, settle_time=0.02, dtype="float64", check_every=32)
+    cfg = ts.SimConfig(model="lattice",
+                       cycles=0.2, settle_time=0.02, dtype="float64", check_every=32)
     eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=25)
     fast = ts.simulate(bots, cfg.replace(backend="triton", device=DEVICE), record_every=25)
     assert int(eager.steps.max()) > 64  # several launches (check_every), across the settle
@@ -79,7 +80,8 @@ def test_triton_kernel_equals_the_eager_reference():
 def test_triton_kernel_on_a_slope_with_hard_voxels_and_frozen_and_finished_robots(dtype, tol):
     # Every settle ends within the 48 steps, the random robots end within them too (the
     # hard one, with its shorter time step, does not), and robot 2 is frozen.
-    cfg = ts.SimConfig(dtype=dtype, settle_time=0.003, cycles=0.1, gravity=(7.0, 2.0, -6.5))
+    cfg = ts.SimConfig(model="lattice",
+                       dtype=dtype, settle_time=0.003, cycles=0.1, gravity=(7.0, 2.0, -6.5))
     bots = _mixed_robots()
     frozen = torch.tensor([False, False, True, False])
     lat, ref_cfg = _lattice(bots, cfg, "eager")
@@ -98,7 +100,7 @@ def test_triton_kernel_on_a_slope_with_hard_voxels_and_frozen_and_finished_robot
 
 def test_a_robot_alone_equals_the_same_robot_in_a_triton_batch():
     bots = random_robots(5, (4, 3, 3), seed=2)
-    cfg = ts.SimConfig(settle_time=0.005, cycles=1.0)
+    cfg = ts.SimConfig(model="lattice", settle_time=0.005, cycles=1.0)
     lat, tcfg = _lattice(bots, cfg, "triton")
     x0, v0 = _disturbed(lat)
     frozen = torch.zeros(5, dtype=torch.bool)
@@ -112,10 +114,10 @@ def test_a_robot_alone_equals_the_same_robot_in_a_triton_batch():
 def test_triton_on_the_cpu_needs_the_interpreter(monkeypatch):
     monkeypatch.delenv("TRITON_INTERPRET", raising=False)
     with pytest.raises(ValueError, match="^backend: 'triton' runs on CUDA"):
-        sim.resolve_backend(ts.SimConfig(backend="triton"))
+        sim.resolve_backend(ts.SimConfig(model="lattice", backend="triton"))
     monkeypatch.setattr(lattice_model, "_triton_installed", lambda: False)
     with pytest.raises(ValueError, match="^backend: 'triton' needs the triton package"):
-        sim.resolve_backend(ts.SimConfig(backend="triton"))
+        sim.resolve_backend(ts.SimConfig(model="lattice", backend="triton"))
 
 
 def test_the_kernel_compiles_for_an_h100_in_registers():
@@ -139,7 +141,7 @@ def test_triton_stepping_never_waits_for_the_device(monkeypatch):
     # at every launch). The kernel itself is replaced by a recorder here.
     from torchsoft.physics.lattice import triton_step
 
-    cfg = ts.SimConfig(backend="triton", device=DEVICE)
+    cfg = ts.SimConfig(model="lattice", backend="triton", device=DEVICE)
     lat = build_lattice(random_robots(3, (3, 3, 3)), cfg)
     stepper = triton_step.TritonStepper(lat, cfg)
     launches = []
@@ -167,7 +169,7 @@ def test_triton_stepping_never_waits_for_the_device(monkeypatch):
 def test_a_bad_launch_shape_is_a_clear_error():
     from torchsoft.physics.lattice.triton_step import TritonStepper
 
-    cfg = ts.SimConfig(backend="triton", device=DEVICE)
+    cfg = ts.SimConfig(model="lattice", backend="triton", device=DEVICE)
     lat = build_lattice(random_robots(1, (2, 2, 2)), cfg)
     with pytest.raises(ValueError, match=r"^block \(TORCHSOFT_TRITON_BLOCK\): must be a power"):
         TritonStepper(lat, cfg, block=100)
@@ -184,7 +186,7 @@ def test_auto_falls_back_to_eager_when_the_kernel_cannot_build(monkeypatch, back
 
     monkeypatch.setattr(triton_step.TritonStepper, "advance", broken)
     monkeypatch.setattr(lattice_model, "_triton_failed", False)
-    cfg = ts.SimConfig(backend=backend, device=DEVICE)
+    cfg = ts.SimConfig(model="lattice", backend=backend, device=DEVICE)
     lat = build_lattice(random_robots(2, (3, 3, 3)), cfg)
     x, v = lat.rest_x.clone(), torch.zeros_like(lat.rest_x)
     frozen = torch.zeros(2, dtype=torch.bool, device=x.device)

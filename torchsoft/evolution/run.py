@@ -97,6 +97,17 @@ def _identity(s: EvolveSettings, rules: Rules, sim: ts.SimConfig) -> dict:
             "sim": sim_fields, "genome": repr(rules.genome)}
 
 
+def _flat(d: dict, prefix: str = "") -> dict:
+    """{"sim": {"model": ...}} -> {"sim.model": ...}, so a mismatch names its exact key."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def _write_json(path: Path, obj: dict) -> None:
     text = json.dumps(obj, indent=2, default=list) + "\n"
     write_atomically(path, lambda f: f.write(text.encode()))
@@ -182,11 +193,12 @@ def run_evolution(
     ckpt = load_checkpoint(run_dir)
     if ckpt is not None:
         old = json.loads(ckpt["identity"])
-        for key, value in identity.items():
-            if old.get(key) != json.loads(json.dumps(value, default=list)):
+        for key, value in _flat(json.loads(json.dumps(identity, default=list))).items():
+            was = _flat(old).get(key)
+            if was != value:
                 raise ValueError(
                     f"{key}: the checkpoint in {str(run_dir)!r} was made with "
-                    f"{key}={old.get(key)!r}, not {value!r}; relaunch with the same settings "
+                    f"{key}={was!r}, not {value!r}; relaunch with the same settings "
                     "or choose another hydra.run.dir")
         if ckpt["generation"] > s.generations:
             raise ValueError(f"generations: the run in {str(run_dir)!r} is already at generation "
@@ -194,7 +206,8 @@ def run_evolution(
     _write_json(run_dir / "run.json", {
         "protection": s.protection, "threshold": s.threshold, "resolution": s.resolution,
         "seeds": list(seeds), "seed": s.seed, "trials": s.trials, "generations": s.generations,
-        "population": s.population, "device": s.device, "sim": identity["sim"],
+        "population": s.population, "device": s.device, "model": sim.model,
+        "sim": identity["sim"],
         "genome": dict(s.genome),
     })
 

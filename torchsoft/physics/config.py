@@ -64,7 +64,7 @@ class SimConfig:
         chunk_size: robots simulated together; larger batches are split to bound memory.
     """
 
-    model: str = "lattice"
+    model: str = "beam"
     voxel_size: float = 0.01
     youngs_modulus: float = 5e6
     hard_modulus: float = 5e8

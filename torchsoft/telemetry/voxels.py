@@ -3,7 +3,8 @@
 A body is one ``Boxes3D`` per voxel, coloured by material (the VoxCad palette of the
 paper's figures: passive blue, muscle red, hard grey). A gait re-simulates the robot with
 ``ts.simulate(record_every=k)`` and logs, on the ``sim_time`` timeline, the moving voxel
-centres and the trail of the centre of mass so far. Everything is sent as columns, so a
+centres (and, for the beam model, each voxel's orientation) and the trail of the centre
+of mass so far. Everything is sent as columns, so a
 gait is one chunk per entity and carries no wall-clock ``log_time``.
 """
 
@@ -77,9 +78,12 @@ def send_gait(stream: rr.RecordingStream, entity: str, res: ts.SimResult, b: int
         half_sizes=np.full((v, 3), 0.5 * voxel_size), colors=material_colors(material[present]),
         fill_mode="solid"), static=True)
     times = rr.TimeColumn("sim_time", duration=time)
+    columns = {"centers": voxels.reshape(-1, 3)}
+    if trace.orientations is not None:  # the beam model's rigid voxels turn
+        q = trace.orientations[:, b].double().cpu().numpy()[keep][:, present]  # [F, V, 4] wxyz
+        columns["quaternions"] = q[..., [1, 2, 3, 0]].reshape(-1, 4)  # rerun wants xyzw
     stream.send_columns(f"{entity}/body", indexes=[times],
-                        columns=rr.Boxes3D.columns(centers=voxels.reshape(-1, 3)).partition(
-                            [v] * f))
+                        columns=rr.Boxes3D.columns(**columns).partition([v] * f))
     com = voxels.mean(axis=1)  # [F, 3] (equal voxel masses)
     com[:, 2] = offset[2]  # the trail is drawn on the floor
     stream.log(f"{entity}/com", rr.LineStrips3D.from_fields(

@@ -44,7 +44,6 @@ import torch
 
 from torchsoft.physics.beam import quaternion as qt
 from torchsoft.physics.beam.body import BeamBody, link_pairs
-from torchsoft.physics.beam.quaternion import Quat, Vec
 from torchsoft.types import Tensor
 
 _H = math.sqrt(0.5)
@@ -104,15 +103,15 @@ def rest_history(body: BeamBody) -> LinkHistory:
                        rot_b=torch.zeros((3, *e.shape), dtype=e.dtype, device=e.device))
 
 
-def _axis_frames(like: Tensor) -> Quat:
-    """The AXIS_FRAMES as four [3, 1, 1, 1, 1] tensors."""
-    t = torch.tensor(AXIS_FRAMES, dtype=like.dtype, device=like.device).T.reshape(4, 3, 1, 1, 1, 1)
-    return tuple(t.unbind(0))  # type: ignore[return-value]
+def _axis_frames(like: Tensor) -> Tensor:
+    """The AXIS_FRAMES as one [4, 3, 1, 1, 1, 1] tensor."""
+    return torch.tensor(AXIS_FRAMES, dtype=like.dtype, device=like.device).T.reshape(4, 3, 1, 1,
+                                                                                    1, 1)
 
 
 def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Tensor,
                 history: LinkHistory, voxel_size: float
-                ) -> tuple[Vec, Vec, Vec, Vec, LinkHistory, Tensor]:
+                ) -> tuple[Tensor, Tensor, Tensor, Tensor, LinkHistory, Tensor]:
     """World-frame forces and moments of every link on its two voxels.
 
     Args:
@@ -122,24 +121,23 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
         history: the links' deformation at the previous step.
 
     Returns:
-        F_a, M_a (on the -axis voxel), F_b, M_b (on the +axis voxel): vectors of
-        [3, X, Y, Z, B] tensors; the new history; and each link's axial strain e/L0
-        [3, X, Y, Z, B].
+        F_a, M_a (on the -axis voxel), F_b, M_b (on the +axis voxel), each
+        [3, 3, X, Y, Z, B] (vector component, link axis, grid, batch); the new history;
+        and each link's axial strain e/L0 [3, X, Y, Z, B].
     """
     grid = body.grid
     x_a, x_b = link_pairs(x, grid)  # [3, 1 | 3, X, Y, Z, B]
-    q_a, q_b = link_pairs(q, grid)
-    s_a, s_b = link_pairs(size, grid)
+    q_a, q_b = link_pairs(q, grid)  # [4, 1 | 3, X, Y, Z, B]
+    s_a, s_b = link_pairs(size, grid)  # [1 | 3, X, Y, Z, B]
     frame = _axis_frames(x)
-    qa = qt.multiply(tuple(q_a.unbind(0)), frame)  # voxel a's frame, link axis on +x
-    qb = qt.multiply(tuple(q_b.unbind(0)), frame)
-    d = qt.rotate_inverse(qa, tuple((x_b - x_a).unbind(0)))  # b from a, in qa's frame
+    qa = qt.multiply(q_a, frame)  # voxel a's frame, turned so the link axis is +x
+    qb = qt.multiply(q_b, frame)
+    d = qt.rotate_inverse(qa, x_b - x_a)  # b from a, in qa's frame
     q_rel = qt.multiply(qt.conjugate(qa), qb)
 
-    length = torch.sqrt((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).clamp_min(qt.TINY))
-    inv_len = 1.0 / length
-    q_align = qt.align_to_x((d[0] * inv_len, d[1] * inv_len, d[2] * inv_len))
-    t1 = qt.to_rotation_vector(q_align)
+    length = torch.sqrt(qt.dot(d, d).clamp_min(qt.TINY))
+    q_align = qt.align_to_x(d / length)
+    t1 = qt.to_rotation_vector(q_align)  # [3, 3, X, Y, Z, B]
     t2 = qt.to_rotation_vector(qt.multiply(q_align, q_rel))
     rest = 0.5 * voxel_size * (s_a + s_b)  # [3, X, Y, Z, B]
     e = length - rest
@@ -147,30 +145,28 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
 
     E, sE = body.link_E, body.link_sqrt_E
     b2, b3, a2 = E * terms.b2, E * terms.b3, E * terms.a2
-    f_a = [E * terms.area * strain, -b2 * (t1[2] + t2[2]), b2 * (t1[1] + t2[1])]
-    m_a = [a2 * (t2[0] - t1[0]), -b3 * (2 * t1[1] + t2[1]), -b3 * (2 * t1[2] + t2[2])]
-    m_b = [a2 * (t1[0] - t2[0]), -b3 * (t1[1] + 2 * t2[1]), -b3 * (t1[2] + 2 * t2[2])]
-    f_b = [-f for f in f_a]
+    bend = t1 + t2  # [3, ...]
+    f_a = torch.stack([E * terms.area * strain, -b2 * bend[2], b2 * bend[1]])
+    m_a = torch.stack([a2 * (t2[0] - t1[0]), -b3 * (t1[1] + bend[1]), -b3 * (t1[2] + bend[2])])
+    m_b = torch.stack([-m_a[0], -b3 * (t2[1] + bend[1]), -b3 * (t2[2] + bend[2])])
 
+    # Damping on the half-changes since the last step (the link's co-rotating rates).
     de = 0.5 * (e - history.extension)
-    r1 = [0.5 * (t1[i] - history.rot_a[i]) for i in range(3)]
-    r2 = [0.5 * (t2[i] - history.rot_b[i]) for i in range(3)]
-    sq_b2 = sE * terms.sq_b2
-    sq_b3 = sE * terms.sq_b3
-    sq_a2 = sE * terms.sq_a2
-    p = (sE * terms.sq_a1 * de, -sq_b2 * (r1[2] + r2[2]), sq_b2 * (r1[1] + r2[1]))
-    ra, rb = link_pairs(body.damping_rate, grid)  # [1 | 3, X, Y, Z, B]
-    twist = sq_a2 * (r2[0] - r1[0])
-    damp_ma = (-twist, sq_b3 * (2 * r1[1] + r2[1]), sq_b3 * (2 * r1[2] + r2[2]))
-    damp_mb = (twist, sq_b3 * (r1[1] + 2 * r2[1]), sq_b3 * (r1[2] + 2 * r2[2]))
-    half_a, half_b = 0.5 * ra, 0.5 * rb
-    for i in range(3):
-        f_a[i] = f_a[i] + ra * p[i]
-        f_b[i] = f_b[i] - rb * p[i]
-        m_a[i] = m_a[i] - half_a * damp_ma[i]
-        m_b[i] = m_b[i] - half_b * damp_mb[i]
+    r1 = 0.5 * (t1 - history.rot_a)
+    r2 = 0.5 * (t2 - history.rot_b)
+    r12 = r1 + r2
+    sq_b2, sq_b3 = sE * terms.sq_b2, sE * terms.sq_b3
+    p = torch.stack([sE * terms.sq_a1 * de, -sq_b2 * r12[2], sq_b2 * r12[1]])
+    twist = sE * terms.sq_a2 * (r2[0] - r1[0])
+    damp_a = torch.stack([-twist, sq_b3 * (r1[1] + r12[1]), sq_b3 * (r1[2] + r12[2])])
+    damp_b = torch.stack([twist, sq_b3 * (r2[1] + r12[1]), sq_b3 * (r2[2] + r12[2])])
+    rate_a, rate_b = link_pairs(body.damping_rate, grid)  # [1 | 3, X, Y, Z, B]
+    f_b = -f_a - rate_b * p
+    f_a = f_a + rate_a * p
+    m_a = m_a - (0.5 * rate_a) * damp_a
+    m_b = m_b - (0.5 * rate_b) * damp_b
 
     to_world = qt.multiply(qa, qt.conjugate(q_align))
-    history = LinkHistory(extension=e, rot_a=torch.stack(t1), rot_b=torch.stack(t2))
-    return (qt.rotate(to_world, tuple(f_a)), qt.rotate(to_world, tuple(m_a)),
-            qt.rotate(to_world, tuple(f_b)), qt.rotate(to_world, tuple(m_b)), history, strain)
+    history = LinkHistory(extension=e, rot_a=t1, rot_b=t2)
+    return (qt.rotate(to_world, f_a), qt.rotate(to_world, m_a), qt.rotate(to_world, f_b),
+            qt.rotate(to_world, m_b), history, strain)

@@ -1,88 +1,117 @@
-"""Unit quaternions and rotation vectors as tuples of component tensors.
+"""Unit quaternions and rotation vectors on stacked component tensors.
 
-A vector is ``(x, y, z)`` and a quaternion ``(w, x, y, z)``, each component a tensor of
-one shape (or a broadcastable constant), so that every formula below is one scalar
-formula applied elementwise: the arithmetic reads as it would in a per-voxel C++ loop.
+A vector is a tensor ``[3, ...]`` (x, y, z) and a quaternion ``[4, ...]`` (w, x, y, z),
+the components on the first axis, so that each formula below is one scalar formula
+applied elementwise (a cross product is the usual three lines of a C++ loop).
 Quaternions are Hamilton products; ``rotate(q, v)`` is q v q*, the active rotation of v
-by q. Orientations map a voxel's local frame to the world.
+by q. Orientations map a voxel's local frame to the world. Only +, -, *, / and sqrt are
+used (all correctly rounded), so a voxel's arithmetic is the same in every SIMD lane and
+a robot's result does not depend on its place in the batch.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 
 from torchsoft.types import Tensor
 
-Vec = tuple[Tensor, Tensor, Tensor]
-Quat = tuple[Tensor, Tensor, Tensor, Tensor]
-
 TINY = 1e-30  # clamps square roots and divisions of exactly-zero lengths; safe in float32
 
 
-def multiply(a: Quat, b: Quat) -> Quat:
-    """The Hamilton product a b (rotate by b, then by a)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
+def cross(a: Tensor, b: Tensor) -> Tensor:
+    """a x b for [3, ...] vectors (broadcasting)."""
+    return torch.stack([a[1] * b[2] - a[2] * b[1],
+                        a[2] * b[0] - a[0] * b[2],
+                        a[0] * b[1] - a[1] * b[0]])
 
 
-def conjugate(q: Quat) -> Quat:
-    w, x, y, z = q
-    return (w, -x, -y, -z)
+def dot(a: Tensor, b: Tensor) -> Tensor:
+    """a . b for [3, ...] vectors: [...]."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def rotate(q: Quat, v: Vec) -> Vec:
-    """q v q* for a unit quaternion q: v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)."""
-    w, qx, qy, qz = q
-    vx, vy, vz = v
-    tx = 2 * (qy * vz - qz * vy)  # t = 2 u x v
-    ty = 2 * (qz * vx - qx * vz)
-    tz = 2 * (qx * vy - qy * vx)
-    return (vx + w * tx + (qy * tz - qz * ty),
-            vy + w * ty + (qz * tx - qx * tz),
-            vz + w * tz + (qx * ty - qy * tx))
+def multiply(a: Tensor, b: Tensor) -> Tensor:
+    """The Hamilton product a b (rotate by b, then by a): (aw bw - u.v, aw v + bw u + u x v)."""
+    u, v = a[1:], b[1:]
+    w = a[0] * b[0] - dot(u, v)
+    return torch.cat([w.unsqueeze(0), a[0] * v + b[0] * u + cross(u, v)])
 
 
-def rotate_inverse(q: Quat, v: Vec) -> Vec:
-    """q* v q: v expressed in the frame that q rotates to."""
-    return rotate(conjugate(q), v)
+def conjugate(q: Tensor) -> Tensor:
+    return torch.cat([q[:1], -q[1:]])
 
 
-def normalize(q: Quat) -> Quat:
-    w, x, y, z = q
-    inv = torch.rsqrt((w * w + x * x + y * y + z * z).clamp_min(TINY))
-    return (w * inv, x * inv, y * inv, z * inv)
+def rotate(q: Tensor, v: Tensor) -> Tensor:
+    """q v q* for a unit quaternion q: v + w t + u x t, with t = 2 u x v."""
+    u = q[1:]
+    t = 2 * cross(u, v)
+    return v + q[0] * t + cross(u, t)
 
 
-def to_rotation_vector(q: Quat) -> Vec:
+def rotate_inverse(q: Tensor, v: Tensor) -> Tensor:
+    """q* v q: v expressed in the frame that q rotates to (v - w t + u x t, t = 2 u x v)."""
+    u = q[1:]
+    t = 2 * cross(u, v)
+    return v - q[0] * t + cross(u, t)
+
+
+def normalize(q: Tensor) -> Tensor:
+    return q * torch.rsqrt((q * q).sum(0).clamp_min(TINY))
+
+
+# Odd series of atan: atan(t) = t * sum_n (-1)^n t^(2n) / (2n + 1), to n = 10.
+_ATAN = tuple((-1) ** n / (2 * n + 1) for n in range(11))
+# Series of cos(h) and sin(h)/h in h^2, to h^12.
+_COS = tuple((-1) ** n / math.factorial(2 * n) for n in range(7))
+_SINC = tuple((-1) ** n / math.factorial(2 * n + 1) for n in range(7))
+
+
+def _series(z: Tensor, coefficients: tuple[float, ...]) -> Tensor:
+    """sum_n c_n z^n by Horner's rule."""
+    out = torch.full_like(z, coefficients[-1])
+    for c in coefficients[-2::-1]:
+        out = out * z + c
+    return out
+
+
+def to_rotation_vector(q: Tensor) -> Tensor:
     """The rotation vector (axis times angle in radians, |angle| <= pi) of a unit quaternion.
 
-    q and -q are the same rotation; the sign with w >= 0 gives the short way round. The
-    angle is 2 atan2(|u|, w), accurate for small and large angles alike.
+    q and -q are the same rotation; the sign of w picks the short way round. The half
+    angle phi = atan2(|u|, |w|) is found with only +, *, / and sqrt (so every element,
+    wherever it lies in a vectorised loop, rounds the same way): two half-angle steps
+    tan(a/2) = tan a / (1 + sqrt(1 + tan^2 a)) bring tan(phi/4) = |u| / ((r + |w|) g1),
+    r = |q|, down to t = tan(phi/8) <= 0.199, where 11 terms of atan's series are exact
+    to float64. The factor 2 phi / |u| is formed without dividing by |u|.
     """
-    w, x, y, z = q
-    sign = torch.where(w < 0, -1.0, 1.0).to(w.dtype)
-    w = w * sign
-    s = torch.sqrt((x * x + y * y + z * z).clamp_min(TINY))
-    factor = sign * 2 * torch.atan2(s, w) / s
-    return (x * factor, y * factor, z * factor)
+    u = q[1:]
+    w = q[0].abs()
+    s2 = dot(u, u)
+    r = torch.sqrt(s2 + w * w)
+    t1 = torch.sqrt(s2) / (r + w)  # tan(phi / 2)
+    g1 = 1 + torch.sqrt(1 + t1 * t1)
+    t2 = t1 / g1  # tan(phi / 4)
+    g2 = 1 + torch.sqrt(1 + t2 * t2)
+    t3 = t2 / g2  # tan(phi / 8)
+    factor = 16 * _series(t3 * t3, _ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
+    return u * torch.copysign(factor, q[0])
 
 
-def from_rotation_vector(v: Vec) -> Quat:
-    """The unit quaternion of a rotation vector v: (cos |v|/2, sin(|v|/2) v/|v|)."""
-    vx, vy, vz = v
-    half = 0.5 * torch.sqrt(vx * vx + vy * vy + vz * vz)
-    s = 0.5 * torch.sinc(half / torch.pi)  # sin(half) / |v|, exact at 0
-    return (torch.cos(half), vx * s, vy * s, vz * s)
+def from_rotation_vector(v: Tensor) -> Tensor:
+    """The unit quaternion of a rotation vector v: (cos h, sin(h) v / |v|), h = |v| / 2.
+
+    By the series of cos h and sin(h)/h to h^12: exact to float64 for h < 0.5 (a turn of a
+    radian in one step, far beyond any stable motion), and no transcendental functions.
+    """
+    h2 = 0.25 * dot(v, v)
+    return torch.cat([_series(h2, _COS).unsqueeze(0), v * (0.5 * _series(h2, _SINC))])
 
 
-def align_to_x(c: Vec) -> Quat:
+def align_to_x(c: Tensor) -> Tensor:
     """The shortest rotation taking the unit vector c onto +x: normalized (1 + c.x, c x x).
 
     This half-way form needs no division by a small angle; it is singular only for c = -x.
     """
-    cx, cy, cz = c
-    return normalize((1 + cx, torch.zeros_like(cx), cz, -cy))
+    return normalize(torch.stack([1 + c[0], torch.zeros_like(c[0]), c[2], -c[1]]))

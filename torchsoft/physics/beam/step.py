@@ -74,18 +74,24 @@ def actuation_scale(body: BeamBody, sin_cycle: Tensor, cos_cycle: Tensor,
     return 1.0 + body.actuation * actuating * wave
 
 
-def gather_links(body: BeamBody, f_a, m_a, f_b, m_b) -> tuple[Tensor, Tensor]:
-    """Sum link forces and moments onto the voxels: [3, X+1, Y+1, Z+1, B] each."""
+def gather_links(body: BeamBody, f_a: Tensor, m_a: Tensor, f_b: Tensor,
+                 m_b: Tensor) -> tuple[Tensor, Tensor]:
+    """Sum link forces and moments ([3, 3, X, Y, Z, B]) onto the voxels: each voxel gets its
+    own links' a-ends (x, y, z in that order), then the b-ends of its -x, -y, -z links.
+
+    Returns:
+        force, moment: [3, X+1, Y+1, Z+1, B].
+    """
     X, Y, Z = body.grid
-    force = torch.zeros_like(body.rest_x)
-    moment = torch.zeros_like(body.rest_x)
-    for total, on_a, on_b in ((force, f_a, f_b), (moment, m_a, m_b)):
-        own(total, body.grid).add_(torch.stack([c.sum(0) for c in on_a]))
-        for axis, index in enumerate(((slice(1, X + 1), slice(0, Y), slice(0, Z)),
-                                      (slice(0, X), slice(1, Y + 1), slice(0, Z)),
-                                      (slice(0, X), slice(0, Y), slice(1, Z + 1)))):
-            total[(slice(None),) + index] += torch.stack([c[axis] for c in on_b])
-    return force, moment
+    both = torch.zeros((2, *body.rest_x.shape), dtype=f_a.dtype, device=f_a.device)
+    on_a = torch.stack([f_a, m_a])  # [2, 3, 3, X, Y, Z, B]
+    on_b = torch.stack([f_b, m_b])
+    own(both, body.grid).add_(on_a[:, :, 0] + on_a[:, :, 1] + on_a[:, :, 2])
+    for axis, index in enumerate(((slice(1, X + 1), slice(0, Y), slice(0, Z)),
+                                  (slice(0, X), slice(1, Y + 1), slice(0, Z)),
+                                  (slice(0, X), slice(0, Y), slice(1, Z + 1)))):
+        both[(slice(None), slice(None)) + index] += on_b[:, :, axis]
+    return both[0], both[1]
 
 
 StepFn = Callable[..., BeamState]
@@ -115,8 +121,7 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         v, x, static = translate(body, state, force, size, dt)
         moment = moment - body.global_c_rot * state.w
         w = state.w + (dt * body.movable / inertia) * moment
-        turn = qt.from_rotation_vector(tuple((w * dt).unbind(0)))
-        q = torch.stack(qt.normalize(qt.multiply(turn, tuple(state.q.unbind(0)))))
+        q = qt.normalize(qt.multiply(qt.from_rotation_vector(w * dt), state.q))
         return BeamState(x=x, v=v, q=q, w=w, static=static, history=history)
 
     def translate(body: BeamBody, state: BeamState, force: Tensor, size: Tensor,

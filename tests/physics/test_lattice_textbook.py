@@ -1,4 +1,4 @@
-"""The lattice against textbook mechanics: free fall, waves in a bar, Hooke, beams, Coulomb."""
+"""The corner-node lattice against textbook mechanics: free fall, waves, Hooke, beams, Coulomb."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def hanging_bar(width: int, free: int) -> ts.Robots:
 
 def test_free_fall_matches_symplectic_euler_and_half_g_t_squared():
     g, duration = 9.81, 0.5
-    cfg = vacuum(gravity=(0.0, 0.0, -g), settle_time=0.0, cycles=1.0)
+    cfg = vacuum(model="lattice", gravity=(0.0, 0.0, -g), settle_time=0.0, cycles=1.0)
     res = ts.simulate(robots(block(1, 1, 1), frequency=1 / duration), cfg)
     n, dt = int(res.steps[0]), float(res.dt[0])
     drop = float(res.displacement[0, 2]) * L
@@ -36,7 +36,7 @@ def test_free_fall_matches_symplectic_euler_and_half_g_t_squared():
 def test_bar_axial_vibration_period_is_four_lengths_over_wave_speed():
     # A gravity step load sets a clamped-free bar ringing at f = c / (4 l), c = sqrt(E/rho).
     free = 10
-    cfg = vacuum(gravity=(0.0, 0.0, -0.5), settle_time=1.0, cycles=0.0)
+    cfg = vacuum(model="lattice", gravity=(0.0, 0.0, -0.5), settle_time=1.0, cycles=0.0)
     res = ts.simulate(hanging_bar(1, free), cfg, record_every=1)
     tip = res.trace.nodes[:, 0, :, :, 0, 2].mean((1, 2))  # [F]
     t = res.trace.time[:, 0]
@@ -53,7 +53,7 @@ def test_bar_axial_vibration_period_is_four_lengths_over_wave_speed():
 def test_effective_modulus_from_a_bar_hanging_under_its_own_weight(width):
     # Tip extension of a bar of length l under its own weight: rho g l^2 / (2 E).
     free, g = 16, 0.01
-    cfg = vacuum(gravity=(0.0, 0.0, -g), internal_damping=1.0, global_damping=0.02,
+    cfg = vacuum(model="lattice", gravity=(0.0, 0.0, -g), internal_damping=1.0, global_damping=0.02,
                  settle_time=2.5, cycles=0.0)
     res = ts.simulate(hanging_bar(width, free), cfg)
     tip = res.voxel_centers[0, :, :, 0, 2].mean()
@@ -70,7 +70,7 @@ def cantilever_tip_deflection(length: int, thick: int, g: float) -> float:
     fixed[0] = True
     omega1 = 3.52 * math.sqrt(E * (thick * L) ** 2 / 12 / RHO) / (length * L) ** 2
     omega_ref = math.sqrt(E * L / (RHO * L**3))
-    cfg = vacuum(gravity=(0.0, 0.0, -g), internal_damping=1.0,
+    cfg = vacuum(model="lattice", gravity=(0.0, 0.0, -g), internal_damping=1.0,
                  global_damping=1.2 * omega1 / omega_ref, settle_time=12.0 / omega1, cycles=0.0)
     res = ts.simulate(robots(material, fixed=fixed), cfg)
     tip = res.voxel_centers[0, -1, :, :, 2].mean()
@@ -108,10 +108,11 @@ def slope_world(angle_deg: float, **changes) -> ts.SimConfig:
     """Gravity tilted by ``angle`` about y: the floor becomes a slope down +x."""
     a = math.radians(angle_deg)
     g = 9.81
-    base = dict(gravity=(g * math.sin(a), 0.0, -g * math.cos(a)), global_damping=0.0,
+    base = dict(model="lattice",
+                gravity=(g * math.sin(a), 0.0, -g * math.cos(a)), global_damping=0.0,
                 dtype="float64", backend="eager", fitness="x")
     base.update(changes)
-    return ts.SimConfig(**base)
+    return ts.SimConfig(model="lattice", **base)
 
 
 def test_static_friction_holds_a_block_on_a_gentle_slope():
@@ -144,7 +145,8 @@ def test_kinetic_sliding_on_a_steep_slope_follows_coulomb():
 
 def test_muscle_voxels_reach_plus_minus_amplitude_in_size():
     material = block(3, 1, 1, code=2)
-    cfg = ts.SimConfig(floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64", backend="eager",
+    cfg = ts.SimConfig(model="lattice",
+                       floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64", backend="eager",
                        settle_time=0.1, cycles=3.0)
     res = ts.simulate(robots(material, frequency=5.0), cfg, record_every=2)
     centers = res.trace.voxel_centers()[:, 0, :, 0, 0, 0]  # x of the 3 voxels, [F]

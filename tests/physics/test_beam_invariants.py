@@ -1,0 +1,172 @@
+"""The beam model's conservation laws and invariances, Coulomb friction and containment."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+import torchsoft as ts
+from tests.physics.helpers import L, block, random_robots, robots, vacuum
+from torchsoft.physics.beam.energy import energy
+from torchsoft.physics.beam.model import BeamModel
+
+
+def test_a_robot_gives_the_same_result_alone_and_in_a_batch_bit_for_bit():
+    bots = random_robots(4, (3, 3, 3), seed=2, fill=0.8)
+    cfg = ts.SimConfig(model="beam", settle_time=0.05, cycles=1.0)
+    together = ts.simulate(bots, cfg)
+    assert not together.diverged.any()
+    assert len(set(together.steps.tolist())) > 1  # each robot's own frequency sets its end
+    for b in (0, 3):
+        alone = ts.simulate(bots[b], cfg)
+        assert torch.equal(alone.fitness, together.fitness[b:b + 1])
+        assert torch.equal(alone.voxel_centers.nan_to_num(), together.voxel_centers[b:b + 1]
+                           .nan_to_num())
+
+
+def test_actuated_robot_in_vacuum_does_not_self_propel():
+    bots = random_robots(2, (3, 3, 3), seed=3, fill=0.9)
+    cfg = ts.SimConfig(model="beam", floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64",
+                       settle_time=0.02, cycles=2.0)
+    res = ts.simulate(bots, cfg, record_every=25)
+    assert not res.diverged.any()
+    centers = res.trace.voxel_centers()
+    assert float((centers - centers[:1]).abs().nan_to_num().amax()) > 0.02 * L  # it moves
+    assert float(res.displacement.abs().max()) < 1e-9  # its centre of mass does not
+
+
+@pytest.mark.parametrize("floor", [False, True])
+def test_energy_is_conserved_without_damping(floor):
+    bots = random_robots(2, (3, 3, 2), seed=5, fill=0.9)
+    cfg = vacuum(model="beam", self_collision=False, floor=floor, static_friction=0.0,
+                 kinetic_friction=0.0, gravity=(0.0, 0.0, -9.81 if floor else 0.0),
+                 dt_fraction=0.5 if floor else 0.9, settle_time=1.0, cycles=0.0)
+    model = BeamModel.build(bots, cfg)
+    state = model.rest_state()
+    g = torch.Generator().manual_seed(0)
+    movable = model.body.movable
+    state = dataclasses.replace(
+        state, x=state.x + torch.tensor([0.0, 0.0, 0.1 * L], dtype=torch.float64)
+        .view(3, 1, 1, 1, 1) * movable,
+        v=0.05 * torch.randn(state.v.shape, generator=g, dtype=torch.float64) * movable,
+        w=5.0 * torch.randn(state.w.shape, generator=g, dtype=torch.float64) * movable)
+    frozen = torch.zeros(2, dtype=torch.bool)
+    e0 = energy(model.body, state, cfg)
+    series = []
+    for k in range(0, 1500, 10):
+        state = model.advance(state, frozen, k, 10)
+        series.append(energy(model.body, state, cfg))
+    e = torch.stack(series)
+    # The link forces are the gradient of this energy to first order in the chord angles
+    # (b2 against 3 b3 / |d|), so it swings by a few per cent, independent of dt; what
+    # must not happen is a drift.
+    drift = (e[-30:].mean(0) - e[:30].mean(0)).abs() / e0
+    assert float(drift.max()) < 0.02
+    assert float(((e - e0).abs().amax(0) / e0).max()) < 0.06
+
+
+def test_momentum_of_a_free_body_is_conserved_with_internal_damping():
+    bots = random_robots(1, (3, 3, 3), seed=8, fill=0.9)
+    cfg = ts.SimConfig(model="beam", floor=False, gravity=(0.0, 0.0, 0.0), global_damping=0.0,
+                       dtype="float64", settle_time=1.0, cycles=0.0)
+    model = BeamModel.build(bots, cfg)
+    g = torch.Generator().manual_seed(1)
+    state = model.rest_state()
+    state = dataclasses.replace(state, v=0.1 * torch.randn(state.v.shape, generator=g,
+                                                           dtype=torch.float64)
+                                * model.body.movable)
+    p0 = state.v.flatten(1, 3).sum(1)
+    state = model.advance(state, torch.zeros(1, dtype=torch.bool), 0, 300)
+    assert torch.allclose(state.v.flatten(1, 3).sum(1), p0, atol=1e-12)
+
+
+def slope(angle_deg: float, **changes) -> ts.SimConfig:
+    """Gravity tilted by ``angle`` about y: the floor becomes a slope down +x."""
+    a = math.radians(angle_deg)
+    base = dict(model="beam", gravity=(9.81 * math.sin(a), 0.0, -9.81 * math.cos(a)),
+                global_damping=0.0, dtype="float64", fitness="x", settle_time=0.0)
+    base.update(changes)
+    return ts.SimConfig(**base)
+
+
+def test_coulomb_incline_sticks_below_mu_s_and_slides_with_mu_k():
+    # tan = 0.6 lies between mu_d = 0.5 and mu_s = 1: only static friction can hold the
+    # block. It starts sunk to its equilibrium depth m g cos / k_floor, so that the floor
+    # already bears it (from depth 0, as Voxelyze starts a robot, the first steps have no
+    # normal force, static friction breaks at once, and mu_d < tan cannot stop it).
+    a = math.atan(0.6)
+    cfg = slope(math.degrees(a), cycles=0.5)
+    model = BeamModel.build(robots(block(2, 2, 1), frequency=2.0), cfg)
+    state = model.rest_state()
+    depth = 1.0 * 9.81 * math.cos(a) / (2 * 5e6 * L)
+    state = dataclasses.replace(state, x=state.x - torch.tensor([0.0, 0.0, depth],
+                                                                dtype=torch.float64)
+                                .view(3, 1, 1, 1, 1))
+    x0 = state.x.clone()
+    state = model.advance(state, torch.zeros(1, dtype=torch.bool), 0, 500)
+    assert float((state.x - x0)[0].abs().max()) < 1e-9 * L
+    assert bool(state.static[:2, :2, :1].all())
+    # tan = 1.5 > mu_s: it slides with a = g (sin - mu_k cos).
+    a = math.atan(1.5)
+    res = ts.simulate(robots(block(2, 2, 1), frequency=2.0), slope(math.degrees(a), cycles=0.6),
+                      record_every=10)
+    com_x = res.trace.voxel_centers()[:, 0, ..., 0].flatten(1).mean(1)
+    t = res.trace.time[:, 0]
+    late = t > 0.05
+    fit = torch.linalg.lstsq(torch.stack([t[late] ** 2, t[late], torch.ones_like(t[late])], 1),
+                             com_x[late, None]).solution.flatten()
+    assert 2 * float(fit[0]) == pytest.approx(9.81 * (math.sin(a) - 0.5 * math.cos(a)), rel=0.03)
+
+
+def test_an_unstable_robot_is_marked_diverged_and_the_others_are_untouched():
+    soft = random_robots(3, (3, 3, 2), seed=6, fill=0.9)
+    hard = torch.where(soft[1].material > 0, 3, 0)
+    batch = ts.Robots.cat([soft[0], ts.Robots(material=hard, phase=soft[1].phase,
+                                              frequency=soft[1].frequency), soft[2]])
+    base = ts.SimConfig(model="beam", cycles=1.0, settle_time=0.05, check_every=64)
+    cfg = base.replace(dt=float(ts.simulate(soft[0], base.replace(cycles=0.0)).dt[0]))
+    res = ts.simulate(batch, cfg)
+    assert res.diverged.tolist() == [False, True, False]
+    assert res.fitness[1] == -torch.inf and torch.isfinite(res.fitness[[0, 2]]).all()
+    alone = ts.simulate(ts.Robots.cat([soft[0], soft[2]]), cfg)
+    assert torch.equal(res.fitness[[0, 2]], alone.fitness)
+
+
+def test_clamped_voxels_stay_put_and_hard_robots_get_a_shorter_step():
+    material = block(3, 1, 2)
+    fixed = torch.zeros_like(material, dtype=torch.bool)
+    fixed[0] = True
+    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.2, dtype="float64")
+    res = ts.simulate(robots(torch.stack([material, 3 * material]), frequency=10.0,
+                             fixed=torch.stack([fixed, fixed])), cfg)
+    rest = torch.tensor([[0.5 * L, 0.5 * L, 0.5 * L], [0.5 * L, 0.5 * L, 1.5 * L]],
+                        dtype=torch.float64)
+    assert torch.equal(res.voxel_centers[0, 0, 0], rest)
+    assert float(res.dt[0] / res.dt[1]) == pytest.approx(math.sqrt(100 * 2 / 2), rel=1e-6)
+
+
+def test_float32_follows_float64():
+    bots = random_robots(2, (3, 3, 2), seed=4, fill=0.9)
+    cfg = ts.SimConfig(model="beam", settle_time=0.05, cycles=1.0)
+    f32 = ts.simulate(bots, cfg)
+    f64 = ts.simulate(bots, cfg.replace(dtype="float64"))
+    assert f32.fitness.dtype == torch.float32 and f64.fitness.dtype == torch.float64
+    # Contact switches (stick/slip) amplify rounding, so agreement is to 1% of a voxel.
+    torch.testing.assert_close(f32.voxel_centers.double(), f64.voxel_centers, rtol=0,
+                               atol=1e-2 * L, equal_nan=True)
+
+
+def test_beam_backends_are_checked():
+    assert ts.SimConfig(model="beam", backend="auto").backend == "auto"
+    for backend in ("native", "triton"):
+        with pytest.raises(ValueError, match="^backend: .* for model='beam'.*'lattice'"):
+            ts.SimConfig(model="beam", backend=backend)
+    with pytest.raises(ValueError, match="^model:"):
+        ts.SimConfig(model="springs")
+    with pytest.raises(ValueError, match="^poisson_ratio:"):
+        ts.SimConfig(poisson_ratio=0.5)
+    with pytest.raises(ValueError, match="^self_collision:"):
+        ts.SimConfig(self_collision=1)
