@@ -8,7 +8,8 @@
 Bodies are random viable CPPN bodies (the initial population of the evolution), with
 random controllers. An evaluation is the paper's: 0.5 s settle, then 20 cycles at each
 robot's own frequency. ``--quick`` runs 2 cycles and scales evaluations/s by the
-step count, so the figure stays an estimate of full evaluations. "Nodes" are what the
+step count, so the figure stays an estimate of full evaluations; ``--steps N`` times
+only about N steps (the settle) and scales likewise. "Nodes" are what the
 model integrates: corner nodes for the lattice, voxels (rigid bodies) for the beam model.
 """
 
@@ -45,7 +46,8 @@ def random_bodies(resolution: int, count: int, seed: int = 0) -> ts.Robots:
     return express(init_population(gens, per_trial, resolution, cfg), resolution, cfg)[:count]
 
 
-def bench_physics(resolution: int, count: int, cfg: ts.SimConfig, repeats: int) -> dict:
+def bench_physics(resolution: int, count: int, cfg: ts.SimConfig, repeats: int,
+                  steps: int | None = None) -> dict:
     robots = random_bodies(resolution, count)
     full = ts.SimConfig(**{**cfg.__dict__, "cycles": 20.0})
     if cfg.model == "lattice":
@@ -54,7 +56,9 @@ def bench_physics(resolution: int, count: int, cfg: ts.SimConfig, repeats: int) 
     else:
         nodes = robots.present.flatten(1).sum(1).double()  # [B] voxels
     full_steps = evaluation_steps(robots, full.replace(device="cpu")).double()
-    ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
+    warm = ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
+    if steps is not None:  # time about `steps` steps (the settle only) and scale
+        cfg = cfg.replace(settle_time=steps * float(warm.dt[0]), cycles=0.0)
     times, res = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -89,6 +93,9 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=None,
+                    help="time only about this many steps per case and scale to full "
+                         "evaluations (for slow paths; the step count sets no physics)")
     ap.add_argument("--cases", default=",".join(f"{r}x{b}" for r, b in CASES),
                     help="comma-separated RxB, e.g. 5x25,5x750,10x25")
     ap.add_argument("--no-genome", action="store_true", help="skip the genome figures")
@@ -100,13 +107,14 @@ def main() -> None:
         "machine": {"cpu": _cpu_name(), "cores": _cores(), "torch_threads": args.threads,
                     "torch": torch.__version__, "python": platform.python_version()},
         "settings": {"model": args.model, "backend": args.backend, "device": args.device,
-                     "dtype": args.dtype, "quick": args.quick, "cycles": cfg.cycles,
+                     "dtype": args.dtype, "quick": args.quick, "steps": args.steps,
+                     "cycles": cfg.cycles,
                      "settle_time": cfg.settle_time},
         "physics": [],
     }
     for case in args.cases.split(","):
         r, b = (int(v) for v in case.split("x"))
-        out["physics"].append(bench_physics(r, b, cfg, args.repeats))
+        out["physics"].append(bench_physics(r, b, cfg, args.repeats, args.steps))
     out["settings"]["ran"] = resolve_backend(cfg)  # after the runs: auto may have fallen back
     if not args.no_genome:
         from bench_genome import bench_genome

@@ -129,16 +129,17 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     x_a, x_b = link_pairs(x, grid)  # [3, 1 | 3, X, Y, Z, B]
     q_a, q_b = link_pairs(q, grid)  # [4, 1 | 3, X, Y, Z, B]
     s_a, s_b = link_pairs(size, grid)  # [1 | 3, X, Y, Z, B]
-    frame = _axis_frames(x)
-    qa = qt.multiply(q_a, frame)  # voxel a's frame, turned so the link axis is +x
-    qb = qt.multiply(q_b, frame)
+    frame = _axis_frames(x).unsqueeze(1)
+    # Both voxels' frames, turned so that the link axis is +x: [4, 2, 3, X, Y, Z, B].
+    qa, qb = qt.multiply(torch.stack([q_a.expand_as(q_b), q_b], dim=1), frame).unbind(1)
     d = qt.rotate_inverse(qa, x_b - x_a)  # b from a, in qa's frame
     q_rel = qt.multiply(qt.conjugate(qa), qb)
 
     length = torch.sqrt(qt.dot(d, d).clamp_min(qt.TINY))
     q_align = qt.align_to_x(d / length)
-    t1 = qt.to_rotation_vector(q_align)  # [3, 3, X, Y, Z, B]
-    t2 = qt.to_rotation_vector(qt.multiply(q_align, q_rel))
+    # Each end's rotation relative to the chord: [3, 3, X, Y, Z, B] each.
+    t1, t2 = qt.to_rotation_vector(torch.stack([q_align, qt.multiply(q_align, q_rel)],
+                                               dim=1)).unbind(1)
     rest = 0.5 * voxel_size * (s_a + s_b)  # [3, X, Y, Z, B]
     e = length - rest
     strain = e / rest
@@ -166,7 +167,8 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     m_a = m_a - (0.5 * rate_a) * damp_a
     m_b = m_b - (0.5 * rate_b) * damp_b
 
-    to_world = qt.multiply(qa, qt.conjugate(q_align))
+    # One rotation of the four vectors back to the world: [3, 4, 3, X, Y, Z, B].
+    to_world = qt.multiply(qa, qt.conjugate(q_align)).unsqueeze(1)
+    world = qt.rotate(to_world, torch.stack([f_a, m_a, f_b, m_b], dim=1))
     history = LinkHistory(extension=e, rot_a=t1, rot_b=t2)
-    return (qt.rotate(to_world, f_a), qt.rotate(to_world, m_a), qt.rotate(to_world, f_b),
-            qt.rotate(to_world, m_b), history, strain)
+    return world[:, 0], world[:, 1], world[:, 2], world[:, 3], history, strain
