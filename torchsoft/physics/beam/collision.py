@@ -127,7 +127,7 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
     i, j, k = torch.unravel_index(cells, (X, Y, Z))
     padded_index = (i * (Y + 1) + j) * (Z + 1) + k  # [N]
 
-    parts = []
+    firsts, seconds, valids = [], [], []
     per_batch = max(1, (1 << 22) // (N * N))  # bound the [N, X, Y, Z, b] search to ~4 M cells
     upper = cells.view(N, 1) < cells.view(1, N)  # [N, N], i < j
     for start in range(0, B, per_batch):
@@ -139,11 +139,18 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
             reach = _dilate(reach, sub.unsqueeze(0))
         surf = surface[..., start:start + per_batch].reshape(N, b)
         far = ~reach.view(N, N, b) & surf.view(N, 1, b) & surf.view(1, N, b) & upper[..., None]
-        parts.append(far.view(N * N, b))
-    slot, valid = compact(torch.cat(parts, dim=1)) if parts else (
-        torch.zeros((0, B), dtype=torch.long, device=dev),
-        torch.zeros((0, B), dtype=torch.bool, device=dev))
-    first, second = padded_index[slot // N], padded_index[slot % N]
+        slot, valid = compact(far.view(N * N, b))  # [K_b, b]
+        firsts.append(padded_index[slot // N])
+        seconds.append(padded_index[slot % N])
+        valids.append(valid)
+    P = max((v.shape[0] for v in valids), default=0)
+
+    def padded(parts: list[Tensor]) -> Tensor:
+        if not parts:
+            return torch.zeros((0, B), dtype=torch.long, device=dev)
+        return torch.cat([F.pad(t, (0, 0, 0, P - t.shape[0])) for t in parts], dim=1)
+
+    first, second, valid = padded(firsts), padded(seconds), padded(valids).bool()
 
     L = cfg.voxel_size
     cell_E = pad_high(torch.where(material == HARD, cfg.hard_modulus, cfg.youngs_modulus)
