@@ -170,3 +170,19 @@ def test_beam_backends_are_checked():
         ts.SimConfig(poisson_ratio=0.5)
     with pytest.raises(ValueError, match="^self_collision:"):
         ts.SimConfig(self_collision=1)
+
+
+def test_traces_hold_voxel_poses_for_the_beam_and_corner_nodes_for_the_lattice():
+    bots = random_robots(2, (3, 2, 2), seed=1, fill=0.9)
+    cfg = ts.SimConfig(settle_time=0.01, cycles=0.2)
+    beam = ts.simulate(bots, cfg, record_every=50).trace
+    F = beam.time.shape[0]
+    assert beam.model == "beam" and beam.nodes is None
+    assert beam.positions.shape == (F, 2, 3, 2, 2, 3)
+    assert beam.orientations.shape == (F, 2, 3, 2, 2, 4)
+    norm = beam.orientations.norm(dim=-1)[:, bots.present]
+    assert torch.allclose(norm, torch.ones_like(norm), atol=1e-5)
+    lattice = ts.simulate(bots, cfg.replace(model="lattice"), record_every=50).trace
+    assert lattice.model == "lattice" and lattice.orientations is None
+    assert lattice.nodes.shape[2:] == (4, 3, 3, 3)
+    assert lattice.voxel_centers().shape[1:] == beam.voxel_centers().shape[1:]
