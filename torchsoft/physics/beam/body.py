@@ -74,8 +74,8 @@ class BeamBody:
         movable: [X+1, Y+1, Z+1, B] 1.0 for free voxels, 0.0 for empty or clamped ones.
         link_E: [3, X, Y, Z, B] Pa, each link's E (0 where no link).
         link_sqrt_E: [3, X, Y, Z, B] sqrt(Pa), its square root (for the dashpots).
-        damping_rate: [X+1, Y+1, Z+1, B] 1/(s sqrt(kg)) ... Voxelyze's link damping multiplier
-            2 zeta_int sqrt(m) / dt, per voxel (kg^0.5 / s).
+        damping_rate: [X+1, Y+1, Z+1, B] sqrt(kg)/s, Voxelyze's link damping multiplier
+            2 zeta_int sqrt(m) / dt of each voxel (0 where empty).
         global_c: [X+1, Y+1, Z+1, B] N s/m, zeta_g 2 sqrt(m E L) on the velocity.
         global_c_rot: [X+1, Y+1, Z+1, B] N m s, zeta_g 2 sqrt(I E L^3) on the angular velocity.
         floor_k: [X+1, Y+1, Z+1, B] N/m, the floor's penetration stiffness 2 E L (0 without).
