@@ -112,7 +112,7 @@ def slope_world(angle_deg: float, **changes) -> ts.SimConfig:
                 gravity=(g * math.sin(a), 0.0, -g * math.cos(a)), global_damping=0.0,
                 dtype="float64", backend="eager", fitness="x")
     base.update(changes)
-    return ts.SimConfig(model="lattice", **base)
+    return ts.SimConfig(**base)
 
 
 def test_static_friction_holds_a_block_on_a_gentle_slope():

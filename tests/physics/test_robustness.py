@@ -143,7 +143,7 @@ def test_simulate_script_prints_each_robots_result_as_json(tmp_path):
                           "settle_time=0.05", "cycles=1"],
                          capture_output=True, text=True, check=True, cwd=ROOT)
     rows = [json.loads(line) for line in out.stdout.splitlines()]
-    expected = ts.simulate(bots, ts.SimConfig(model="lattice", settle_time=0.05, cycles=1.0))
+    expected = ts.simulate(bots, ts.SimConfig(settle_time=0.05, cycles=1.0))  # the default model
     assert [r["robot"] for r in rows] == [0, 1]
     assert [r["fitness"] for r in rows] == pytest.approx(expected.fitness.tolist(), rel=1e-6)
     assert all(r["diverged"] is False and len(r["displacement"]) == 3 for r in rows)
