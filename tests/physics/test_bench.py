@@ -12,8 +12,8 @@ SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench.py"
 
 @pytest.mark.parametrize("model", ["beam", "lattice"])
 def test_bench_prints_consistent_json(model):
-    out = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--no-genome", "--threads", "1",
-                          "--cases", "3x4", "--repeats", "1", "--model", model],
+    out = subprocess.run([sys.executable, str(SCRIPT), "--steps", "50", "--no-genome",
+                          "--threads", "1", "--cases", "3x4", "--repeats", "1", "--model", model],
                          capture_output=True, text=True, check=True).stdout
     report = json.loads(out)
     assert report["settings"]["model"] == model
