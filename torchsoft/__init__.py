@@ -11,6 +11,7 @@ from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robot_file import load_robots, load_robots_with_metadata, save_robots
 from torchsoft.physics.robots import Robots
 from torchsoft.physics.simulate import SimResult, Trace, simulate
+from torchsoft.physics.vxa import save_vxa
 
 __all__ = [
     "Robots",
@@ -20,5 +21,6 @@ __all__ = [
     "load_robots",
     "load_robots_with_metadata",
     "save_robots",
+    "save_vxa",
     "simulate",
 ]
