@@ -42,8 +42,9 @@ from scipy import stats
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's torchsoft, and simulate.py
 
-import torchsoft as ts  # noqa: E402
 from simulate import parse_overrides  # noqa: E402
+
+import torchsoft as ts  # noqa: E402
 from torchsoft.body.legged import CONTROLLERS, legged_robots  # noqa: E402
 
 BUILD_HINT = {
@@ -112,7 +113,7 @@ def run_reference(kind: str, path: str, robots: ts.Robots, cfg: ts.SimConfig,
 
 
 def agreement(ours: list[float | None], ref: list[float | None]) -> dict:
-    pairs = [(a, b) for a, b in zip(ours, ref) if a is not None and b is not None]
+    pairs = [(a, b) for a, b in zip(ours, ref, strict=True) if a is not None and b is not None]
     if len(pairs) < 3:
         return {"robots_compared": len(pairs)}
     a, b = np.array(pairs).T
@@ -135,7 +136,7 @@ def compare(robots: ts.Robots, cfg: ts.SimConfig, references: dict[str, str],
     res = ts.simulate(robots, cfg)
     ts_wall = time.perf_counter() - t0
     ours = [float(f) if not d and math.isfinite(float(f)) else None
-            for f, d in zip(res.fitness, res.diverged)]
+            for f, d in zip(res.fitness, res.diverged, strict=True)]
     n = robots.batch_size
     report = {
         "robots": n,
@@ -176,7 +177,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--workers", type=int, default=2, help="parallel Voxelyze processes")
     ap.add_argument("-o", "--output", help="write the JSON here as well as to stdout")
     ap.add_argument("overrides", nargs="*", help="SimConfig field=value")
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     references = {k: v for k, v in (("vx2", args.vx2), ("vx1", args.vx1)) if v}
     if not references:
         print("error: give --vx2 DRIVER and/or --vx1 VOXELYZE.\n  vx2: " + BUILD_HINT["vx2"]

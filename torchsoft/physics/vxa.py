@@ -167,7 +167,8 @@ def _material(cfg: SimConfig, mid: int, name: str, rgb: tuple[float, float, floa
                   Yield_Stress=0, FailModel=0, Fail_Stress=0, Fail_Strain=0,
                   Density=_num(cfg.density), Poissons_Ratio=_num(poisson), CTE=_num(cte),
                   uStatic=_num(cfg.static_friction), uDynamic=_num(cfg.kinetic_friction))
-    return f'<Material ID="{mid}">\n<MatType>0</MatType>\n<Name>{name}</Name>\n{display}\n{mech}\n</Material>'
+    head = f'<Material ID="{mid}">\n<MatType>0</MatType>\n<Name>{name}</Name>'
+    return f"{head}\n{display}\n{mech}\n</Material>"
 
 
 def _fixed_regions(fixed: np.ndarray | None) -> list[str]:
