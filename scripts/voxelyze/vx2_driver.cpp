@@ -8,6 +8,7 @@
 //   gz floor self_collision dt_fraction settle_time cycles amplitude frequency
 //   N                          number of voxels
 //   i j k material phase fixed  (N lines; material 1 passive, 2 muscle, 3 hard)
+// With --positions the JSON also lists every voxel's final centre (metres), in input order.
 // Grid indices are used as given; the caller lowers the body so its lowest layer is k = 0.
 // Voxelyze puts voxel centres at (i, j, k) * L and its floor acts on the centre at z = 0,
 // so displacements are the same as torchsoft's.
@@ -35,7 +36,8 @@ static Vec3D<double> centreOfMass(CVoxelyze& vx) {
 }
 
 int main(int argc, char** argv) {
-	if (argc != 2) { std::cerr << "usage: vx2_driver ROBOT.txt|-\n"; return 2; }
+	bool printPositions = argc == 3 && std::string(argv[2]) == "--positions";
+	if (argc != 2 && !printPositions) { std::cerr << "usage: vx2_driver ROBOT.txt|- [--positions]\n"; return 2; }
 	std::ifstream file;
 	std::istream* in = &std::cin;
 	if (std::string(argv[1]) != "-") { file.open(argv[1]); in = &file; }
@@ -96,7 +98,16 @@ int main(int argc, char** argv) {
 	if (diverged || !std::isfinite(fit)) std::printf("{\"fitness\": null, ");
 	else std::printf("{\"fitness\": %.9g, ", fit);
 	std::printf("\"displacement\": [%.9g, %.9g, %.9g], \"dt\": %.9g, \"steps\": %ld, "
-	            "\"diverged\": %s, \"wall_s\": %.6f}\n",
+	            "\"diverged\": %s, \"wall_s\": %.6f",
 	            d.x, d.y, d.z, dt, steps, diverged ? "true" : "false", wall);
+	if (printPositions) {  // final voxel centres in metres, in input order
+		std::printf(", \"positions\": [");
+		for (size_t q = 0; q < voxels.size(); q++) {
+			Vec3D<double> p = voxels[q]->position();
+			std::printf("%s[%.9g, %.9g, %.9g]", q ? ", " : "", p.x, p.y, p.z);
+		}
+		std::printf("]");
+	}
+	std::printf("}\n");
 	return 0;
 }
