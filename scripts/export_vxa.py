@@ -5,7 +5,7 @@
 
 One robot: OUT (default FILE.vxa). Several: OUT_0.vxa, OUT_1.vxa, ... (or only --index I).
 Fields are ts.SimConfig fields, e.g. ``cycles=5 self_collision=false``. The mapping from
-SimConfig to VXA fields is in docs/physics.md ("VXA export"). Open a file in VoxCad, or run
+SimConfig to VXA fields is in docs/voxelyze.md ("VXA export"). Open a file in VoxCad, or run
 it with the paper-era command-line simulator: ``voxelyze -f OUT.vxa``.
 """
 

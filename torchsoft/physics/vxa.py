@@ -5,7 +5,7 @@ cppn/mainSoftbotTwoNetworks_phaesOffset.py of ncheney/morphological-innovation-p
 with values taken from a :class:`SimConfig` and one robot, so any champion can be opened in
 VoxCad or run by the paper-era command-line ``voxelyze -f FILE.vxa``.
 
-Mapping (docs/physics.md, "VXA export"):
+Mapping (docs/voxelyze.md, "VXA export"):
 
     SimConfig / Robots              VXA
     dt_fraction                     Simulator/Integration/DtFrac
