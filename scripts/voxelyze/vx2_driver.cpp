@@ -8,12 +8,14 @@
 //   gz floor self_collision dt_fraction settle_time cycles amplitude frequency
 //   N                          number of voxels
 //   i j k material phase fixed  (N lines; material 1 passive, 2 muscle, 3 hard)
-// With --positions the JSON also lists every voxel's final centre (metres), in input order.
+// With --positions the JSON also lists every voxel's final centre (metres), in input order;
+// with --trace K, "trace" holds [time, centres] before every K-th step.
 // Grid indices are used as given; the caller lowers the body so its lowest layer is k = 0.
 // Voxelyze puts voxel centres at (i, j, k) * L and its floor acts on the centre at z = 0,
 // so displacements are the same as torchsoft's.
 #include "Voxelyze.h"
 #include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -36,8 +38,15 @@ static Vec3D<double> centreOfMass(CVoxelyze& vx) {
 }
 
 int main(int argc, char** argv) {
-	bool printPositions = argc == 3 && std::string(argv[2]) == "--positions";
-	if (argc != 2 && !printPositions) { std::cerr << "usage: vx2_driver ROBOT.txt|- [--positions]\n"; return 2; }
+	bool printPositions = false;
+	long traceEvery = 0;
+	for (int a = 2; a < argc; a++) {
+		std::string arg = argv[a];
+		if (arg == "--positions") printPositions = true;
+		else if (arg == "--trace" && a + 1 < argc) traceEvery = std::atol(argv[++a]);
+		else { std::cerr << "usage: vx2_driver ROBOT.txt|- [--positions] [--trace K]\n"; return 2; }
+	}
+	if (argc < 2 || traceEvery < 0) { std::cerr << "usage: vx2_driver ROBOT.txt|- [--positions] [--trace K]\n"; return 2; }
 	std::ifstream file;
 	std::istream* in = &std::cin;
 	if (std::string(argv[1]) != "-") { file.open(argv[1]); in = &file; }
@@ -82,7 +91,20 @@ int main(int argc, char** argv) {
 	long settleSteps = (long)std::ceil(settle / dt - 1e-9);
 	Vec3D<double> comSettle = centreOfMass(vx);
 	bool diverged = false;
+	std::string trace;  // every K steps: [time, [[x, y, z] per voxel]]
+	auto frame = [&](long s) {
+		char buf[64];
+		std::snprintf(buf, sizeof buf, "%s[%.9g, [", trace.empty() ? "" : ", ", s * dt);
+		trace += buf;
+		for (size_t q = 0; q < voxels.size(); q++) {
+			Vec3D<double> p = voxels[q]->position();
+			std::snprintf(buf, sizeof buf, "%s[%.9g, %.9g, %.9g]", q ? ", " : "", p.x, p.y, p.z);
+			trace += buf;
+		}
+		trace += "]]";
+	};
 	for (long s = 0; s < steps; s++) {
+		if (traceEvery && s % traceEvery == 0) frame(s);
 		if (s == settleSteps) comSettle = centreOfMass(vx);
 		double t = s * dt;
 		if (t >= settle - 1e-12) {
@@ -108,6 +130,7 @@ int main(int argc, char** argv) {
 		}
 		std::printf("]");
 	}
+	if (traceEvery) std::printf(", \"trace\": [%s]", trace.c_str());
 	std::printf("}\n");
 	return 0;
 }
