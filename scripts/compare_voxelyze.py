@@ -64,10 +64,10 @@ def vx2_input(robots: ts.Robots, i: int, cfg: ts.SimConfig) -> str:
     lines = ["torchsoft-vx2 1",
              " ".join(repr(float(v)) for v in (
                  cfg.voxel_size, cfg.youngs_modulus, cfg.hard_modulus, cfg.density,
-                 getattr(cfg, "poisson_ratio", 0.35), cfg.static_friction, cfg.kinetic_friction,
+                 cfg.poisson_ratio, cfg.static_friction, cfg.kinetic_friction,
                  cfg.internal_damping, cfg.global_damping, cfg.floor_damping)),
              " ".join(str(v) for v in (
-                 cfg.gravity[2], int(cfg.floor), int(getattr(cfg, "self_collision", True)),
+                 cfg.gravity[2], int(cfg.floor), int(cfg.self_collision),
                  cfg.dt_fraction, cfg.settle_time, cfg.cycles, cfg.amplitude,
                  float(robots.frequency[i]))),
              str(len(cells))]

@@ -103,11 +103,15 @@ def test_settings_follow_simconfig_and_the_robot(tmp_path):
     assert math.isclose(float(muscle.findtext("CTE")) * number(root, env + "Thermal/TempAmp"),
                         0.2)
     assert root.find("Environment/Fixed_Regions/NumFixed").text == "0"  # robot 1 has none
+    off = parse(ts.save_vxa(tmp_path / "off.vxa", robots, cfg.replace(self_collision=False,
+                                                                      floor=False), index=1))
+    assert number(off, sim + "Collisions/SelfColEnabled") == 0
+    assert number(off, env + "Gravity/FloorEnabled") == 0
 
 
 def test_materials_carry_moduli_density_poisson_and_friction(tmp_path):
     cfg = ts.SimConfig(youngs_modulus=2e6, hard_modulus=3e8, density=5e5, static_friction=0.9,
-                       kinetic_friction=0.4)
+                       kinetic_friction=0.4, poisson_ratio=0.3)
     root = parse(ts.save_vxa(tmp_path / "r.vxa", sample_robots(), cfg, index=0))
     mats = {m.get("ID"): m.find("Mechanical") for m in root.findall("VXC/Palette/Material")}
     assert set(mats) == {"1", "2", "3", "4", "5"}
@@ -116,7 +120,7 @@ def test_materials_carry_moduli_density_poisson_and_friction(tmp_path):
     for mid in ("1", "2", "3"):
         m = mats[mid]
         assert float(m.findtext("Density")) == 5e5
-        assert float(m.findtext("Poissons_Ratio")) == 0.35
+        assert float(m.findtext("Poissons_Ratio")) == 0.3
         assert float(m.findtext("uStatic")) == 0.9
         assert float(m.findtext("uDynamic")) == 0.4
     assert float(mats["1"].findtext("CTE")) == 0 and float(mats["2"].findtext("CTE")) == 0

@@ -17,7 +17,7 @@ Mapping (docs/voxelyze.md, "VXA export"):
     amplitude, frequency            Thermal TempAmp = amplitude / CTE, TempPeriod = 1/f
     voxel_size                      VXC/Lattice/Lattice_Dim
     youngs_modulus, hard_modulus,   Palette materials 1 Passive_Soft, 2 Passive_Hard,
-    density, poisson, friction        3 Active_+ (CTE +0.01), 4 Active_-, 5 Aperture
+    density, poisson_ratio, friction  3 Active_+ (CTE +0.01), 4 Active_-, 5 Aperture
     material 1 / 2 / 3              digit 1 / 3 / 2 (passive / muscle / hard)
     phase                           VXC/Structure/PhaseOffset, cycles
     fixed                           one fully fixed box region per fixed voxel
@@ -43,7 +43,6 @@ from torchsoft.physics.robots import Robots
 CTE_MUSCLE = 0.01  # the authors' Active_+ CTE; TempAmp is chosen so CTE*TempAmp = amplitude
 TEMP_BASE = 25.0
 DIGIT = {0: "0", 1: "1", 2: "3", 3: "2"}  # torchsoft material code -> VXA palette ID
-DEFAULT_POISSON = 0.35  # SPEC section 3; the VXA always carries one
 
 
 def save_vxa(path: str | os.PathLike, robots: Robots, cfg: SimConfig | None = None, *,
@@ -106,8 +105,7 @@ def _num(x: float) -> str:
 def _document(cfg: SimConfig, material: np.ndarray, phase: np.ndarray,
               fixed: np.ndarray | None, frequency: float, gz: float, fitness_file: str) -> str:
     nx, ny, nz = material.shape
-    self_collision = bool(getattr(cfg, "self_collision", True))
-    poisson = float(getattr(cfg, "poisson_ratio", DEFAULT_POISSON))
+    self_collision, poisson = cfg.self_collision, cfg.poisson_ratio
     duration = cfg.settle_time + cfg.cycles / frequency
     out = ['<?xml version="1.0" encoding="ISO-8859-1"?>', '<VXA Version="1.0">', "<Simulator>",
            _block("Integration", Integrator=0, DtFrac=_num(cfg.dt_fraction)),
