@@ -1,4 +1,6 @@
-"""Analyse evolution runs: the paper's tables and figures (Cheney et al. 2018; SPEC section 5).
+"""Analyse evolution runs: the tables and figures of Cheney, Bongard, SunSpiral & Lipson 2018,
+"Scalable co-optimization of morphology and control in embodied machines" (J. R. Soc.
+Interface 15: 20170937). The measures are described in the README's "Analysis" section.
 
     python scripts/analyze.py multirun/2026-12-13/10-00-00 [more run or multirun dirs]
         [--out DIR] [--generations 1000 -1] [--within 1000 -1] [--waterfall-trial SEED]
@@ -24,6 +26,7 @@ import argparse
 import re
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -69,8 +72,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """Show a warning as one ``analyze: warning: ...`` line (no category, no source line)."""
+    print(f"analyze: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    with warnings.catch_warnings():  # restores the usual display afterwards
+        warnings.showwarning = _one_line
+        return analyze(args)
+
+
+def analyze(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     out = args.out or args.paths[0] / "analysis"
     out.mkdir(parents=True, exist_ok=True)

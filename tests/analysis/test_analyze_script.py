@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import csv
+import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from scipy import stats
 
 from .synthetic import simulate_history, write_champions, write_run_json
 
@@ -37,15 +43,33 @@ def make_multirun(root: Path) -> Path:
     return multi
 
 
+# The run directories of each treatment in make_multirun.
+TREATMENT_DIRS = {"morph t=0.2 R=5": ["0"], "none R=5": ["1"], "control R=5": ["2", "3"]}
+
+
+def best_by_generation(multi: Path, dirs: list[str]) -> dict[int, dict[int, float]]:
+    """{seed: {generation: best fitness}}, straight from the Parquet rows (the reference)."""
+    out: dict[int, dict[int, float]] = {}
+    for d in dirs:
+        t = pq.read_table(multi / d / "history.parquet",
+                          columns=["trial", "generation", "fitness"]).to_pydict()
+        for seed, g, f in zip(t["trial"], t["generation"], t["fitness"], strict=True):
+            gens = out.setdefault(seed, {})
+            gens[g] = max(gens.get(g, -np.inf), f)
+    return out
+
+
+def analyze(*args):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "analyze.py"), *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
 def test_analyze_writes_every_output(tmp_path):
     multi = make_multirun(tmp_path)
     out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "analyze.py"), str(multi), "--out", str(out),
-         "--generations", "5", "-1", "--within", "2", "-1", "--resamples", "200",
-         "--waterfall-trial", "2", "--top", "3", "--ci-points", "5"],
-        capture_output=True, text=True, timeout=120,
-    )
+    proc = analyze(multi, "--out", out, "--generations", "5", "-1", "--within", "2", "-1",
+                   "--resamples", "200", "--waterfall-trial", "2", "--top", "3",
+                   "--ci-points", "5")
     assert proc.returncode == 0, proc.stderr
     treatments = ["control_R5", "morph_t0.2_R5", "none_R5"]
     expected = ["results.md", "results.csv", "pvalues.csv", "best_fitness.csv", "fitness.png"]
@@ -64,3 +88,59 @@ def test_analyze_writes_every_output(tmp_path):
         assert sum(1 for _ in csv.DictReader(f)) == 3 * 12
     md = (out / "results.md").read_text()
     assert "| morph t=0.2 R=5 | 4 |" in md and "Within a treatment" in md
+
+
+def test_analyze_numbers_match_the_rows(tmp_path):
+    """The tables' means and p-values equal a direct computation from the Parquet rows."""
+    multi = make_multirun(tmp_path)
+    out = tmp_path / "out"
+    proc = analyze(multi, "--out", out, "--generations", "5", "-1", "--within", "2", "-1",
+                   "--resamples", "200", "--ci-points", "5")
+    assert proc.returncode == 0, proc.stderr
+    best = {t: best_by_generation(multi, dirs) for t, dirs in TREATMENT_DIRS.items()}
+
+    def at(t, g):  # [4] per-trial best at generation g, by seed
+        return np.array([best[t][seed][g] for seed in sorted(best[t])])
+
+    with open(out / "results.csv") as f:
+        results = {r["treatment"]: r for r in csv.DictReader(f)}
+    for t in TREATMENT_DIRS:
+        assert float(results[t]["best_fitness"]) == pytest.approx(at(t, 11).mean(), rel=1e-12)
+    with open(out / "best_fitness.csv") as f:
+        curve = {(r["treatment"], int(r["generation"])): float(r["mean"])
+                 for r in csv.DictReader(f)}
+    for t in TREATMENT_DIRS:
+        for g in range(12):
+            assert curve[t, g] == pytest.approx(at(t, g).mean(), rel=1e-12)
+    with open(out / "pvalues.csv") as f:
+        pvalues = list(csv.DictReader(f))
+    checked = 0
+    for r in pvalues:
+        if r["test"] == "between":
+            g = int(r["a_generation"])
+            want = stats.ranksums(at(r["a"], g), at(r["b"], g)).pvalue
+        else:
+            want = stats.ranksums(at(r["a"], 2), at(r["a"], 11)).pvalue
+        assert float(r["p"]) == pytest.approx(want, rel=1e-9), r
+        checked += 1
+    assert checked == 9
+    # The synthetic treatments differ, so a table that mixed them up would show it.
+    assert len({round(float(r["best_fitness"]), 9) for r in results.values()}) == 3
+
+
+def test_duplicate_trials_are_one_clean_line_each(tmp_path):
+    multi = make_multirun(tmp_path)
+    shutil.copytree(multi / "0", multi / "4")  # the same morph trials 1-4 again
+    proc = analyze(multi, "--out", tmp_path / "out", "--resamples", "50", "--ci-points", "3")
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if "appears twice" in line]
+    assert [line.split(": trial ")[1].split()[0] for line in lines] == ["1", "2", "3", "4"]
+    assert all(line.startswith("analyze: warning: morph t=0.2 R=5: trial ") for line in lines)
+    assert "UserWarning" not in proc.stderr and "warnings.warn" not in proc.stderr
+
+
+def test_help_cites_the_paper_and_the_readme():
+    proc = analyze("--help")
+    assert proc.returncode == 0
+    assert "SPEC" not in proc.stdout
+    assert "Cheney" in proc.stdout and "README" in proc.stdout

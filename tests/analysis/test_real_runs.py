@@ -9,11 +9,15 @@ and then scripts/analyze.py end to end.
 
 from __future__ import annotations
 
+import csv
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
+from scipy import stats
 
 from tests.evolution.conftest import toy_fitness  # the physics stand-in of the evolution tests
 from torchsoft.analysis import (
@@ -115,3 +119,34 @@ def test_analyze_script_on_the_real_multirun(multirun, tmp_path):
     assert expected <= {p.name for p in out.iterdir()}
     text = (out / "results.md").read_text()
     assert all(t in text for t in ("none R=4", "morph t=0.1 R=4", "control R=4"))
+    # The numbers, against the run's own files read without torchsoft.analysis: the
+    # final champions' recorded fitness, and the best history row per trial and generation.
+    best: dict[str, dict[tuple[int, int], float]] = {}
+    final: dict[str, list[float]] = {}
+    for d in sorted(multirun.iterdir()):
+        run = json.loads((d / "run.json").read_text())
+        label = {"none": "none R=4", "morph": "morph t=0.1 R=4", "control": "control R=4"}[
+            run["protection"]]
+        h = pq.read_table(d / "history.parquet").to_pydict()
+        rows = best.setdefault(label, {})
+        for seed, g, f in zip(h["trial"], h["generation"], h["fitness"], strict=True):
+            rows[seed, g] = max(rows.get((seed, g), -np.inf), f)
+        final[label] = []
+        for seed in SEEDS:
+            with np.load(d / "champions" / f"trial-{seed}-final.npz") as z:
+                final[label].append(json.loads(str(z["metadata"]))["fitness"])
+    with open(out / "results.csv") as f:
+        results = {r["treatment"]: r for r in csv.DictReader(f)}
+    for label, fitness in final.items():
+        assert float(results[label]["best_fitness"]) == pytest.approx(np.mean(fitness))
+        assert np.mean(fitness) == pytest.approx(
+            np.mean([best[label][seed, GENERATIONS] for seed in SEEDS]))
+    with open(out / "pvalues.csv") as f:
+        between = [r for r in csv.DictReader(f) if r["test"] == "between"]
+    assert len(between) == 2 * 3
+    for r in between:
+        g = int(r["a_generation"])
+        a = [best[r["a"]][seed, g] for seed in SEEDS]
+        b = [best[r["b"]][seed, g] for seed in SEEDS]
+        assert float(r["a_mean"]) == pytest.approx(np.mean(a))
+        assert float(r["p"]) == pytest.approx(stats.ranksums(a, b).pvalue)

@@ -94,6 +94,9 @@ def test_every_retried_mutation_changes_the_phenotype(population, op, body_proba
                               max_retries=50)
     kids, rep = mutate(population, generators([5, 6]), 8, R, cfg)
     assert bool((rep.kind == (KIND_BODY if body_probability else KIND_CONTROL)).all())
+    # Without successes the checks below would see no child at all: with 50 retries most
+    # tries succeed (9-16 of 16 per operator and kind with these seeds).
+    assert int(rep.success.sum()) >= len(rep.success) // 4
     assert bool((rep.operator[rep.success] == op).all())
     check_children(population, kids, rep, cfg)
 
