@@ -123,10 +123,27 @@ def test_robot_file_round_trip(tmp_path):
 def test_bad_robot_files_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="^robot file: .* does not exist"):
         ts.load_robots(tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match="^robot file: .* is a directory") as err:
+        ts.load_robots(tmp_path)
+    assert "does not exist" not in str(err.value)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="^robot file: .* is not a torchsoft robot file"):
+    with pytest.raises(ValueError, match="^robot file: .* is not a .npz archive") as err:
         ts.load_robots(junk)
+    assert "pickle" not in str(err.value)  # numpy's hint is no help to the user
+    # ... but what a robot file must hold is
+    for word in ("save_robots", "format='torchsoft-robots'", "material [B, X, Y, Z]",
+                 "phase", "frequency [B]"):
+        assert word in str(err.value)
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.zeros(3))
+    with pytest.raises(ValueError, match="^robot file: .* lacks format='torchsoft-robots'; a "):
+        ts.load_robots(other)
+    partial = tmp_path / "partial.npz"
+    np.savez(partial, format=np.array("torchsoft-robots"), version=np.array(1),
+             material=np.ones((1, 2, 2, 2), np.uint8), frequency=np.ones(1))
+    with pytest.raises(ValueError, match="^robot file: .* has no array 'phase'"):
+        ts.load_robots(partial)
     wrong = tmp_path / "wrong.npz"
     np.savez(wrong, format=np.array("torchsoft-robots"), version=np.array(1),
              material=np.full((1, 2, 2, 2), 9, np.uint8), phase=np.zeros((1, 2, 2, 2)),

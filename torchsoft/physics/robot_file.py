@@ -29,6 +29,9 @@ from torchsoft.physics.robots import Robots
 
 FORMAT = "torchsoft-robots"
 VERSION = 1
+HOLDS = (f"a robot file is a NumPy .npz archive written by torchsoft.save_robots, holding "
+         f"format={FORMAT!r}, version={VERSION}, material [B, X, Y, Z] uint8, "
+         f"phase [B, X, Y, Z] and frequency [B]")
 
 
 def save_robots(path: str | os.PathLike, robots: Robots,
@@ -59,22 +62,24 @@ def load_robots_with_metadata(
     path: str | os.PathLike, device: str | torch.device = "cpu"
 ) -> tuple[Robots, dict[str, Any]]:
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"robot file: {str(path)!r} is a directory, not a file")
     if not path.is_file():
         raise ValueError(f"robot file: {str(path)!r} does not exist")
     try:
         with np.load(path, allow_pickle=False) as z:
             fields = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
-        raise ValueError(
-            f"robot file: {str(path)!r} is not a torchsoft robot file ({err})") from err
+        # numpy's own message (about pickles) says nothing useful about robot files
+        raise ValueError(f"robot file: {str(path)!r} is not a .npz archive; {HOLDS}") from err
     if str(fields.get("format", "")) != FORMAT:
-        raise ValueError(f"robot file: {str(path)!r} lacks format={FORMAT!r}")
+        raise ValueError(f"robot file: {str(path)!r} lacks format={FORMAT!r}; {HOLDS}")
     version = int(fields.get("version", -1))
     if version != VERSION:
         raise ValueError(f"robot file: version must be {VERSION}, got {version}")
     for key in ("material", "phase", "frequency"):
         if key not in fields:
-            raise ValueError(f"robot file: missing array {key!r}")
+            raise ValueError(f"robot file: {str(path)!r} has no array {key!r}; {HOLDS}")
     fixed = fields.get("fixed")
     robots = Robots(
         material=torch.from_numpy(fields["material"].astype(np.int64)),
