@@ -7,7 +7,8 @@
 (``champions/trial-<S>-final.npz``; else ``trial-<S>-gen-<G>.npz``). The recording goes to
 ``RUN_DIR/replay-trial-<S>-<tag>.rrd`` unless ``--out`` says otherwise. The printed fitness
 is re-simulated with the run's own settings and must equal the recorded one; the script
-exits with status 1 when it does not.
+exits with status 1 when it does not. A diverged robot's fitness (-inf) is printed as
+``null``, with ``"diverged": true``, so that the line stays valid JSON.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -60,6 +62,11 @@ def champion_path(run_dir: Path, trial: int | None, generation: int | None) -> P
     return path
 
 
+def finite_or_none(x: float) -> float | None:
+    """JSON has no infinities: a diverged robot's -inf fitness is printed as null."""
+    return x if math.isfinite(x) else None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     try:
@@ -95,8 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     recorded = float(meta["fitness"])
     print(json.dumps({"champion": str(path), "trial": meta["seed"],
                       "generation": meta["generation"], "id": meta["id"],
-                      "fitness": fitness, "recorded_fitness": recorded,
-                      "equal": fitness == recorded, "recording": str(out)}))
+                      "fitness": finite_or_none(fitness),
+                      "recorded_fitness": finite_or_none(recorded),
+                      "diverged": bool(res.diverged[0]),
+                      "equal": fitness == recorded, "recording": str(out)}, allow_nan=False))
     if fitness != recorded:
         print(f"error: replayed fitness {fitness!r} != recorded {recorded!r}", file=sys.stderr)
         return 1

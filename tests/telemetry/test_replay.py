@@ -8,6 +8,9 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 import rerun as rr
+import torch
+
+import torchsoft as ts
 
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
@@ -50,3 +53,21 @@ def test_replay_names_a_missing_champion(run_dir):
     res = replay(run_dir, "generation=3")
     assert res.returncode == 2 and "gen-000002" in res.stderr
     assert replay(run_dir, "colour=3").returncode == 2
+
+
+def test_a_diverged_champion_prints_valid_json(tmp_path):
+    """-inf is not JSON: the fitness of a robot that diverges is null, with diverged true."""
+    (tmp_path / "run.json").write_text(json.dumps({"seeds": [1]}))
+    material = torch.ones(1, 2, 2, 2, dtype=torch.long)
+    robot = ts.Robots(material=material, phase=torch.zeros(1, 2, 2, 2),
+                      frequency=torch.tensor([5.0]))
+    sim = {"dt": 0.01, "settle_time": 0.05, "cycles": 1.0}  # dt 16x the stability limit
+    assert bool(ts.simulate(robot, ts.SimConfig(**sim)).diverged[0])
+    ts.save_robots(tmp_path / "champions" / "trial-1-final.npz", robot, metadata={
+        "seed": 1, "generation": 0, "id": 0, "fitness": float("-inf"), "sim": sim})
+    res = replay(tmp_path, "--frames", "5")
+    assert res.returncode == 0, res.stderr
+    line = res.stdout.strip().splitlines()[-1]
+    out = json.loads(line, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
+    assert out["fitness"] is None and out["recorded_fitness"] is None
+    assert out["diverged"] is True and out["equal"] is True
