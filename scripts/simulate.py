@@ -3,7 +3,10 @@
 
     python scripts/simulate.py FILE [field=value ...]
 
-Fields are ts.SimConfig fields, e.g. ``cycles=5 floor=false gravity=[0,0,-9.81]``.
+The simulation settings are those stored in the file (a champion's ``sim`` metadata, the
+settings it was evaluated with), else the ``ts.SimConfig`` defaults; ``field=value``
+overrides win, e.g. ``cycles=5 floor=false gravity=[0,0,-9.81]``. The device is not taken
+from the file (``device=cuda`` to choose it). Which settings were used goes to stderr.
 """
 
 from __future__ import annotations
@@ -15,15 +18,16 @@ import sys
 
 import torchsoft as ts
 
+FIELDS = {f.name: f for f in dataclasses.fields(ts.SimConfig)}
+
 
 def parse_overrides(items: list[str]) -> dict:
     """``key=value`` strings -> SimConfig keyword arguments (values read as JSON)."""
-    fields = {f.name: f for f in dataclasses.fields(ts.SimConfig)}
     out = {}
     for item in items:
         key, sep, raw = item.partition("=")
-        if not sep or key not in fields:
-            raise ValueError(f"{key}: not a SimConfig field; allowed: {', '.join(fields)}")
+        if not sep or key not in FIELDS:
+            raise ValueError(f"{key}: not a SimConfig field; allowed: {', '.join(FIELDS)}")
         if raw.lower() in ("true", "false"):
             value = raw.lower() == "true"
         else:
@@ -31,10 +35,46 @@ def parse_overrides(items: list[str]) -> dict:
                 value = json.loads(raw)
             except json.JSONDecodeError:
                 value = raw  # a bare string such as dtype=float64
-        if isinstance(fields[key].default, float) and type(value) is int:
+        if isinstance(FIELDS[key].default, float) and type(value) is int:
             value = float(value)
         out[key] = value
     return out
+
+
+def stored_settings(metadata: dict) -> tuple[dict, list[str]]:
+    """The SimConfig fields a robot file stores (all but ``device``), and the keys it stores
+    that this version does not know."""
+    sim = metadata.get("sim")
+    if not isinstance(sim, dict):
+        return {}, []
+    known = {k: tuple(v) if isinstance(v, list) else v for k, v in sim.items()
+             if k in FIELDS and k != "device"}
+    return known, sorted(set(sim) - set(FIELDS))
+
+
+def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str]) -> str:
+    """One line: where the settings came from, and those that differ from the defaults."""
+    default = ts.SimConfig()
+    changed = [f"{k}={v}" for k, v in dataclasses.asdict(cfg).items()
+               if v != getattr(default, k)]
+    source = "the file's stored settings" if stored else "the defaults (the file stores none)"
+    line = f"simulate: {source}"
+    if overrides:
+        line += ", overridden by " + " ".join(f"{k}={v}" for k, v in overrides.items())
+    line += "; not default: " + (" ".join(changed) or "none")
+    if unknown:
+        line += f"; ignored unknown stored settings: {', '.join(unknown)}"
+    return line
+
+
+def recorded_fitness(metadata: dict, batch: int) -> list[float | None] | None:
+    """[B] the fitness the file records for its robots, if it records one per robot."""
+    f = metadata.get("fitness")
+    values = [f] if isinstance(f, (int, float)) else f
+    if not isinstance(values, list) or len(values) != batch:
+        return None
+    return [float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+            for v in values]
 
 
 def main(argv: list[str]) -> int:
@@ -42,15 +82,19 @@ def main(argv: list[str]) -> int:
         print(__doc__.strip())
         return 0 if argv else 2
     try:
-        cfg = ts.SimConfig(**parse_overrides(argv[1:]))
-        robots = ts.load_robots(argv[0], device=cfg.device)
-        res = ts.simulate(robots, cfg)
+        overrides = parse_overrides(argv[1:])
+        robots, metadata = ts.load_robots_with_metadata(argv[0])
+        stored, unknown = stored_settings(metadata)
+        cfg = ts.SimConfig(**{**stored, **overrides})
+        res = ts.simulate(robots.to(cfg.device), cfg)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    print(describe(cfg, stored, overrides, unknown), file=sys.stderr)
+    recorded = recorded_fitness(metadata, robots.batch_size)
     for i in range(robots.batch_size):
         fit = float(res.fitness[i])
-        print(json.dumps({
+        row = {
             "robot": i,
             "fitness": fit if math.isfinite(fit) else None,
             "displacement": [None if math.isnan(float(c)) else float(c)
@@ -58,7 +102,10 @@ def main(argv: list[str]) -> int:
             "diverged": bool(res.diverged[i]),
             "dt": float(res.dt[i]),
             "steps": int(res.steps[i]),
-        }))
+        }
+        if recorded is not None:
+            row["recorded_fitness"] = recorded[i]
+        print(json.dumps(row))
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -163,6 +164,31 @@ def test_simulate_script_prints_each_robots_result_as_json(tmp_path):
     assert [r["robot"] for r in rows] == [0, 1]
     assert [r["fitness"] for r in rows] == pytest.approx(expected.fitness.tolist(), rel=1e-6)
     assert all(r["diverged"] is False and len(r["displacement"]) == 3 for r in rows)
+
+
+def test_simulate_script_uses_the_files_stored_settings_and_overrides_win(tmp_path):
+    bots = random_robots(1, (3, 3, 3), seed=4)
+    stored = ts.SimConfig(settle_time=0.05, cycles=1.0, amplitude=0.3, dtype="float64")
+    recorded = float(ts.simulate(bots, stored).fitness[0])
+    path = ts.save_robots(tmp_path / "champion.npz", bots, metadata={
+        "fitness": recorded, "sim": {**dataclasses.asdict(stored), "device": "cuda:7"}})
+
+    def run(*overrides):
+        out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path),
+                              *overrides], capture_output=True, text=True, check=True, cwd=ROOT)
+        return json.loads(out.stdout), out.stderr
+
+    row, note = run()
+    assert row["fitness"] == pytest.approx(recorded, rel=1e-9)
+    assert row["recorded_fitness"] == recorded
+    assert "stored settings" in note and "amplitude=0.3" in note and "dtype=float64" in note
+    default = float(ts.simulate(bots, ts.SimConfig(settle_time=0.05, cycles=1.0)).fitness[0])
+    assert abs(default - recorded) > 1e-3 * abs(recorded)  # the stored settings matter
+    row, note = run("cycles=2")
+    expected = float(ts.simulate(bots, stored.replace(cycles=2.0)).fitness[0])
+    assert row["fitness"] == pytest.approx(expected, rel=1e-9)
+    assert abs(expected - recorded) > 1e-3 * abs(recorded)
+    assert "overridden by cycles=2.0" in note
 
 
 def test_simulate_script_reports_bad_input_without_a_traceback(tmp_path):
