@@ -79,6 +79,8 @@ def test_bad_robots_raise_errors_naming_the_field(change, field):
     (dict(kinetic_friction=2.0), "kinetic_friction"),
     (dict(internal_damping=-0.1), "internal_damping"),
     (dict(dt_fraction=0.0), "dt_fraction"),
+    (dict(dt_fraction=5.0), "dt_fraction"),
+    (dict(dt_fraction=1.0001), "dt_fraction"),
     (dict(dt=-1e-4), "dt"),
     (dict(amplitude=1.5), "amplitude"),
     (dict(fitness="z"), "fitness"),
@@ -91,6 +93,12 @@ def test_bad_robots_raise_errors_naming_the_field(change, field):
 def test_bad_settings_raise_errors_naming_the_field(change, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         ts.SimConfig(**change)
+
+
+def test_dt_fraction_is_a_fraction_of_the_stability_limit():
+    assert ts.SimConfig(dt_fraction=1.0).dt_fraction == 1.0
+    with pytest.raises(ValueError, match=r"^dt_fraction: must be in \(0, 1\].* got 5"):
+        ts.SimConfig(dt_fraction=5)
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message without CUDA")

@@ -40,7 +40,7 @@ class SimConfig:
         static_friction, kinetic_friction: Coulomb coefficients mu_s >= mu_d >= 0.
         internal_damping, global_damping, floor_damping: damping ratios zeta in
             Voxelyze's sense (see docs/physics.md).
-        dt_fraction: the time step as a fraction of the explicit stability limit.
+        dt_fraction: the time step as a fraction in (0, 1] of the explicit stability limit.
         dt: a fixed time step in seconds for every robot, overriding dt_fraction.
         settle_time: seconds without actuation before fitness is measured.
         cycles: actuation cycles after the settle, at each robot's own frequency.
@@ -85,6 +85,9 @@ class SimConfig:
         for name in ("voxel_size", "youngs_modulus", "hard_modulus", "density", "dt_fraction",
                      "max_strain"):
             _positive(name, getattr(self, name))
+        if self.dt_fraction > 1:  # past the explicit limit every robot diverges
+            raise ValueError(f"dt_fraction: must be in (0, 1], a fraction of the stability "
+                             f"limit, got {self.dt_fraction!r}")
         for name in ("static_friction", "kinetic_friction", "internal_damping", "global_damping",
                      "floor_damping", "settle_time", "cycles"):
             _non_negative(name, getattr(self, name))
