@@ -11,7 +11,6 @@ import rerun as rr
 import torch
 
 import torchsoft as ts
-
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
 
