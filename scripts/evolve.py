@@ -7,22 +7,33 @@
 This file is a thin edge: it registers the structured config (the plain dataclasses of
 ``torchsoft.evolution.settings``), turns the composed config into ``EvolveSettings`` and
 calls ``torchsoft.evolution.run.run_evolution`` in the Hydra output directory.
-User errors (a bad key or an unreadable checkpoint) exit with status 2 and one line.
+User errors (a bad or misspelt key, an unreadable checkpoint) exit with status 2 and one
+line, and a launch rejected so leaves no run directory behind. A run in which no new
+robot can be scored for several generations stops with status 1; Ctrl-C stops with
+status 130 and one line saying how to resume.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import logging
 import os
+import shutil
 import sys
 from pathlib import Path
 
 import hydra
 from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from torchsoft.evolution.checkpoint import load_checkpoint
 from torchsoft.evolution.settings import EvolveSchema, EvolveSettings, from_config
+from torchsoft.evolution.stops import Interrupted, RunFailed
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
 ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
@@ -34,6 +45,83 @@ def to_settings(cfg: DictConfig) -> EvolveSettings:
     d = OmegaConf.to_container(cfg, resolve=True)
     d.pop("hydra", None)
     return from_config(d)
+
+
+def _known_keys() -> dict[str, set[str] | None]:
+    """{top-level key: its sub-keys (None: a plain value)}, from the schema and conf/ groups."""
+    keys: dict[str, set[str] | None] = {}
+    for f in dataclasses.fields(EvolveSchema):
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+        keys[f.name] = ({g.name for g in dataclasses.fields(default)}
+                        if dataclasses.is_dataclass(default) else None)
+    for group in Path(CONF).iterdir():
+        if group.is_dir():
+            keys.setdefault(group.name, None)
+    return keys
+
+
+def unknown_key(overrides: list[str]) -> str | None:
+    """The first command-line override whose key the config does not have, as one line
+    naming it and the closest valid key (Hydra's own advice, a ``+``, leads to a
+    traceback). Overrides Hydra cannot parse are left to Hydra."""
+    keys = _known_keys()
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except HydraException:
+        return None
+    for o in parsed:
+        key = o.key_or_group
+        if o.is_delete() or key.split(".")[0].split("/")[0] == "hydra":
+            continue
+        top, _, sub = key.partition(".")
+        if top not in keys:
+            wrong, candidates = top, sorted(keys)
+        elif sub and keys[top] is not None and sub.split(".")[0] not in keys[top]:
+            wrong, candidates = key, [f"{top}.{k}" for k in sorted(keys[top])]
+        else:
+            continue
+        close = difflib.get_close_matches(wrong, candidates, n=1)
+        hint = f"did you mean {close[0]}?" if close else f"the keys are {', '.join(candidates)}"
+        return f"{wrong}: unknown key; {hint}"
+    return None
+
+
+def ignored_threshold(s: EvolveSettings) -> str | None:
+    """A warning when ``threshold`` is set for a protection that does not use it."""
+    if s.protection != "morph" and s.threshold != 0:
+        return (f"threshold={s.threshold} only applies to protection=morph; "
+                f"protection={s.protection} ignores it")
+    return None
+
+
+def remove_unused_run_dir(run_dir: Path, job_name: str) -> None:
+    """Delete a run directory that holds only what Hydra wrote for this rejected launch."""
+    if run_dir.is_dir() and {p.name for p in run_dir.iterdir()} <= {".hydra", f"{job_name}.log"}:
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+def interrupted(err: KeyboardInterrupt, run_dir: Path, checkpoint_every: int) -> str:
+    """One line for Ctrl-C: where the run was, its last checkpoint, how to resume."""
+    if isinstance(err, Interrupted):
+        where, last = f"after generation {err.generation}", err.checkpoint
+    else:  # before the generation loop began
+        try:
+            ckpt = load_checkpoint(run_dir)
+        except ValueError:
+            ckpt = None
+        where, last = "while starting", -1 if ckpt is None else int(ckpt["generation"])
+    hc = HydraConfig.get()
+    if hc.mode == RunMode.MULTIRUN:
+        given, again = "hydra.sweep.dir=" in " ".join(hc.overrides.hydra), \
+            f"hydra.sweep.dir={hc.sweep.dir}"
+    else:
+        given, again = "hydra.run.dir=" in " ".join(hc.overrides.hydra), f"hydra.run.dir={run_dir}"
+    relaunch = "relaunch the same command" + ("" if given else f" with {again}")
+    if last < 0:
+        return (f"interrupted {where}, before the first checkpoint (generation "
+                f"{checkpoint_every}); {relaunch} to start again")
+    return (f"interrupted {where}; last checkpoint at generation {last}; {relaunch} to resume "
+            "from it")
 
 
 def _threads(cfg: DictConfig) -> int:
@@ -59,10 +147,20 @@ def main(cfg: DictConfig) -> float:
     log.info("run dir %s, protection=%s, seeds %d..%d, torch threads %d", run_dir,
              cfg.protection, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
     try:
-        summary = run_evolution(to_settings(cfg), run_dir)
+        settings = to_settings(cfg)
+        if note := ignored_threshold(settings):
+            log.warning(note)
+        summary = run_evolution(settings, run_dir)
     except ValueError as err:
+        remove_unused_run_dir(run_dir, HydraConfig.get().job.name)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    except RunFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(1)
+    except KeyboardInterrupt as err:
+        print(interrupted(err, run_dir, cfg.checkpoint_every), file=sys.stderr)
+        sys.exit(130)
     best = max(summary.best)
     log.info("done: %s  best fitness %.4g  (%d evaluations, %.1fs, %.0f%% in physics)",
              run_dir, best, summary.evaluations, summary.seconds,
@@ -71,4 +169,7 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
+    if problem := unknown_key([a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]):
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(2)
     main()

@@ -1,8 +1,11 @@
 """scripts/evolve.py end to end: outputs, bad inputs, and a 2x2 multirun (basic launcher)."""
 
+import importlib.util
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -19,6 +22,13 @@ def evolve(*args, cwd=ROOT):
                           cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
+def evolve_module():
+    spec = importlib.util.spec_from_file_location("evolve_script", ROOT / "scripts" / "evolve.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.mark.parametrize(("override", "expect"), [
     ("protection=both", ["protection", "none", "morph", "control"]),
     ("threshold=1.5", ["threshold", "[0, 1]"]),
@@ -26,13 +36,94 @@ def evolve(*args, cwd=ROOT):
     ("population=0", ["population", ">= 1"]),
     ("resolution=1", ["resolution", "low", "high", ">= 2"]),
     ("device=tpu", ["device", "cpu", "cuda"]),
+    ("sim.dt_fraction=5", ["sim.dt_fraction", "(0, 1]"]),
+    ("genome.weight_sigma=-1", ["genome", "weight_sigma"]),
 ])
 def test_bad_input_exits_nonzero_with_one_clear_message(tmp_path, override, expect):
-    res = evolve(override, f"hydra.run.dir={tmp_path}")
-    assert res.returncode != 0
+    run_dir = tmp_path / "run"
+    res = evolve(override, f"hydra.run.dir={run_dir}")
+    assert res.returncode != 0  # 2 from the run's checks, 1 from Hydra's (protection=both)
     assert "Traceback" not in res.stderr + res.stdout
     for word in expect:
         assert word in res.stderr, res.stderr
+    assert not run_dir.exists()  # a rejected launch leaves no junk run directory
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("genrations=5", "genrations: unknown key; did you mean generations?"),
+    ("+genrations=5", "genrations: unknown key; did you mean generations?"),
+    ("sim.dtt=0.001", "sim.dtt: unknown key; did you mean sim.dt?"),
+    ("+sim.settle=0.1", "sim.settle: unknown key; did you mean sim.settle_time?"),
+    ("log.progres=bar", "log.progres: unknown key; did you mean log.progress?"),
+    ("zzz=1", "zzz: unknown key; the keys are checkpoint_every, device,"),
+])
+def test_a_misspelt_key_is_one_line_naming_the_closest_key(tmp_path, override, message):
+    run_dir = tmp_path / "run"
+    res = evolve(override, f"hydra.run.dir={run_dir}")
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [f"error: {message}"] or \
+        res.stderr.startswith(f"error: {message}"), res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+    assert not run_dir.exists()
+
+
+def test_valid_overrides_are_not_taken_for_misspelt_keys():
+    unknown_key = evolve_module().unknown_key
+    assert unknown_key(["+experiment=paper_low", "hydra/launcher=local", "sim.dt=0.001",
+                        "+sim.dtype=float64", "genome.weight_sigma=0.3", "log.viewer=web",
+                        "seed=range(1,4)", "protection=none,morph", "hydra.run.dir=x",
+                        "~threads"]) is None
+
+
+def test_threshold_without_morph_protection_is_warned_about():
+    from torchsoft.evolution.settings import EvolveSettings
+
+    ignored = evolve_module().ignored_threshold
+    assert ignored(EvolveSettings(protection="none", threshold=0.5)) == (
+        "threshold=0.5 only applies to protection=morph; protection=none ignores it")
+    assert "protection=control" in ignored(EvolveSettings(protection="control", threshold=0.2))
+    assert ignored(EvolveSettings(protection="morph", threshold=0.5)) is None
+    assert ignored(EvolveSettings(protection="none", threshold=0.0)) is None
+
+
+def test_a_diverging_run_warns_then_exits_nonzero(tmp_path):
+    # a fixed dt 16x the stability limit: every robot diverges from generation 0
+    res = evolve(*TINY, "generations=10", "sim.dt=0.01", f"hydra.run.dir={tmp_path}")
+    assert res.returncode == 1
+    out = res.stdout + res.stderr
+    assert "Traceback" not in out
+    assert out.count("WARNING] - generation ") == 5
+    assert "none of the 3 new robots could be scored (3 diverged" in out
+    assert res.stderr.strip().splitlines()[-1].startswith(
+        "error: trial 1: no new robot could be scored for 5 generations in a row")
+
+
+def test_ctrl_c_prints_one_line_and_the_relaunch_resumes(tmp_path):
+    run_dir = tmp_path / "run"
+    args = [sys.executable, str(ROOT / "scripts" / "evolve.py"), *TINY, "log.rerun=false",
+            f"hydra.run.dir={run_dir}"]
+    # SIGINT back to its default in the child: a shell's background job ignores it, and
+    # Python keeps an ignored SIGINT ignored
+    proc = subprocess.Popen([*args, "generations=100000"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while not (run_dir / "checkpoint.pt").is_file() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("interrupted after generation ") and \
+        line.endswith("; relaunch the same command to resume from it"), err
+    last = int(line.split("last checkpoint at generation ")[1].split(";")[0])
+    assert last >= 1
+    res = subprocess.run([*args, f"generations={last + 1}"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"resuming from generation {last} " in res.stdout + res.stderr
 
 
 def test_unreadable_checkpoint_exits_nonzero(tmp_path):
@@ -75,3 +166,26 @@ def test_multirun_2x2_with_the_basic_launcher(tmp_path):
                                           strict=True) if g == 0]
 
     assert init("none", 1) == init("morph", 1) != init("morph", 2)
+
+
+@pytest.mark.slow
+def test_multirun_with_the_submitit_local_launcher(tmp_path):
+    """The SLURM path's launcher (submitit) on one machine: each sweep point runs as its own
+    submitit job and writes the same history as a plain run of the same settings."""
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    sweep = tmp_path / "sweep"
+    res = evolve("-m", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10",
+                 "seed=1,2", *TINY, "log.rerun=false", f"hydra.sweep.dir={sweep}")
+    assert res.returncode == 0, res.stderr
+    assert "Submitit 'local' sweep output dir" in res.stdout + res.stderr
+    jobs = [p for p in (sweep / ".submitit").iterdir() if p.name.isdigit()]
+    assert len(jobs) == 2  # one submitit job (a process of its own) per sweep point
+    for job in jobs:
+        assert any(job.glob("*_result.pkl")), sorted(p.name for p in job.iterdir())
+    runs = {json.loads((r / "run.json").read_text())["seed"]: r
+            for r in (p.parent for p in sweep.glob("*/history.parquet"))}
+    assert sorted(runs) == [1, 2]
+    plain = tmp_path / "plain"
+    assert evolve("seed=2", *TINY, "log.rerun=false", f"hydra.run.dir={plain}").returncode == 0
+    assert pq.read_table(runs[2] / "history.parquet").equals(
+        pq.read_table(plain / "history.parquet"))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import time
 from pathlib import Path
@@ -41,9 +42,12 @@ from torchsoft.evolution.step import (
     initial_population,
     simulate_evaluator,
 )
+from torchsoft.evolution.stops import DeadGenerations, Interrupted
 from torchsoft.evolution.streams import TrialStreams
 from torchsoft.genome import GenomeConfig
 from torchsoft.telemetry import HistoryWriter, Progress, RecordingSettings, TrialRecordings
+
+log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +80,8 @@ def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
         genome = GenomeConfig(**s.genome)
     except TypeError as err:
         raise ValueError(f"genome: {err}") from err
+    except ValueError as err:
+        raise ValueError(f"genome.{err}") from err
     fields = {f.name for f in dataclasses.fields(ts.SimConfig)}
     unknown = sorted(set(s.sim) - fields)
     if unknown:
@@ -166,6 +172,10 @@ def run_evolution(
     Raises:
         ValueError: a bad setting, an unreadable checkpoint, or a checkpoint of a
             different run; the message names the key.
+        torchsoft.evolution.stops.RunFailed: a trial had no scorable new robot for
+            ``stops.PATIENCE`` generations in a row (each such generation is logged
+            as a warning).
+        torchsoft.evolution.stops.Interrupted: Ctrl-C; it names the last checkpoint.
     """
     launch = time.perf_counter()
     s = validate(settings)
@@ -201,6 +211,7 @@ def run_evolution(
     history = HistoryWriter(run_dir)
     streams = TrialStreams.from_seeds(seeds)
     stats = {"evaluations": 0, "physics": 0.0}
+    dead = DeadGenerations(seeds, s.population)
 
     recordings: TrialRecordings | None = None  # opened below, unless the run is finished
 
@@ -209,6 +220,7 @@ def run_evolution(
         history.append(columns)
         stats["evaluations"] += record.evaluations
         stats["physics"] += record.physics_seconds
+        dead.check(record)
         if recordings is not None:
             recordings.log_generation(columns, best_ids=best_ids(pop),
                                       champions=lambda: champions(pop, rules))
@@ -237,6 +249,7 @@ def run_evolution(
         best_curve = list(ckpt["best"].numpy())
         median_curve = list(ckpt["median"].numpy())
         resumed_from = pop.generation
+        log.info("resuming from generation %d (the checkpoint in %s)", resumed_from, run_dir)
     else:
         history.resume(0)
         pop, record = initial_population(streams, rules, evaluate)
@@ -259,10 +272,10 @@ def run_evolution(
             "recording": None if recordings is None else recordings.state_dict(),
         })
 
+    last_checkpoint = pop.generation if ckpt is not None else -1
     try:
         if ckpt is None:
             save_champions(pop, rules, run_dir, seeds, sim, "gen-000000")
-        last_checkpoint = pop.generation if ckpt is not None else -1
         while pop.generation < s.generations:
             pop, record = generation_step(pop, streams, rules, evaluate)
             account(record, pop)
@@ -282,6 +295,8 @@ def run_evolution(
         if recordings is not None:
             recordings.finish(pop.generation, lambda: champions(pop, rules))
         history.merge()
+    except KeyboardInterrupt as err:
+        raise Interrupted(pop.generation, last_checkpoint) from err
     finally:
         history.close()
         progress.close()
