@@ -21,6 +21,9 @@ import sys
 import time
 from pathlib import Path
 
+import torchsoft.openmp  # noqa: F401  (before torch: idle OpenMP workers sleep)
+
+# isort: split
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -10,6 +10,9 @@ from __future__ import annotations
 import json
 import time
 
+import torchsoft.openmp  # noqa: F401  (before torch: idle OpenMP workers sleep)
+
+# isort: split
 import torch
 
 from torchsoft.body import express

@@ -4,6 +4,8 @@ Genome edits and CPPN rendering run thousands of small ops. Splitting each acros
 threads costs more than it saves, and on a loaded machine (other processes on the same
 cores) the threads' barriers made mutation 10-40x slower than one thread (measured on
 the 2-core CI machine). The physics, which has real work per op, keeps every thread.
+Between parallel regions the idle workers sleep instead of spinning: ``torchsoft.openmp``
+sets ``OMP_WAIT_POLICY=PASSIVE`` when torchsoft is imported before torch.
 """
 
 from __future__ import annotations
