@@ -3,6 +3,7 @@
     python scripts/evolve.py protection=morph                # the demo, a few minutes
     python scripts/evolve.py -m seed='range(1,4)' protection=none,morph,control
     python scripts/evolve.py -m +experiment=paper_low        # the paper, R=5
+    python scripts/evolve.py treatments=[none,morph,control] trials=10   # one batch of 30
 
 This file is a thin edge: it registers the structured config (the plain dataclasses of
 ``torchsoft.evolution.settings``), turns the composed config into ``EvolveSettings`` and
@@ -32,7 +33,12 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchsoft.evolution.checkpoint import load_checkpoint
-from torchsoft.evolution.settings import EvolveSchema, EvolveSettings, from_config
+from torchsoft.evolution.settings import (
+    EvolveSchema,
+    EvolveSettings,
+    from_config,
+    treatments_of,
+)
 from torchsoft.evolution.stops import Interrupted, RunFailed
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
@@ -87,11 +93,16 @@ def unknown_key(overrides: list[str]) -> str | None:
 
 
 def ignored_threshold(s: EvolveSettings) -> str | None:
-    """A warning when ``threshold`` is set for a protection that does not use it."""
-    if s.protection != "morph" and s.threshold != 0:
-        return (f"threshold={s.threshold} only applies to protection=morph; "
-                f"protection={s.protection} ignores it")
-    return None
+    """A warning when a threshold is set for protections that ignore it and no morph
+    treatment of the run uses it."""
+    treatments = treatments_of(s)
+    used = {t.threshold for t in treatments if t.protection == "morph"}
+    unused = [t for t in treatments if t.protection != "morph" and t.threshold != 0
+              and t.threshold not in used]
+    if not unused:
+        return None
+    return (f"threshold={unused[0].threshold:g} only applies to protection=morph; "
+            f"protection={', '.join(sorted({t.protection for t in unused}))} ignores it")
 
 
 def remove_unused_run_dir(run_dir: Path, job_name: str) -> None:
@@ -144,10 +155,11 @@ def main(cfg: DictConfig) -> float:
 
     torch.set_num_threads(_threads(cfg))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    log.info("run dir %s, protection=%s, seeds %d..%d, torch threads %d", run_dir,
-             cfg.protection, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
     try:
         settings = to_settings(cfg)
+        treatments = ", ".join(t.label for t in treatments_of(settings))
+        log.info("run dir %s, treatments %s, seeds %d..%d each, torch threads %d", run_dir,
+                 treatments, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
         if note := ignored_threshold(settings):
             log.warning(note)
         summary = run_evolution(settings, run_dir)

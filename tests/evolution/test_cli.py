@@ -84,6 +84,10 @@ def test_threshold_without_morph_protection_is_warned_about():
     assert "protection=control" in ignored(EvolveSettings(protection="control", threshold=0.2))
     assert ignored(EvolveSettings(protection="morph", threshold=0.5)) is None
     assert ignored(EvolveSettings(protection="none", threshold=0.0)) is None
+    # a threshold shared by the treatments of a mixed run is used by its morph treatment
+    assert ignored(EvolveSettings(treatments=["none", "morph"], threshold=0.2)) is None
+    assert ignored(EvolveSettings(treatments=["none", "control"], threshold=0.2)) == (
+        "threshold=0.2 only applies to protection=morph; protection=control, none ignores it")
 
 
 def test_a_diverging_run_warns_then_exits_nonzero(tmp_path):
@@ -95,7 +99,7 @@ def test_a_diverging_run_warns_then_exits_nonzero(tmp_path):
     assert out.count("WARNING] - generation ") == 5
     assert "none of the 3 new robots could be scored (3 diverged" in out
     assert res.stderr.strip().splitlines()[-1].startswith(
-        "error: trial 1: no new robot could be scored for 5 generations in a row")
+        "error: trial-1: no new robot could be scored for 5 generations in a row")
 
 
 def test_ctrl_c_prints_one_line_and_the_relaunch_resumes(tmp_path):
@@ -141,7 +145,8 @@ def test_run_writes_every_output(tmp_path):
     assert (run["protection"], run["resolution"], run["seeds"]) == ("morph", 3, [7])
     h = pq.read_table(tmp_path / "history.parquet")
     assert h.column_names == ["trial", "generation", "id", "parent_id", "morph_id", "mutation",
-                              "voxels_changed", "age", "fitness", "diverged", "survived"]
+                              "voxels_changed", "age", "fitness", "diverged", "survived",
+                              "protection", "threshold"]
     assert h.num_rows == 3 + 2 * 6
     assert (tmp_path / "champions" / "trial-7-final.npz").is_file()
     assert (tmp_path / "trial-7.rrd").is_file()

@@ -30,12 +30,12 @@ def stop_warnings(caplog):
 def test_a_run_that_never_scores_a_robot_stops_with_a_clear_error(tmp_path, settings, toy,
                                                                    caplog):
     caplog.set_level(logging.WARNING)
-    with pytest.raises(RunFailed, match=rf"^trial 3: no new robot could be scored for "
+    with pytest.raises(RunFailed, match=rf"^trial-3: no new robot could be scored for "
                                         rf"{PATIENCE} generations in a row .*sim\.dt"):
         run_evolution(settings(generations=20), tmp_path, evaluate=diverging_for(10**6, toy))
     warned = stop_warnings(caplog)
     assert len(warned) == PATIENCE  # generations 0 .. PATIENCE-1, one warning each
-    assert warned[0].startswith("generation 0, trial 3: none of the 6 new robots could be "
+    assert warned[0].startswith("generation 0, trial-3: none of the 6 new robots could be "
                                 "scored (6 diverged, 0 not viable)")
 
 

@@ -46,16 +46,17 @@ class DeadGenerations:
     """Counts, per trial, consecutive generations whose new robots are all invalid.
 
     Args:
-        seeds: [T] the trials' seeds, for messages.
+        names: [T] the trials' names for messages (``trial-<seed>``, or
+            ``<treatment>-trial-<seed>`` in a run of several treatments)
         population: P, new robots per trial and generation (the last P of a record).
         patience: dead generations in a row that stop the run.
     """
 
-    def __init__(self, seeds, population: int, patience: int = PATIENCE) -> None:
-        self.seeds = tuple(int(s) for s in seeds)
+    def __init__(self, names, population: int, patience: int = PATIENCE) -> None:
+        self.names = tuple(names)
         self.population = population
         self.patience = patience
-        self.streak = np.zeros(len(self.seeds), dtype=np.int64)  # [T]
+        self.streak = np.zeros(len(self.names), dtype=np.int64)  # [T]
 
     def check(self, record: GenerationRecord) -> None:
         """Warn about each dead trial of this generation; raise once one stays dead.
@@ -71,9 +72,9 @@ class DeadGenerations:
         for t in np.flatnonzero(dead.numpy()):
             d = int(diverged[t])
             log.warning(
-                "generation %d, trial %d: none of the %d new robots could be scored (%d "
+                "generation %d, %s: none of the %d new robots could be scored (%d "
                 "diverged, %d not viable); the run stops after %d such generations in a row "
-                "(now %d)", record.generation, self.seeds[t], self.population, d,
+                "(now %d)", record.generation, self.names[t], self.population, d,
                 self.population - d, self.patience, self.streak[t])
         worst = int(np.argmax(self.streak))
         if self.streak[worst] >= self.patience:
@@ -82,6 +83,6 @@ class DeadGenerations:
                      "and the material settings" if d == self.population else
                      "they diverged or were not viable; check the sim.* and genome.* settings")
             raise RunFailed(
-                f"trial {self.seeds[worst]}: no new robot could be scored for "
+                f"{self.names[worst]}: no new robot could be scored for "
                 f"{self.patience} generations in a row (up to generation "
                 f"{record.generation}); {cause}")
