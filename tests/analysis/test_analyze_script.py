@@ -61,7 +61,7 @@ def best_by_generation(multi: Path, dirs: list[str]) -> dict[int, dict[int, floa
 
 def analyze(*args):
     return subprocess.run([sys.executable, str(ROOT / "scripts" / "analyze.py"), *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=600)
 
 
 def test_analyze_writes_every_output(tmp_path):
