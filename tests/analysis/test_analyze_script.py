@@ -64,13 +64,21 @@ def analyze(*args):
                           capture_output=True, text=True, timeout=600)
 
 
-def test_analyze_writes_every_output(tmp_path):
-    multi = make_multirun(tmp_path)
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def analysed(tmp_path_factory) -> tuple[Path, Path]:
+    """(the multirun, the output folder) of one analyze.py run."""
+    root = tmp_path_factory.mktemp("analyse")
+    multi = make_multirun(root)
+    out = root / "out"
     proc = analyze(multi, "--out", out, "--generations", "5", "-1", "--within", "2", "-1",
                    "--resamples", "200", "--waterfall-trial", "2", "--top", "3",
                    "--ci-points", "5")
     assert proc.returncode == 0, proc.stderr
+    return multi, out
+
+
+def test_analyze_writes_every_output(analysed):
+    _, out = analysed
     treatments = ["control_R5", "morph_t0.2_R5", "none_R5"]
     expected = ["results.md", "results.csv", "pvalues.csv", "best_fitness.csv", "fitness.png"]
     expected += [f"waterfall_{t}.png" for t in treatments]
@@ -90,13 +98,9 @@ def test_analyze_writes_every_output(tmp_path):
     assert "| morph t=0.2 R=5 | 4 |" in md and "Within a treatment" in md
 
 
-def test_analyze_numbers_match_the_rows(tmp_path):
+def test_analyze_numbers_match_the_rows(analysed):
     """The tables' means and p-values equal a direct computation from the Parquet rows."""
-    multi = make_multirun(tmp_path)
-    out = tmp_path / "out"
-    proc = analyze(multi, "--out", out, "--generations", "5", "-1", "--within", "2", "-1",
-                   "--resamples", "200", "--ci-points", "5")
-    assert proc.returncode == 0, proc.stderr
+    multi, out = analysed
     best = {t: best_by_generation(multi, dirs) for t, dirs in TREATMENT_DIRS.items()}
 
     def at(t, g):  # [4] per-trial best at generation g, by seed
