@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -79,6 +80,8 @@ def test_bad_robots_raise_errors_naming_the_field(change, field):
     (dict(kinetic_friction=2.0), "kinetic_friction"),
     (dict(internal_damping=-0.1), "internal_damping"),
     (dict(dt_fraction=0.0), "dt_fraction"),
+    (dict(dt_fraction=5.0), "dt_fraction"),
+    (dict(dt_fraction=1.0001), "dt_fraction"),
     (dict(dt=-1e-4), "dt"),
     (dict(amplitude=1.5), "amplitude"),
     (dict(fitness="z"), "fitness"),
@@ -91,6 +94,12 @@ def test_bad_robots_raise_errors_naming_the_field(change, field):
 def test_bad_settings_raise_errors_naming_the_field(change, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         ts.SimConfig(model="lattice", **change)
+
+
+def test_dt_fraction_is_a_fraction_of_the_stability_limit():
+    assert ts.SimConfig(dt_fraction=1.0).dt_fraction == 1.0
+    with pytest.raises(ValueError, match=r"^dt_fraction: must be in \(0, 1\].* got 5"):
+        ts.SimConfig(dt_fraction=5)
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message without CUDA")
@@ -124,10 +133,27 @@ def test_robot_file_round_trip(tmp_path):
 def test_bad_robot_files_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="^robot file: .* does not exist"):
         ts.load_robots(tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match="^robot file: .* is a directory") as err:
+        ts.load_robots(tmp_path)
+    assert "does not exist" not in str(err.value)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="^robot file: .* is not a torchsoft robot file"):
+    with pytest.raises(ValueError, match="^robot file: .* is not a .npz archive") as err:
         ts.load_robots(junk)
+    assert "pickle" not in str(err.value)  # numpy's hint is no help to the user
+    # ... but what a robot file must hold is
+    for word in ("save_robots", "format='torchsoft-robots'", "material [B, X, Y, Z]",
+                 "phase", "frequency [B]"):
+        assert word in str(err.value)
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.zeros(3))
+    with pytest.raises(ValueError, match="^robot file: .* lacks format='torchsoft-robots'; a "):
+        ts.load_robots(other)
+    partial = tmp_path / "partial.npz"
+    np.savez(partial, format=np.array("torchsoft-robots"), version=np.array(1),
+             material=np.ones((1, 2, 2, 2), np.uint8), frequency=np.ones(1))
+    with pytest.raises(ValueError, match="^robot file: .* has no array 'phase'"):
+        ts.load_robots(partial)
     wrong = tmp_path / "wrong.npz"
     np.savez(wrong, format=np.array("torchsoft-robots"), version=np.array(1),
              material=np.full((1, 2, 2, 2), 9, np.uint8), phase=np.zeros((1, 2, 2, 2)),
@@ -147,6 +173,31 @@ def test_simulate_script_prints_each_robots_result_as_json(tmp_path):
     assert [r["robot"] for r in rows] == [0, 1]
     assert [r["fitness"] for r in rows] == pytest.approx(expected.fitness.tolist(), rel=1e-6)
     assert all(r["diverged"] is False and len(r["displacement"]) == 3 for r in rows)
+
+
+def test_simulate_script_uses_the_files_stored_settings_and_overrides_win(tmp_path):
+    bots = random_robots(1, (3, 3, 3), seed=4)
+    stored = ts.SimConfig(settle_time=0.05, cycles=1.0, amplitude=0.3, dtype="float64")
+    recorded = float(ts.simulate(bots, stored).fitness[0])
+    path = ts.save_robots(tmp_path / "champion.npz", bots, metadata={
+        "fitness": recorded, "sim": {**dataclasses.asdict(stored), "device": "cuda:7"}})
+
+    def run(*overrides):
+        out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path),
+                              *overrides], capture_output=True, text=True, check=True, cwd=ROOT)
+        return json.loads(out.stdout), out.stderr
+
+    row, note = run()
+    assert row["fitness"] == pytest.approx(recorded, rel=1e-9)
+    assert row["recorded_fitness"] == recorded
+    assert "stored settings" in note and "amplitude=0.3" in note and "dtype=float64" in note
+    default = float(ts.simulate(bots, ts.SimConfig(settle_time=0.05, cycles=1.0)).fitness[0])
+    assert abs(default - recorded) > 1e-3 * abs(recorded)  # the stored settings matter
+    row, note = run("cycles=2")
+    expected = float(ts.simulate(bots, stored.replace(cycles=2.0)).fitness[0])
+    assert row["fitness"] == pytest.approx(expected, rel=1e-9)
+    assert abs(expected - recorded) > 1e-3 * abs(recorded)
+    assert "overridden by cycles=2.0" in note
 
 
 def test_simulate_script_reports_bad_input_without_a_traceback(tmp_path):
