@@ -24,7 +24,13 @@ import rerun.blueprint as rrb
 
 import torchsoft as ts
 from torchsoft.telemetry import open_streams
-from torchsoft.telemetry.voxels import morphology_boxes, send_gait, simulate_gaits
+from torchsoft.telemetry.voxels import (
+    lane_for,
+    morphology_boxes,
+    read_gait,
+    send_gait,
+    simulate_gaits,
+)
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
@@ -78,17 +84,26 @@ def main(argv: list[str] | None = None) -> int:
     fitness = float(res.fitness[0])
 
     out = args.out or args.run_dir / f"replay-{path.stem}.rrd"
-    layout = rrb.Blueprint(rrb.Horizontal(
-        rrb.Spatial3DView(origin="/gait", name="gait (sim_time)"),
-        rrb.Spatial3DView(origin="/morphology", name="morphology"),
-        column_shares=[3, 1]), collapse_panels=True)
+    floor = rrb.LineGrid3D(visible=True, spacing=sim.voxel_size)
+    layout = rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/gait", name="gait (sim_time)", line_grid=floor),
+            rrb.Spatial3DView(origin="/morphology",
+                              name="morphology (red muscle, cyan passive, grey hard)",
+                              line_grid=floor),
+            column_shares=[3, 1]),
+        rrb.TimePanel(timeline="sim_time", play_state="playing", loop_mode="all",
+                      state="collapsed"),
+        collapse_panels=True)
     (stream,) = open_streams([out], [f"replay-{path.stem}"], layout, args.viewer)
     material = robot.material[0].cpu().numpy().astype(np.uint8)
     centers, half_sizes, colors = morphology_boxes(material, sim.voxel_size)
     stream.log("morphology", rr.Boxes3D(centers=centers, half_sizes=half_sizes, colors=colors,
                                         fill_mode="solid"), static=True)
     stream.log("info", rr.TextDocument(json.dumps(meta, indent=2)), static=True)
-    send_gait(stream, "gait", res, 0, material, sim.voxel_size)
+    gait = read_gait(res, 0, robot, sim)
+    send_gait(stream, "gait", gait, lane_for(gait, -sim.voxel_size, sim.voxel_size),
+              sim.voxel_size, label=f"fitness {fitness:.2f}")
     stream.flush()
     stream.disconnect()
 

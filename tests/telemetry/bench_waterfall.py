@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from torchsoft.telemetry.waterfall import morph_colors
+from torchsoft.palette import morph_colors
 
 
 def synthetic(g: int = 5000, p: int = 25, new: int = 6, seed: int = 0):

@@ -13,8 +13,8 @@ import torchsoft as ts
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
 from torchsoft.evolution.step import simulate_evaluator
-from torchsoft.telemetry.recording import staircase
-from torchsoft.telemetry.waterfall import morph_colors, pareto_front
+from torchsoft.palette import morph_colors
+from torchsoft.telemetry.pareto import pareto_front, staircase
 
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent))
 GENERATIONS = 6
@@ -50,7 +50,8 @@ def generations(cs: list) -> list[int]:
 def test_recording_has_curves_waterfall_pareto_for_every_generation(run_dirs):
     cs = chunks(run_dirs[0] / "trial-3.rrd")
     every = list(range(GENERATIONS + 1))
-    for entity in ("/fitness/best", "/fitness/median", "/pareto/population", "/pareto/front"):
+    for entity in ("/fitness/best", "/fitness/median", "/pareto/population", "/pareto/front",
+                   "/pareto/labels"):
         assert generations(cs[entity]) == every, entity
     # The waterfall's scalars and its per-point colours: one row each per generation.
     assert generations(cs["/waterfall"]) == sorted(every + every)
@@ -62,12 +63,38 @@ def test_recording_has_morphologies_gaits_and_a_blueprint(run_dirs):
     assert len(reader.blueprints()) == 1
     cs = chunks(run_dirs[0] / "trial-4.rrd")
     assert generations(cs["/best/morphology"])[0] == 0  # the initial best, then changes only
-    assert len(generations(cs["/best/morphology"])) == len(set(generations(cs["/best/id"])))
+    assert generations(cs["/best/morphology"]) == generations(cs["/best/label"])
     # Gaits at 0 and 4 (gait_every=4) and at the end (6), each on sim_time.
     gaits = sorted(p for p in cs if p.startswith("/gait/") and not p.endswith(":static"))
-    assert gaits == [f"/gait/gen-{g:06d}/{part}" for g in (0, 4, 6) for part in ("body", "com")]
-    body = cs["/gait/gen-000006/body"][0].to_record_batch()
+    parts = ("body", "com", "label", "lane")
+    assert gaits == [f"/gait/gen-{g:06d}/{part}" for g in (0, 4, 6) for part in parts]
+    body = cs["/gait/gen-000006/body"][-1].to_record_batch()
     assert "sim_time" in body.schema.names and body.num_rows >= 2
+    # ...and at their generation on the generation timeline, never before it.
+    for g in (0, 4, 6):
+        for part in parts:
+            assert set(generations(cs[f"/gait/gen-{g:06d}/{part}"])) == {g}, (g, part)
+
+
+def test_blueprint_opens_on_the_generation_timeline(run_dirs):
+    reader = rr.chunk.RrdReader(run_dirs[0] / "trial-3.rrd")
+    (store,) = reader.blueprints()
+    timelines = [c.to_record_batch().column("TimePanelBlueprint:timeline").to_pylist()
+                 for c in reader.stream(store=store).to_chunks() if c.entity_path == "/time_panel"
+                 and "TimePanelBlueprint:timeline" in c.to_record_batch().schema.names]
+    assert timelines == [[["generation"]]]
+
+
+def test_no_static_geometry_stands_in_for_missing_data(run_dirs):
+    """A static half size with temporal centres draws a box at the origin wherever the
+    centres are missing (the stray cube): only styles may be static."""
+    for entity, cs in chunks(run_dirs[0] / "trial-3.rrd").items():
+        if entity.endswith(":static") and not entity.startswith("/pareto/axes"):
+            for c in cs:
+                names = set(c.to_record_batch().schema.names)
+                assert not names & {"Boxes3D:half_sizes", "Boxes3D:centers",
+                                    "Points2D:positions", "Points3D:positions",
+                                    "LineStrips3D:strips"}, (entity, names)
 
 
 @pytest.mark.skipif(RERUN is None, reason="the rerun CLI is not installed next to this Python")
@@ -102,7 +129,7 @@ def test_resumed_run_rebuilds_the_same_curves_and_events(tmp_path, run_dirs):
     run_evolution(tiny(), tmp_path)
     resumed, fresh = chunks(tmp_path / "trial-3.rrd"), chunks(run_dirs[0] / "trial-3.rrd")
     for entity in ("/fitness/best", "/fitness/age_zero", "/waterfall", "/pareto/population",
-                   "/best/morphology", "/best/id"):
+                   "/best/morphology", "/best/label"):
         assert generations(resumed[entity]) == generations(fresh[entity]), entity
     for g in (0, 4, 6):
         rows = [sum(c.num_rows for c in d[f"/gait/gen-{g:06d}/body"]) for d in (resumed, fresh)]

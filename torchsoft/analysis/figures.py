@@ -6,8 +6,11 @@
   (generation, fitness), one stable random colour per morphology, the best-so-far as a
   black line;
 - :func:`plot_morphology_grid`: best bodies (rows: generations, columns: trials) as 3-D
-  voxels, each body coloured by its fitness; passive tissue is drawn as a paler tint of
-  the muscle colour, so that both the fitness and the muscle layout show.
+  voxels in the material palette of the viewer (:mod:`torchsoft.palette`:
+  red muscle, cyan passive, grey hard), each framed in a colour of its fitness on one
+  shared scale and captioned with it.
+
+Axes end at the last generation, and legends sit outside the data.
 
 Each function writes one PNG and returns its path. Figures are closed after saving, so
 that a long analysis does not accumulate them.
@@ -25,26 +28,16 @@ import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 from matplotlib import colors as mcolors  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-MUSCLE = 2
-_MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
+from torchsoft import palette  # noqa: E402
 
 
 def morph_colors(morph_id: np.ndarray) -> np.ndarray:
-    """A stable random RGB colour per morphology id: the same id gives the same colour
-    in every figure and run. [R] int64 -> [R, 3] float in [0, 1].
-
-    The id is mixed with splitmix64 and its bits pick hue, saturation and value.
-    """
-    with np.errstate(over="ignore"):
-        z = np.asarray(morph_id).astype(np.int64).view(np.uint64) + np.uint64(0x9E3779B97F4A7C15)
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    hue = (z & np.uint64(0xFFFF)).astype(np.float64) / 65536.0
-    sat = 0.55 + 0.45 * ((z >> np.uint64(16)) & np.uint64(0xFF)).astype(np.float64) / 255.0
-    val = 0.60 + 0.40 * ((z >> np.uint64(24)) & np.uint64(0xFF)).astype(np.float64) / 255.0
-    return mcolors.hsv_to_rgb(np.stack([hue, sat, val], axis=-1))
+    """[R, 3] float RGB in [0, 1]: the viewer's stable colour per morphology id
+    (:func:`torchsoft.palette.morph_colors`), so figures and recordings agree."""
+    return palette.morph_colors(morph_id).astype(np.float64) / 255.0
 
 
 def plot_fitness_curves(
@@ -60,18 +53,24 @@ def plot_fitness_curves(
         curves: {label: (generations [G], mean [G], ci_generations [C], low [C], high [C])}.
         path: the PNG to write.
     """
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
+    fig, ax = plt.subplots(figsize=(8, 5), dpi=130)
+    last = 0
     for i, (label, (gens, mean, ci_gens, low, high)) in enumerate(curves.items()):
+        if len(gens):
+            last = max(last, int(np.max(gens)))
         color = f"C{i % 10}"
         ax.plot(gens, mean, color=color, lw=1.5, label=label)
         ok = np.isfinite(low) & np.isfinite(high)
         if ok.any():
             ax.fill_between(ci_gens[ok], low[ok], high[ok], color=color, alpha=0.25, lw=0)
+    ax.set_xlim(0, max(last, 1))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("generation")
     ax.set_ylabel(ylabel)
     if title:
-        ax.set_title(title)
-    ax.legend(frameon=False)
+        ax.set_title(title, pad=28)
+    ax.legend(frameon=False, loc="lower left", bbox_to_anchor=(0.0, 1.0),
+              ncol=min(len(curves), 4), borderaxespad=0.2)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -95,7 +94,7 @@ def plot_waterfall(
     """
     ok = np.isfinite(fitness)
     g, f, m = generation[ok], fitness[ok], morph_id[ok]
-    fig, ax = plt.subplots(figsize=(9, 5), dpi=120)
+    fig, ax = plt.subplots(figsize=(10, 5.5), dpi=130)
     if individual is not None and len(g):
         ids, first, inverse = np.unique(individual[ok], return_index=True, return_inverse=True)
         last = np.full(len(ids), -1)
@@ -113,8 +112,11 @@ def plot_waterfall(
         best = np.maximum.accumulate(np.maximum.reduceat(f[order], starts))
         ax.step(np.append(gens, gens[-1] + 1), np.append(best, best[-1]), where="post",
                 color="k", lw=0.8, label="best so far")
-        ax.legend(frameon=False, loc="lower right")
+        ax.legend(frameon=False, loc="lower right", bbox_to_anchor=(1.0, 1.0),
+                  borderaxespad=0.2)
         ax.autoscale_view()
+        ax.set_xlim(gens[0], max(gens[-1], gens[0] + 1))
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness (voxel lengths)")
     if title:
@@ -132,7 +134,7 @@ def plot_morphology_grid(
     title: str | None = None,
     cmap: str = "viridis",
 ) -> Path:
-    """A grid of voxel bodies, each coloured by its fitness on one shared colour scale.
+    """A grid of voxel bodies in their materials, each framed and captioned by fitness.
 
     Args:
         materials: rows of [X, Y, Z] material grids (0 empty, 1 passive, 2 muscle,
@@ -141,6 +143,7 @@ def plot_morphology_grid(
         path: the PNG to write.
         row_labels: one label per row (e.g. "generation 5000").
         col_labels: one label per cell (e.g. "seed 7"), same layout as ``materials``.
+        cmap: the colour map of the frames (fitness on one scale for the whole grid).
     """
     n_rows = len(materials)
     n_cols = max((len(r) for r in materials), default=0)
@@ -150,35 +153,50 @@ def plot_morphology_grid(
     lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
     norm = mcolors.Normalize(vmin=lo, vmax=hi if hi > lo else lo + 1.0)
     colormap = plt.get_cmap(cmap)
-    fig = plt.figure(figsize=(1.9 * n_cols + 1.2, 2.0 * n_rows + 0.6), dpi=110)
+    cell = 2.6  # inches per body
+    fig = plt.figure(figsize=(cell * n_cols + 1.6, cell * 1.1 * n_rows + 1.2), dpi=110)
+    grid = fig.add_gridspec(n_rows, n_cols, left=0.06, right=0.9, bottom=0.1, top=0.88,
+                            wspace=0.08, hspace=0.25)
     for r, row in enumerate(materials):
         for c, mat in enumerate(row):
             if mat is None:
                 continue
-            ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection="3d")
+            ax = fig.add_subplot(grid[r, c], projection="3d")
             fit = fitness[r][c]
-            base = np.array(colormap(norm(fit)) if np.isfinite(fit) else (0.6, 0.6, 0.6, 1.0))
-            _draw_body(ax, np.asarray(mat), base)
+            frame = colormap(norm(fit)) if np.isfinite(fit) else (0.6, 0.6, 0.6, 1.0)
+            _draw_body(ax, np.asarray(mat))
+            _frame(fig, ax, frame)
             label = col_labels[r][c] if col_labels is not None else ""
-            ax.set_title(f"{label}\n{fit:.2f}" if label else f"{fit:.2f}", fontsize=7)
+            caption = f"fitness {fit:.2f}" if np.isfinite(fit) else "fitness n/a"
+            ax.set_title(f"{label}\n{caption}" if label else caption, fontsize=9, pad=0)
             if c == 0 and r < len(row_labels):
-                ax.text2D(-0.25, 0.5, row_labels[r], transform=ax.transAxes, rotation=90,
-                          va="center", fontsize=8)
+                ax.text2D(-0.12, 0.5, row_labels[r], transform=ax.transAxes, rotation=90,
+                          va="center", ha="center", fontsize=10)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=colormap)
-    fig.colorbar(sm, ax=fig.axes, shrink=0.6, label="fitness (voxel lengths)")
+    bar = fig.add_axes((0.92, 0.25, 0.015, 0.5))
+    fig.colorbar(sm, cax=bar, label="fitness (frame colour, voxel lengths)")
+    fig.legend(handles=[Patch(facecolor=rgb, edgecolor="k", linewidth=0.3, label=name)
+                        for name, rgb in palette.material_legend()],
+               loc="lower center", ncol=3, frameon=False, fontsize=9,
+               bbox_to_anchor=(0.48, 0.0))
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=12)
     return _save(fig, path)
 
 
-def _draw_body(ax, material: np.ndarray, base: np.ndarray) -> None:
+def _frame(fig, ax, color) -> None:
+    """A coloured rectangle around a 3-D axes' cell."""
+    box = ax.get_position()
+    fig.add_artist(plt.Rectangle((box.x0, box.y0), box.width, box.height, fill=False,
+                                 edgecolor=color, linewidth=3.0, transform=fig.transFigure))
+
+
+def _draw_body(ax, material: np.ndarray) -> None:
     filled = material > 0  # [X, Y, Z]
     colors = np.zeros(material.shape + (4,))
-    colors[...] = base
-    pale = 0.45 * base + 0.55 * np.array([1.0, 1.0, 1.0, 1.0])
-    colors[material != MUSCLE] = pale
+    colors[..., :3] = palette.material_colors(material).astype(np.float64) / 255.0
     colors[..., 3] = 1.0
-    ax.voxels(filled, facecolors=colors, edgecolor=(0, 0, 0, 0.3), linewidth=0.2)
+    ax.voxels(filled, facecolors=colors, edgecolor=(0, 0, 0, 0.35), linewidth=0.3)
     size = max(material.shape)
     ax.set_xlim(0, size)
     ax.set_ylim(0, size)

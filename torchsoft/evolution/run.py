@@ -227,7 +227,8 @@ def run_evolution(
     if s.log.rerun:
         recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
             waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
-            gait_frames=s.log.gait_frames), viewer=s.log.viewer)
+            gait_frames=s.log.gait_frames), viewer=s.log.viewer, grid=s.resolution,
+            generations=s.generations)
     if ckpt is not None:
         pop = Population.from_state_dict(ckpt["population"])
         streams.load_state_dict(ckpt["streams"])

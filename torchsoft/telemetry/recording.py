@@ -5,13 +5,14 @@ Each recording stores a blueprint and logs, on the ``generation`` timeline,
 * ``fitness/best``, ``fitness/median`` (valid survivors) and ``fitness/age_zero`` (mean of
   the generation's age-zero individuals, the paper's age-zero trend);
 * ``waterfall``: the rainbow waterfall (see :mod:`torchsoft.telemetry.waterfall`);
-* ``pareto/population`` and ``pareto/front``: survivors as (age, -fitness) points, so
-  fitter is up in the 2D view, and the non-dominated staircase;
-* ``best/morphology``: the fittest robot's voxels, re-logged only when its id changes;
+* ``pareto/*``: survivors, the non-dominated staircase and the axes, each generation on
+  its own age and fitness scales (see :mod:`torchsoft.telemetry.pareto`);
+* ``best/morphology`` and ``best/label``: the fittest robot's voxels in the material
+  palette, re-logged only when its id changes;
 
-and on the ``sim_time`` timeline ``gait/gen-<g>/body|com``: the champion re-simulated at
-every ``gait_every``-th generation and at the end, each gait shifted sideways so they walk
-side by side.
+and ``gait/gen-<g>/*``: the champion re-simulated at every ``gait_every``-th generation and
+at the end, each in its own lane, on ``sim_time`` (to play) and at generation g (the final
+pose; see :mod:`torchsoft.telemetry.voxels`). The layout is :mod:`.layout`.
 
 The evolution loop hands over the same columns it gives the history writer, plus the
 best ids and a lazy way to express the champions. Per-generation values are buffered and
@@ -36,13 +37,24 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 import torch
 
 import torchsoft as ts
+from torchsoft.telemetry import pareto
+from torchsoft.telemetry.layout import blueprint
 from torchsoft.telemetry.viewer import open_streams
-from torchsoft.telemetry.voxels import morphology_boxes, send_gait, simulate_gaits
-from torchsoft.telemetry.waterfall import morph_colors, pareto_front
+from torchsoft.telemetry.voxels import (
+    LANE_GAP,
+    lane_for,
+    morphology_boxes,
+    read_gait,
+    send_gait,
+    simulate_gaits,
+)
+from torchsoft.telemetry.waterfall import send_waterfall
+
+CURVES = {"best": (230, 90, 40), "median": (60, 120, 220), "age_zero": (90, 170, 90)}
+CURVE_NAMES = {"best": "best", "median": "median survivor", "age_zero": "age-0 mean"}
 
 # () -> each trial's fittest robot, [T] robots in seed order.
 Champions = Callable[[], ts.Robots]
@@ -68,28 +80,6 @@ class RecordingSettings:
     flush_s: float = 10.0
 
 
-def blueprint() -> rrb.Blueprint:
-    everything = rrb.VisibleTimeRange("generation", start=rrb.TimeRangeBoundary.infinite(),
-                                      end=rrb.TimeRangeBoundary.cursor_relative())
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="/fitness", name="fitness"),
-                rrb.TimeSeriesView(origin="/waterfall", name="rainbow waterfall",
-                                   plot_legend=rrb.PlotLegend(visible=False),
-                                   time_ranges=everything),
-            ),
-            rrb.Vertical(
-                rrb.Spatial3DView(origin="/best", name="best morphology"),
-                rrb.Spatial2DView(origin="/pareto", name="Pareto front (age, -fitness)"),
-                rrb.Spatial3DView(origin="/gait", name="champion gaits (sim_time)"),
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
-    )
-
-
 class TrialRecordings:
     """One Rerun recording per trial, saved to ``run_dir/trial-<seed>.rrd``.
 
@@ -99,23 +89,28 @@ class TrialRecordings:
         sim: the evaluation settings (gaits are re-simulated with them).
         settings: what to log.
         viewer: 'none', 'spawn' or 'web' (see :mod:`torchsoft.telemetry.viewer`).
+        grid: R, the robots' voxels per side, and generations: the run's length; they
+            frame the 3D cameras (see :func:`torchsoft.telemetry.layout.blueprint`).
     """
 
     def __init__(self, run_dir: str | os.PathLike, seeds: list[int] | tuple[int, ...],
                  sim: ts.SimConfig, settings: RecordingSettings | None = None,
-                 viewer: str = "none") -> None:
+                 viewer: str = "none", grid: int | None = None,
+                 generations: int | None = None) -> None:
         self.seeds = tuple(int(s) for s in seeds)
         self.sim, self.settings = sim, settings or RecordingSettings()
         paths = [Path(run_dir) / f"trial-{seed}.rrd" for seed in self.seeds]
-        self.streams = open_streams(paths, [f"trial-{s}" for s in self.seeds], blueprint(),
-                                    viewer)
+        self.streams = open_streams(paths, [f"trial-{s}" for s in self.seeds],
+                                    self._layout(grid, generations), viewer)
         for stream in self.streams:
-            for name, rgb in (("best", (230, 90, 40)), ("median", (60, 120, 220)),
-                              ("age_zero", (90, 180, 90))):
-                stream.log(f"fitness/{name}", rr.SeriesLines(names=name, colors=rgb),
+            for name, rgb in CURVES.items():
+                stream.log(f"fitness/{name}", rr.SeriesLines(names=CURVE_NAMES[name],
+                                                             colors=rgb, widths=2.0),
                            static=True)
             stream.log("waterfall", rr.SeriesPoints(markers="circle", marker_sizes=1.5),
                        static=True)
+            pareto.log_static(stream)
+            # A style alone draws nothing (no half sizes), so nothing shows before data.
             stream.log("best/morphology", rr.Boxes3D.from_fields(fill_mode="solid"),
                        static=True)
         self._buffer: list[dict[str, np.ndarray]] = []
@@ -124,7 +119,16 @@ class TrialRecordings:
         # Replayable events: best-morphology changes and gaits (kept for resume).
         self.best_ids = np.full(len(self.seeds), -1, dtype=np.int64)
         self.events: list[dict] = []
-        self.gaits = 0
+        # Lane edges along y (metres), per trial: the first lane starts at y = 0.
+        self._lane_top = [-LANE_GAP * self.sim.voxel_size] * len(self.seeds)
+
+    def _layout(self, grid: int | None, generations: int | None):
+        """The blueprint, its gait camera sized for the gaits this run will log, each
+        ~0.75 voxel lengths per cycle long (a fair walker's pace)."""
+        every, lanes = self.settings.gait_every, 0
+        if generations is not None and self.settings.gait_frames > 0:
+            lanes = 1 if every <= 0 else generations // every + 1 + (generations % every > 0)
+        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles))
 
     # -- per generation ----------------------------------------------------------------
 
@@ -146,7 +150,7 @@ class TrialRecordings:
                 for k in ("id", "morph_id", "age", "fitness", "survived")}  # each [T, M]
         self._buffer.append({"generation": g, **rows})
         if best_ids is not None and champions is not None:
-            self._log_events(g, np.asarray(best_ids, dtype=np.int64), champions)
+            self._log_events(g, np.asarray(best_ids, dtype=np.int64), champions, rows)
         if (len(self._buffer) >= self.settings.flush_every
                 or (self._live
                     and time.monotonic() - self._last_flush >= self.settings.flush_s)):
@@ -156,7 +160,8 @@ class TrialRecordings:
         every = self.settings.gait_every
         return every > 0 and self.settings.gait_frames > 0 and g % every == 0
 
-    def _log_events(self, g: int, best_ids: np.ndarray, champions: Champions) -> None:
+    def _log_events(self, g: int, best_ids: np.ndarray, champions: Champions,
+                    rows: dict[str, np.ndarray]) -> None:
         changed = best_ids != self.best_ids
         gait = self._gait_due(g)
         if not (changed.any() or gait):
@@ -164,8 +169,10 @@ class TrialRecordings:
         robots = champions()
         material = robots.material.cpu().numpy().astype(np.uint8)  # [T, X, Y, Z]
         for t in np.flatnonzero(changed):
+            mine = rows["id"][t] == best_ids[t]
+            fitness = float(rows["fitness"][t][mine][0]) if mine.any() else float("nan")
             self._event({"kind": "best", "generation": g, "trial": int(t),
-                         "id": int(best_ids[t]), "material": material[t]})
+                         "id": int(best_ids[t]), "fitness": fitness, "material": material[t]})
         self.best_ids = best_ids.copy()
         if gait:
             self.log_gait(g, robots)
@@ -189,24 +196,29 @@ class TrialRecordings:
     def _send_event(self, e: dict) -> None:
         g = e["generation"]
         index = [rr.TimeColumn("generation", sequence=[g])]
+        voxel = self.sim.voxel_size
         if e["kind"] == "best":
-            centers, half_sizes, colors = morphology_boxes(e["material"], self.sim.voxel_size)
+            centers, half_sizes, colors = morphology_boxes(e["material"], voxel)
             stream = self.streams[e["trial"]]
             stream.send_columns("best/morphology", indexes=index,
                                 columns=rr.Boxes3D.columns(
                                     centers=centers, half_sizes=half_sizes, colors=colors,
                                 ).partition([len(centers)]))
-            stream.send_columns("best/id", indexes=index,
-                                columns=rr.TextDocument.columns(text=[f"id {e['id']}"]))
+            x, y, z = e["material"].shape
+            top = np.array([[0.5 * x * voxel, 0.5 * y * voxel, (z + 0.5 * max(x, y)) * voxel]])
+            text = f"id {e['id']}, fitness {e.get('fitness', float('nan')):.2f}, generation {g}"
+            stream.send_columns("best/label", indexes=index, columns=rr.Points3D.columns(
+                positions=top, labels=[text], radii=[0.0], show_labels=[True]))
             return
         robots = ts.Robots(material=_t(e["material"]).long(), phase=_t(e["phase"]),
                            frequency=_t(e["frequency"]))
         res = simulate_gaits(robots, self.sim, self.settings.gait_frames)
-        shift = (0.0, self.gaits * (robots.material.shape[2] + 3) * self.sim.voxel_size, 0.0)
         for t, stream in enumerate(self.streams):
-            send_gait(stream, f"gait/gen-{g:06d}", res, t, e["material"][t],
-                      self.sim.voxel_size, shift)
-        self.gaits += 1
+            gait = read_gait(res, t, robots, self.sim)
+            lane = lane_for(gait, self._lane_top[t], voxel)
+            self._lane_top[t] = lane.top
+            send_gait(stream, f"gait/gen-{g:06d}", gait, lane, voxel, generation=g,
+                      label=f"generation {g}: fitness {float(res.fitness[t]):.2f}")
 
     # -- buffered per-generation columns ---------------------------------------------
 
@@ -241,43 +253,11 @@ class TrialRecordings:
         snap = [i for i, g in enumerate(gens) if every > 0 and g % every == 0]
         if not snap:
             return
-        self._send_waterfall(stream, gens[snap], [rows[i] for i in snap])
-        self._send_pareto(stream, gens[snap], [rows[i] for i in snap])
-
-    @staticmethod
-    def _send_waterfall(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict]):
-        fit = np.stack([r["fitness"][r["survived"]] for r in rows])  # [G, P]
-        morph = np.stack([r["morph_id"][r["survived"]] for r in rows])  # [G, P]
-        g, p = fit.shape
-        fit = np.where(np.isfinite(fit), fit, np.nan)
-        index = [rr.TimeColumn("generation", sequence=gens)]
-        stream.send_columns("waterfall", indexes=index,
-                            columns=rr.Scalars.columns(scalars=fit.reshape(-1)).partition(
-                                [p] * g))
-        stream.send_columns("waterfall", indexes=index,
-                            columns=rr.SeriesPoints.columns(
-                                colors=morph_colors(morph.reshape(-1))).partition([p] * g))
-
-    @staticmethod
-    def _send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict]):
-        points, colors, fronts, lengths = [], [], [], []
-        for r in rows:
-            keep = r["survived"] & np.isfinite(r["fitness"])
-            age, fit = r["age"][keep].astype(np.float64), r["fitness"][keep]
-            xy = np.stack([age, -fit], axis=1)  # [N, 2], fitter is up
-            points.append(xy)
-            colors.append(morph_colors(r["morph_id"][keep]))
-            lengths.append(len(xy))
-            front = xy[pareto_front(age, fit)]
-            front = front[np.argsort(front[:, 0], kind="stable")]  # older is fitter
-            fronts.append(staircase(front))
-        index = [rr.TimeColumn("generation", sequence=gens)]
-        stream.send_columns("pareto/population", indexes=index,
-                            columns=rr.Points2D.columns(
-                                positions=np.concatenate(points), colors=np.concatenate(colors),
-                            ).partition(lengths))
-        stream.send_columns("pareto/front", indexes=index,
-                            columns=rr.LineStrips2D.columns(strips=fronts))
+        survivors = [rows[i] for i in snap]
+        send_waterfall(stream, gens[snap],
+                       np.stack([r["fitness"][r["survived"]] for r in survivors]),  # [G, P]
+                       np.stack([r["morph_id"][r["survived"]] for r in survivors]))
+        pareto.send_pareto(stream, gens[snap], survivors)
 
     # -- resume -----------------------------------------------------------------------
 
@@ -311,17 +291,6 @@ class TrialRecordings:
             stream.flush()
             stream.disconnect()
         self.streams = []
-
-
-def staircase(front: np.ndarray) -> np.ndarray:
-    """[2K-1, 2] the step line through [K, 2] front points sorted by age: each fitness
-    holds until the next, older and fitter point."""
-    if len(front) < 2:
-        return front
-    corners = np.stack([front[1:, 0], front[:-1, 1]], axis=1)  # [K-1, 2]
-    out = np.empty((2 * len(front) - 1, 2))
-    out[0::2], out[1::2] = front, corners
-    return out
 
 
 def _t(x: np.ndarray) -> torch.Tensor:

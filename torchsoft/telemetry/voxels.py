@@ -1,41 +1,54 @@
-"""Voxel bodies for Rerun: the best morphology as solid boxes, and a champion's gait.
+"""Voxel bodies for Rerun: the best morphology as solid boxes, and champions' gaits.
 
-A body is one ``Boxes3D`` per voxel, coloured by material (the VoxCad palette of the
-paper's figures: passive blue, muscle red, hard grey). A gait re-simulates the robot with
-``ts.simulate(record_every=k)`` and logs, on the ``sim_time`` timeline, the moving voxel
-centres and the trail of the centre of mass so far. Everything is sent as columns, so a
-gait is one chunk per entity and carries no wall-clock ``log_time``.
+Bodies are one ``Boxes3D`` per voxel in the material palette of
+:mod:`torchsoft.palette`. A gait re-simulates the robot with
+``ts.simulate(record_every=k)`` and logs the moving voxel centres (muscles shaded by their
+current expansion) and the centre-of-mass trail so far.
+
+Each gait walks in its own **lane**: it is turned about the vertical so that its net
+travel points along +x, and lanes are stacked along +y, each as wide as its gait's
+sideways extent plus a two-voxel gap, so gaits never overlap whatever their direction. A
+lane has a floor outline and a label (generation, fitness), and its trail is drawn just
+above the floor in a bright colour, where the body does not hide it behind itself.
+
+A gait's rows carry two indexes, ``sim_time`` (its frames, to play it) and
+``generation`` (all frames at the generation it was recorded), so on the ``generation``
+timeline each gait appears at its generation in its final pose with its whole trail.
+Only the fill mode is static (a style draws nothing alone), so nothing stands at the
+origin before a gait exists. Every row
+is sent as columns, one chunk per entity and gait, with no wall-clock ``log_time``.
+
+Only ``trace.voxel_centers()``, ``trace.time`` and ``trace.present`` are read, plus an
+optional ``trace.voxel_orientations()`` ([F, B, X, Y, Z, 4] unit quaternions, x y z w)
+where a physics model provides one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import rerun as rr
 
 import torchsoft as ts
+from torchsoft.palette import material_colors, muscle_shade
 from torchsoft.physics.lattice import build_lattice
-from torchsoft.types import HARD, MUSCLE, PASSIVE
+from torchsoft.types import MUSCLE
 
-MATERIAL_COLORS = {PASSIVE: (60, 130, 230), MUSCLE: (225, 60, 50), HARD: (130, 130, 130)}
-
-
-def material_colors(material: np.ndarray) -> np.ndarray:
-    """[V, 3] uint8 colours for [V] material codes."""
-    lut = np.zeros((max(MATERIAL_COLORS) + 1, 3), dtype=np.uint8)
-    for code, rgb in MATERIAL_COLORS.items():
-        lut[code] = rgb
-    return lut[material]
+TRAIL_RGB = (255, 190, 0)
+LANE_RGB = (170, 170, 170)
+LANE_GAP = 2  # voxels between lanes
 
 
 def morphology_boxes(material: np.ndarray,
                      voxel_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres [V, 3], half sizes [V, 3] (metres) and colours [V, 3] of the filled voxels
-    of a [X, Y, Z] material grid, resting on the floor at the origin."""
+    of a [X, Y, Z] material grid, resting on the floor at the origin. Boxes are a little
+    smaller than their cells, so that single voxels stay visible in a block of one colour."""
     idx = np.argwhere(material > 0)  # [V, 3]
     centers = (idx + 0.5) * voxel_size  # [V, 3]
-    return (centers, np.full_like(centers, 0.5 * voxel_size),
+    return (centers, np.full_like(centers, 0.46 * voxel_size),
             material_colors(material[tuple(idx.T)]))
 
 
@@ -50,39 +63,145 @@ def simulate_gaits(robots: ts.Robots, sim: ts.SimConfig, frames: int) -> ts.SimR
     return ts.simulate(robots, sim, record_every=record_every_for(robots, sim, frames))
 
 
-def send_gait(stream: rr.RecordingStream, entity: str, res: ts.SimResult, b: int,
-              material: np.ndarray, voxel_size: float,
-              offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-    """Log robot ``b`` of a traced result under ``entity``/body and ``entity``/com.
+def expansion(time: np.ndarray, phase: np.ndarray, frequency: float, sim: ts.SimConfig):
+    """[F, V] linear size factor s(t) = 1 + a sin(2 pi (f t + phase)) for t >= settle, else 1
+    (SPEC section 1), for [F] times and [V] phases."""
+    s = 1.0 + sim.amplitude * np.sin(2 * np.pi * (frequency * time[:, None] + phase[None]))
+    return np.where(time[:, None] >= sim.settle_time, s, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Gait:
+    """One robot's recorded frames, in world coordinates.
+
+    Attributes:
+        time: [F] seconds, strictly increasing.
+        centers: [F, V, 3] metres, the present voxels.
+        colors: [F, V, 3] uint8, muscles shaded by expansion.
+        quaternions: [F, V, 4] (x, y, z, w) or None.
+    """
+
+    time: np.ndarray
+    centers: np.ndarray
+    colors: np.ndarray
+    quaternions: np.ndarray | None
+
+    @property
+    def com(self) -> np.ndarray:
+        """[F, 3] centre of mass (equal voxel masses)."""
+        return self.centers.mean(axis=1)
+
+
+def read_gait(res: ts.SimResult, b: int, robots: ts.Robots, sim: ts.SimConfig) -> Gait:
+    """Robot ``b`` of a :func:`simulate_gaits` result, with its [X, Y, Z] materials and
+    phases from ``robots``."""
+    trace = res.trace
+    time = trace.time[:, b].double().cpu().numpy()  # [F]
+    keep = np.concatenate([[True], np.diff(time) > 0])  # frames after the robot's end repeat
+    present = trace.present[b].cpu().numpy()  # [X, Y, Z]
+    centers = trace.voxel_centers()[:, b].double().cpu().numpy()[keep][:, present]  # [F, V, 3]
+    material = robots.material[b].cpu().numpy()[present]  # [V]
+    colors = np.broadcast_to(material_colors(material), centers.shape).copy()  # [F, V, 3]
+    muscle = material == MUSCLE
+    if muscle.any():
+        phase = robots.phase[b].double().cpu().numpy()[present][muscle]
+        s = expansion(time[keep], phase, float(robots.frequency[b]), sim)  # [F, M]
+        colors[:, muscle] = muscle_shade(s, sim.amplitude)
+    orientations = getattr(trace, "voxel_orientations", None)
+    quats = None
+    if callable(orientations):
+        quats = orientations()[:, b].double().cpu().numpy()[keep][:, present]  # [F, V, 4]
+    return Gait(time[keep], centers, colors, quats)
+
+
+@dataclasses.dataclass(frozen=True)
+class Lane:
+    """Where a gait is drawn: turned by ``angle`` about +z around its start, then moved so
+    its start is at ``origin``; ``lo``/``hi`` bound it along y and ``x_end`` along x, in
+    lane coordinates relative to the start."""
+
+    angle: float
+    start: np.ndarray  # [3] world start centre of mass (z 0)
+    origin: np.ndarray  # [3]
+    lo: float
+    hi: float
+    x_lo: float
+    x_hi: float
+
+    @property
+    def top(self) -> float:
+        return float(self.origin[1] + self.hi)
+
+    def place(self, p: np.ndarray) -> np.ndarray:
+        """[..., 3] world positions -> positions in the lane."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        d = p - self.start
+        return np.stack([c * d[..., 0] - s * d[..., 1], s * d[..., 0] + c * d[..., 1],
+                         d[..., 2]], axis=-1) + self.origin
+
+    def turn(self, q: np.ndarray) -> np.ndarray:
+        """[..., 4] (x, y, z, w) orientations turned with the lane."""
+        hz, hw = math.sin(0.5 * self.angle), math.cos(0.5 * self.angle)  # about +z
+        x, y, z, w = np.moveaxis(q, -1, 0)
+        return np.stack([hw * x - hz * y, hw * y + hz * x, hw * z + hz * w, hw * w - hz * z],
+                        axis=-1)
+
+
+def lane_for(gait: Gait, below: float, voxel_size: float) -> Lane:
+    """The lane of a gait above the lane edge ``below`` (metres along y)."""
+    com = gait.com
+    travel = com[-1, :2] - com[0, :2]
+    angle = -math.atan2(travel[1], travel[0]) if np.hypot(*travel) > 1e-9 else 0.0
+    start = np.array([com[0, 0], com[0, 1], 0.0])
+    half = 0.5 * voxel_size
+    probe = Lane(angle, start, np.zeros(3), 0.0, 0.0, 0.0, 0.0).place(gait.centers)
+    lo, hi = probe[..., 1].min() - half, probe[..., 1].max() + half
+    x_lo, x_hi = probe[..., 0].min() - half, probe[..., 0].max() + half
+    origin = np.array([0.0, below + LANE_GAP * voxel_size - lo, 0.0])
+    return Lane(angle, start, origin, float(lo), float(hi), float(x_lo), float(x_hi))
+
+
+def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
+              voxel_size: float, *, generation: int | None = None, label: str = "") -> None:
+    """Log a gait under ``entity``/body, /com, /lane and /label.
 
     Args:
         stream: the recording.
         entity: e.g. ``gait/gen-000100``.
-        res: a :func:`simulate_gaits` result.
-        b: the robot in the batch.
-        material: [X, Y, Z] its material codes.
+        gait: from :func:`read_gait`.
+        lane: from :func:`lane_for`.
         voxel_size: metres.
-        offset: metres added to every position (gaits of different generations side by side).
+        generation: also index every row by this generation (see the module docstring).
+        label: the lane's caption.
     """
-    trace = res.trace
-    time = trace.time[:, b].double().cpu().numpy()  # [F]
-    keep = np.concatenate([[True], np.diff(time) > 0])  # frames after the robot's end repeat
-    time = time[keep]
-    centers = trace.voxel_centers()[:, b].double().cpu().numpy()[keep]  # [F, X, Y, Z, 3]
-    present = trace.present[b].cpu().numpy()
-    voxels = centers[:, present] + np.asarray(offset)  # [F, V, 3]
-    f, v = voxels.shape[:2]
-    # Sizes, colours and fill mode do not change: static, so only the centres move.
-    stream.log(f"{entity}/body", rr.Boxes3D.from_fields(
-        half_sizes=np.full((v, 3), 0.5 * voxel_size), colors=material_colors(material[present]),
-        fill_mode="solid"), static=True)
-    times = rr.TimeColumn("sim_time", duration=time)
-    stream.send_columns(f"{entity}/body", indexes=[times],
-                        columns=rr.Boxes3D.columns(centers=voxels.reshape(-1, 3)).partition(
-                            [v] * f))
-    com = voxels.mean(axis=1)  # [F, 3] (equal voxel masses)
-    com[:, 2] = offset[2]  # the trail is drawn on the floor
-    stream.log(f"{entity}/com", rr.LineStrips3D.from_fields(
-        colors=[250, 200, 40], radii=0.1 * voxel_size), static=True)
-    stream.send_columns(f"{entity}/com", indexes=[times],
+    f, v = gait.centers.shape[:2]
+    times = [rr.TimeColumn("sim_time", duration=gait.time)]
+    first = [rr.TimeColumn("sim_time", duration=gait.time[:1])]
+    if generation is not None:
+        times.append(rr.TimeColumn("generation", sequence=np.full(f, generation)))
+        first.append(rr.TimeColumn("generation", sequence=[generation]))
+    centers = lane.place(gait.centers)  # [F, V, 3]
+    # A style alone draws nothing, so this static row adds nothing before the gait exists.
+    stream.log(f"{entity}/body", rr.Boxes3D.from_fields(fill_mode="solid"), static=True)
+    stream.send_columns(f"{entity}/body", indexes=first, columns=rr.Boxes3D.columns(
+        half_sizes=np.full((v, 3), 0.5 * voxel_size)).partition([v]))
+    body = {"centers": centers.reshape(-1, 3), "colors": gait.colors.reshape(-1, 3)}
+    if gait.quaternions is not None:
+        body["quaternions"] = lane.turn(gait.quaternions).reshape(-1, 4)
+    stream.send_columns(f"{entity}/body", indexes=times,
+                        columns=rr.Boxes3D.columns(**body).partition([v] * f))
+    com = lane.place(gait.com)  # [F, 3]
+    com[:, 2] = 0.15 * voxel_size  # just above the floor
+    stream.send_columns(f"{entity}/com", indexes=first, columns=rr.LineStrips3D.columns(
+        colors=[TRAIL_RGB], radii=[0.12 * voxel_size]))
+    stream.send_columns(f"{entity}/com", indexes=times,
                         columns=rr.LineStrips3D.columns(strips=[com[: i + 1] for i in range(f)]))
+    x0, x1 = lane.origin[0] + lane.x_lo, lane.origin[0] + lane.x_hi
+    y0, y1 = lane.origin[1] + lane.lo, lane.origin[1] + lane.hi
+    outline = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]])
+    stream.send_columns(f"{entity}/lane", indexes=first, columns=rr.LineStrips3D.columns(
+        strips=[outline], colors=[LANE_RGB], radii=[0.04 * voxel_size]))
+    if label:
+        stream.send_columns(f"{entity}/label", indexes=first, columns=rr.Points3D.columns(
+            positions=[[x0 - 4 * voxel_size, 0.5 * (y0 + y1), 0.0]], labels=[label], radii=[0.0],
+            show_labels=[True]))

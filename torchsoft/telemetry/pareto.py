@@ -1,0 +1,145 @@
+"""The age-fitness Pareto front of a generation as a small 2D plot with its own axes.
+
+Selection ranks by (age down, fitness up) (SPEC section 4). Age runs to the generation
+count and fitness to a few voxel lengths, so one shared scale flattens the plot. Each
+generation is therefore drawn in a fixed ``WIDTH`` x ``HEIGHT`` box whose axes are scaled
+to that generation: age from 0 to a round number above the oldest survivor, fitness from
+min(0, worst) to a round number above the best. The axes carry tick labels, so the plot
+reads like a chart in Rerun's 2D view (whose y axis points down; fitter is drawn up).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rerun as rr
+
+from torchsoft.palette import morph_colors
+
+WIDTH, HEIGHT = 2.2, 1.0
+# What the 2D view shows: the box plus room for tick labels and axis titles.
+BOUNDS_X, BOUNDS_Y = (-0.25, WIDTH + 0.1), (-0.15, HEIGHT + 0.24)
+AXIS_RGB, FRONT_RGB = (150, 150, 150), (20, 20, 20)
+
+
+def pareto_front(age: np.ndarray, fitness: np.ndarray) -> np.ndarray:
+    """[N] bool: not dominated in (younger-or-equal age, higher-or-equal fitness).
+
+    Individual i dominates j when age_i <= age_j and fitness_i >= fitness_j, one strictly.
+    Sorting by age, then fitness descending, the front are the points whose fitness beats
+    every younger (or equally old and fitter) point's: one cumulative maximum.
+    """
+    order = np.lexsort((-fitness, age))  # [N]
+    f = fitness[order]
+    prev = np.concatenate([[-np.inf], np.maximum.accumulate(f)[:-1]])
+    on = f > prev
+    out = np.zeros(len(age), dtype=bool)
+    out[order] = on
+    return out
+
+
+def staircase(front: np.ndarray) -> np.ndarray:
+    """[2K-1, 2] the step line through [K, 2] front points sorted by age: each fitness
+    holds until the next, older and fitter point."""
+    if len(front) < 2:
+        return front
+    corners = np.stack([front[1:, 0], front[:-1, 1]], axis=1)  # [K-1, 2]
+    out = np.empty((2 * len(front) - 1, 2))
+    out[0::2], out[1::2] = front, corners
+    return out
+
+
+def nice_ceil(x: float) -> float:
+    """The smallest of 1, 1.5, 2, 2.5, 3, 4, 5, 6, 8 x 10^k that is >= x (x > 0): round
+    axis ends whose halves are round too."""
+    k = math.floor(math.log10(x))
+    for m in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
+        if m * 10.0**k >= x * (1 - 1e-12):
+            return m * 10.0**k
+    return 10.0 ** (k + 1)  # pragma: no cover (10 x 10^k always fits)
+
+
+def axis_ranges(age: np.ndarray, fitness: np.ndarray) -> tuple[float, float, float]:
+    """(age_max, fitness_lo, fitness_hi) of one generation's axes."""
+    age_max = nice_ceil(max(float(age.max(initial=0.0)), 1.0))
+    lo = min(0.0, float(fitness.min(initial=0.0)))
+    top = float(fitness.max(initial=0.0))
+    hi = nice_ceil(top) if top > 0 else 1.0
+    if lo < 0:
+        lo = -nice_ceil(-lo)
+    return age_max, lo, hi
+
+
+def to_plot(age: np.ndarray, fitness: np.ndarray, ranges: tuple[float, float, float]):
+    """[N, 2] plot positions of (age, fitness) in the box (y down: fitter is up)."""
+    age_max, lo, hi = ranges
+    return np.stack([age / age_max * WIDTH, (hi - fitness) / (hi - lo) * HEIGHT], axis=1)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.0f}" if abs(v - round(v)) < 1e-9 else f"{v:g}"
+
+
+def axis_labels(ranges: tuple[float, float, float]) -> tuple[np.ndarray, list[str]]:
+    """[K, 2] anchor positions and K texts: ticks at 0, 1/2 and 1 of each axis, and titles."""
+    age_max, lo, hi = ranges
+    pos, text = [], []
+    for u in (0.0, 0.5, 1.0):
+        pos.append((u * WIDTH, HEIGHT + 0.07))
+        text.append(_fmt(u * age_max))
+        pos.append((-0.1, (1.0 - u) * HEIGHT))
+        text.append(_fmt(lo + u * (hi - lo)))
+    pos += [(0.5 * WIDTH, HEIGHT + 0.17), (0.25 * WIDTH, -0.07)]
+    text += ["age (generations)", "fitness (voxel lengths)"]
+    return np.asarray(pos), text
+
+
+AXES = np.array([[0.0, 0.0], [0.0, HEIGHT], [WIDTH, HEIGHT]])  # the L of the two axes
+
+
+def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
+                entity: str = "pareto") -> None:
+    """Log each generation's survivors, front and axes as column chunks.
+
+    Args:
+        stream: the recording.
+        gens: [G] generations.
+        rows: G dicts of [M] arrays ``age``, ``fitness``, ``morph_id``, ``survived``.
+    """
+    points, colors, lengths, fronts, label_pos, label_text = [], [], [], [], [], []
+    for r in rows:
+        keep = r["survived"] & np.isfinite(r["fitness"])
+        age, fit = r["age"][keep].astype(np.float64), r["fitness"][keep].astype(np.float64)
+        ranges = axis_ranges(age, fit)
+        xy = to_plot(age, fit, ranges)  # [N, 2]
+        points.append(xy)
+        colors.append(morph_colors(r["morph_id"][keep]))
+        lengths.append(len(xy))
+        front = xy[pareto_front(age, fit)]
+        fronts.append(staircase(front[np.argsort(front[:, 0], kind="stable")]))
+        pos, text = axis_labels(ranges)
+        label_pos.append(pos)
+        label_text += text
+    index = [rr.TimeColumn("generation", sequence=gens)]
+    stream.send_columns(f"{entity}/population", indexes=index,
+                        columns=rr.Points2D.columns(
+                            positions=np.concatenate(points), colors=np.concatenate(colors),
+                        ).partition(lengths))
+    stream.send_columns(f"{entity}/front", indexes=index,
+                        columns=rr.LineStrips2D.columns(strips=fronts))
+    k = len(label_pos[0])
+    stream.send_columns(f"{entity}/labels", indexes=index,
+                        columns=rr.Points2D.columns(positions=np.concatenate(label_pos),
+                                                    labels=label_text).partition([k] * len(rows)))
+
+
+def log_static(stream: rr.RecordingStream, entity: str = "pareto") -> None:
+    """The parts that never change: styles and the axis lines."""
+    stream.log(f"{entity}/population", rr.Points2D.from_fields(radii=0.018), static=True)
+    stream.log(f"{entity}/front", rr.LineStrips2D.from_fields(colors=FRONT_RGB, radii=0.006),
+               static=True)
+    stream.log(f"{entity}/labels", rr.Points2D.from_fields(
+        radii=0.0, colors=(90, 90, 90), show_labels=True), static=True)
+    stream.log(f"{entity}/axes", rr.LineStrips2D([AXES], colors=AXIS_RGB, radii=0.004),
+               static=True)
