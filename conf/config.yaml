@@ -30,7 +30,7 @@ log:
   line_every_s: 10.0
   champion_every: 0        # 0: champions at every checkpoint
   rerun: true              # trial-<seed>.rrd per trial; open with `rerun trial-1.rrd`
-  viewer: none             # none | spawn (desktop viewer) | web (localhost, prints the URL)
+  viewer: none             # none | spawn (desktop viewer) | web (127.0.0.1, prints the URL)
   waterfall_every: 1       # generations between rainbow-waterfall/Pareto snapshots; 0: off
   gait_every: 100          # generations between champion gaits (from 0); 0: final gait only
   gait_frames: 100         # frames per gait

@@ -67,6 +67,10 @@ def main(cfg: DictConfig) -> float:
     log.info("done: %s  best fitness %.4g  (%d evaluations, %.1fs, %.0f%% in physics)",
              run_dir, best, summary.evaluations, summary.seconds,
              100 * summary.physics_seconds / max(summary.seconds, 1e-9))
+    if cfg.log.viewer == "web":
+        from torchsoft.telemetry import hold_web_viewer
+
+        hold_web_viewer()
     return best
 
 

@@ -23,7 +23,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 import torchsoft as ts
-from torchsoft.telemetry import open_streams
+from torchsoft.telemetry import hold_web_viewer, open_streams
 from torchsoft.telemetry.voxels import (
     lane_for,
     morphology_boxes,
@@ -115,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     if fitness != recorded:
         print(f"error: replayed fitness {fitness!r} != recorded {recorded!r}", file=sys.stderr)
         return 1
+    hold_web_viewer()
     return 0
 
 

@@ -27,7 +27,8 @@ class LogSettings:
         champion_every: generations between champion files; 0 means at every checkpoint.
         rerun: write a ``trial-<seed>.rrd`` recording per trial.
         viewer: 'none' (headless), 'spawn' (a desktop viewer) or 'web' (serve the web
-            viewer on localhost and print its URL).
+            viewer on 127.0.0.1 and print its URL; after the run it stays up until
+            Ctrl-C on a terminal).
         waterfall_every: generations between rainbow-waterfall and Pareto snapshots; 0: none.
         gait_every: generations between champion gaits (from 0); 0: only the final gait.
         gait_frames: frames per gait; 0: no gaits.
