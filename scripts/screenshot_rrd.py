@@ -7,13 +7,15 @@ It serves the file with the rerun CLI's web viewer on 127.0.0.1 (free ports), op
 in Chromium with software WebGL (SwiftShader), waits ``--wait`` seconds for the viewer to
 load and draw, and writes a PNG. Needs the ``viewer`` extra (playwright's Python package)
 and a Chromium; playwright's own browser download is not used. ``--crop`` writes smaller
-PNGs of named panels too (see :data:`PANELS`), e.g. for the README.
+PNGs of named panels too (see :data:`PANELS`), e.g. for the README. It prints JSON with
+the PNG's path and each panel's "ink" (:func:`panel_ink`).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import shutil
 import socket
 import subprocess
@@ -44,6 +46,20 @@ def panel_boxes(width: int, height: int, inset: int = 6) -> dict[str, tuple[int,
         out[name] = (round(l * width) + inset, TOP_BAR + round(t * h) + TITLE,
                      round(r * width) - inset, TOP_BAR + round(b * h) - inset)
     return out
+
+
+def panel_ink(png: Path, size: tuple[int, int]) -> dict[str, float]:
+    """The fraction of each panel's pixels that are drawn in colour (saturation > 0.35):
+    curves, points, voxels and trails, but not the grey grid, axes and text of an empty
+    view. ~0 means the panel shows nothing of the recording."""
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB"), dtype=np.float64)  # [H, W, 3]
+    hi, lo = img.max(axis=2), img.min(axis=2)
+    colour = (hi > 60) & ((hi - lo) > 0.35 * hi)  # [H, W]
+    return {name: float(colour[t:b, l:r].mean())
+            for name, (l, t, r, b) in panel_boxes(*size).items()}
 
 
 def free_port() -> int:
@@ -151,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ImportError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(out)
+    print(json.dumps({"png": str(out), "ink": {k: round(v, 4) for k, v in
+                                               panel_ink(out, (w, h)).items()}}))
     for path in crop(out, args.crop, out.parent, (w, h)):
         print(path)
     return 0

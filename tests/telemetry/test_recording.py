@@ -50,9 +50,10 @@ def generations(cs: list) -> list[int]:
 def test_recording_has_curves_waterfall_pareto_for_every_generation(run_dirs):
     cs = chunks(run_dirs[0] / "trial-3.rrd")
     every = list(range(GENERATIONS + 1))
-    for entity in ("/fitness/best", "/fitness/median", "/pareto/population", "/pareto/front",
-                   "/pareto/labels"):
+    for entity in ("/fitness/best", "/fitness/median", "/pareto/population", "/pareto/front"):
         assert generations(cs[entity]) == every, entity
+    labels = generations(cs["/pareto/labels"])
+    assert labels[0] == 0 and set(labels) <= set(every)  # where the axes' scales change
     # The waterfall's scalars and its per-point colours: one row each per generation.
     assert generations(cs["/waterfall"]) == sorted(every + every)
 
@@ -160,3 +161,17 @@ def test_pareto_front_equals_the_pairwise_definition():
     assert {(a, f) for a, f in zip(age[front], fit[front], strict=True)} == pairs
     line = staircase(np.array([[0.0, -1.0], [2.0, -3.0], [5.0, -4.0]]))
     assert line.tolist() == [[0, -1], [2, -1], [2, -3], [5, -3], [5, -4]]
+
+
+def test_recorded_gaits_walk_in_separate_lanes(run_dirs):
+    cs = chunks(run_dirs[0] / "trial-3.rrd")
+    spans = []
+    for g in (0, 4, 6):
+        rows = [c.to_record_batch() for c in cs[f"/gait/gen-{g:06d}/body"]]
+        y = np.concatenate([np.asarray(r.column("Boxes3D:centers").flatten().flatten())
+                            .reshape(-1, 3)[:, 1] for r in rows
+                            if "Boxes3D:centers" in r.schema.names])
+        spans.append((y.min(), y.max()))
+    spans.sort()
+    for (_, hi), (lo, _) in zip(spans, spans[1:], strict=False):
+        assert lo > hi  # no two gaits share a strip of floor

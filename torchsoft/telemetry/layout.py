@@ -17,6 +17,7 @@ from torchsoft.telemetry import pareto
 from torchsoft.telemetry.voxels import LANE_GAP
 
 MATERIALS = "red muscle, cyan passive, grey hard"
+FITNESS_KEY = "fitness: best (orange), median survivor (blue), age-0 mean (green)"
 
 
 def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
@@ -36,8 +37,9 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/fitness", name="fitness (voxel lengths)",
-                                   plot_legend=rrb.PlotLegend(corner="LeftTop")),
+                # The key is in the title: a legend in any corner covers some curve.
+                rrb.TimeSeriesView(origin="/fitness", name=FITNESS_KEY,
+                                   plot_legend=rrb.PlotLegend(visible=False)),
                 rrb.TimeSeriesView(origin="/waterfall",
                                    name="rainbow waterfall (colour: morphology)",
                                    plot_legend=rrb.PlotLegend(visible=False),

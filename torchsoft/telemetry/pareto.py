@@ -100,15 +100,17 @@ AXES = np.array([[0.0, 0.0], [0.0, HEIGHT], [WIDTH, HEIGHT]])  # the L of the tw
 
 def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
                 entity: str = "pareto") -> None:
-    """Log each generation's survivors, front and axes as column chunks.
+    """Log each generation's survivors and front, and the tick labels where they change
+    (the first generation of a call always), as column chunks.
 
     Args:
         stream: the recording.
         gens: [G] generations.
         rows: G dicts of [M] arrays ``age``, ``fitness``, ``morph_id``, ``survived``.
     """
-    points, colors, lengths, fronts, label_pos, label_text = [], [], [], [], [], []
-    for r in rows:
+    points, colors, lengths, fronts, label_gens, label_pos, label_text = ([] for _ in range(7))
+    previous = None
+    for g, r in zip(gens, rows, strict=True):
         keep = r["survived"] & np.isfinite(r["fitness"])
         age, fit = r["age"][keep].astype(np.float64), r["fitness"][keep].astype(np.float64)
         ranges = axis_ranges(age, fit)
@@ -118,9 +120,12 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
         lengths.append(len(xy))
         front = xy[pareto_front(age, fit)]
         fronts.append(staircase(front[np.argsort(front[:, 0], kind="stable")]))
-        pos, text = axis_labels(ranges)
-        label_pos.append(pos)
-        label_text += text
+        if ranges != previous:  # tick labels only where the scales change
+            pos, text = axis_labels(ranges)
+            label_gens.append(g)
+            label_pos.append(pos)
+            label_text += text
+            previous = ranges
     index = [rr.TimeColumn("generation", sequence=gens)]
     stream.send_columns(f"{entity}/population", indexes=index,
                         columns=rr.Points2D.columns(
@@ -129,14 +134,16 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
     stream.send_columns(f"{entity}/front", indexes=index,
                         columns=rr.LineStrips2D.columns(strips=fronts))
     k = len(label_pos[0])
-    stream.send_columns(f"{entity}/labels", indexes=index,
+    stream.send_columns(f"{entity}/labels",
+                        indexes=[rr.TimeColumn("generation", sequence=label_gens)],
                         columns=rr.Points2D.columns(positions=np.concatenate(label_pos),
-                                                    labels=label_text).partition([k] * len(rows)))
+                                                    labels=label_text).partition(
+                                                        [k] * len(label_gens)))
 
 
 def log_static(stream: rr.RecordingStream, entity: str = "pareto") -> None:
     """The parts that never change: styles and the axis lines."""
-    stream.log(f"{entity}/population", rr.Points2D.from_fields(radii=0.018), static=True)
+    stream.log(f"{entity}/population", rr.Points2D.from_fields(radii=0.025), static=True)
     stream.log(f"{entity}/front", rr.LineStrips2D.from_fields(colors=FRONT_RGB, radii=0.006),
                static=True)
     stream.log(f"{entity}/labels", rr.Points2D.from_fields(

@@ -21,10 +21,11 @@ time, so two runs with the same seed give equal files (``rerun rrd compare``). O
 the recording is rebuilt from the committed history parts and :meth:`state_dict` (same
 rows; chunk boundaries differ, so compare a resumed file entity by entity).
 
-Cost (shared 2-core CPU, R=5, P=25, 200 generations, settle 0.05 s, 1 cycle, defaults):
-2.3-2.5 ms of logging per generation, 2.8% of the run (less with longer evaluations);
-~2.1 KB per generation plus ~74 KB per 100-frame gait. A 5000-generation trial thus
-gives about 10 MB + 51 gaits x 74 KB, roughly 14 MB, and ~12 s of logging.
+Cost (shared 2-core CPU, R=5, P=25, defaults): 1.0-1.6 ms of logging per generation
+without gaits (synthetic columns, 1000 generations, medians of 3; the layout before the
+Pareto axes and lanes: 1.1-1.2 ms); ~2.6 KB per generation plus ~130 KB per 100-frame
+gait (the 150-generation demo re-recorded: 2.0 KB and 112 KB before). A 5000-generation
+trial thus gives about 13 MB + 51 gaits x 130 KB, roughly 19 MB.
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ class TrialRecordings:
                 stream.log(f"fitness/{name}", rr.SeriesLines(names=CURVE_NAMES[name],
                                                              colors=rgb, widths=2.0),
                            static=True)
-            stream.log("waterfall", rr.SeriesPoints(markers="circle", marker_sizes=1.5),
+            stream.log("waterfall", rr.SeriesPoints(markers="circle", marker_sizes=2.5),
                        static=True)
             pareto.log_static(stream)
             # A style alone draws nothing (no half sizes), so nothing shows before data.
