@@ -24,7 +24,9 @@ import rerun.blueprint as rrb
 
 import torchsoft as ts
 from torchsoft.telemetry import hold_web_viewer, open_streams
+from torchsoft.telemetry.layout import MATERIALS, box_eye, lanes_eye
 from torchsoft.telemetry.voxels import (
+    LANE_GAP,
     lane_for,
     morphology_boxes,
     read_gait,
@@ -84,26 +86,28 @@ def main(argv: list[str] | None = None) -> int:
     fitness = float(res.fitness[0])
 
     out = args.out or args.run_dir / f"replay-{path.stem}.rrd"
+    material = robot.material[0].cpu().numpy().astype(np.uint8)
+    gait = read_gait(res, 0, robot, sim)
+    lane = lane_for(gait, -LANE_GAP * sim.voxel_size, sim.voxel_size)
+    grid = max(material.shape)
     floor = rrb.LineGrid3D(visible=True, spacing=sim.voxel_size)
     layout = rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="/gait", name="gait (sim_time)", line_grid=floor),
-            rrb.Spatial3DView(origin="/morphology",
-                              name="morphology (red muscle, cyan passive, grey hard)",
-                              line_grid=floor),
-            column_shares=[3, 1]),
+            rrb.Spatial3DView(origin="/gait", name="gait (sim_time)", line_grid=floor,
+                              eye_controls=lanes_eye(grid, 1, lane.length_voxels(sim.voxel_size)
+                                                     - grid, sim.voxel_size)),
+            rrb.Spatial3DView(origin="/morphology", name=f"morphology ({MATERIALS})",
+                              line_grid=floor, eye_controls=box_eye(grid, sim.voxel_size)),
+            column_shares=[2, 1]),
         rrb.TimePanel(timeline="sim_time", play_state="playing", loop_mode="all",
                       state="collapsed"),
         collapse_panels=True)
     (stream,) = open_streams([out], [f"replay-{path.stem}"], layout, args.viewer)
-    material = robot.material[0].cpu().numpy().astype(np.uint8)
     centers, half_sizes, colors = morphology_boxes(material, sim.voxel_size)
     stream.log("morphology", rr.Boxes3D(centers=centers, half_sizes=half_sizes, colors=colors,
                                         fill_mode="solid"), static=True)
     stream.log("info", rr.TextDocument(json.dumps(meta, indent=2)), static=True)
-    gait = read_gait(res, 0, robot, sim)
-    send_gait(stream, "gait", gait, lane_for(gait, -sim.voxel_size, sim.voxel_size),
-              sim.voxel_size, label=f"fitness {fitness:.2f}")
+    send_gait(stream, "gait", gait, lane, sim.voxel_size, label=f"fitness {fitness:.2f}")
     stream.flush()
     stream.disconnect()
 

@@ -50,11 +50,11 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
             ),
             rrb.Horizontal(
                 rrb.Spatial3DView(origin="/best", name=f"best morphology ({MATERIALS})",
-                                  line_grid=floor, eye_controls=_box_eye(grid, voxel_size)),
+                                  line_grid=floor, eye_controls=box_eye(grid, voxel_size)),
                 rrb.Spatial3DView(origin="/gait",
                                   name="champion gaits, one lane each; play them on sim_time",
                                   line_grid=floor,
-                                  eye_controls=_lanes_eye(grid, lanes, lane_length, voxel_size)),
+                                  eye_controls=lanes_eye(grid, lanes, lane_length, voxel_size)),
                 column_shares=[1, 2],
             ),
         ),
@@ -64,7 +64,7 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
     )
 
 
-def _box_eye(grid: int | None, voxel_size: float) -> rrb.EyeControls3D | None:
+def box_eye(grid: int | None, voxel_size: float) -> rrb.EyeControls3D | None:
     """An orbit camera on the R x R x R box, from the front left and above, far enough
     that the whole box and its label fit a short, wide panel."""
     if grid is None:
@@ -75,7 +75,7 @@ def _box_eye(grid: int | None, voxel_size: float) -> rrb.EyeControls3D | None:
     return rrb.EyeControls3D(position=position, look_target=target, eye_up=(0, 0, 1))
 
 
-def _lanes_eye(grid: int | None, lanes: int, length: float,
+def lanes_eye(grid: int | None, lanes: int, length: float,
                voxel_size: float) -> rrb.EyeControls3D | None:
     """A camera from the side of the lanes (travel runs left to right), 60 degrees up, far
     enough for ``lanes`` lanes of ``length`` voxels (an estimate: double-click the view to
@@ -84,8 +84,8 @@ def _lanes_eye(grid: int | None, lanes: int, length: float,
         return None
     across = lanes * (grid + LANE_GAP) * voxel_size  # lanes stack along +y
     along = (length + grid + 6) * voxel_size  # from the labels to past the end
-    target = (0.5 * along - (0.5 * grid + 5) * voxel_size, 0.5 * across, 0.0)
-    distance = max(0.6 * along, 1.4 * across, 3 * grid * voxel_size)
+    target = (0.5 * along - (0.5 * grid + 5) * voxel_size, 0.55 * across, 0.0)
+    distance = max(0.9 * along, 1.3 * across, 5 * grid * voxel_size)
     up, back = math.sin(math.radians(60)), math.cos(math.radians(60))
     position = (target[0], target[1] - back * distance, up * distance)
     return rrb.EyeControls3D(position=position, look_target=target, eye_up=(0, 0, 1))

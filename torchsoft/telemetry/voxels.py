@@ -132,6 +132,10 @@ class Lane:
     def top(self) -> float:
         return float(self.origin[1] + self.hi)
 
+    def length_voxels(self, voxel_size: float) -> float:
+        """The lane's extent along x, in voxel lengths."""
+        return (self.x_hi - self.x_lo) / voxel_size
+
     def place(self, p: np.ndarray) -> np.ndarray:
         """[..., 3] world positions -> positions in the lane."""
         c, s = math.cos(self.angle), math.sin(self.angle)
