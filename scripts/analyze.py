@@ -7,7 +7,9 @@
 Writes to --out (default ``<first path>/analysis``):
 
     results.md            the results tables (treatments; p-values between and within)
-    results.csv           one row per treatment at the last --generations entry
+    results.csv           one row per treatment at the last --generations entry: best
+                          fitness, lineage overtakes (morphological, controller), best-so-far
+                          morphologies and the age-0 trend, each counted up to that generation
     pvalues.csv           rank-sum p-values, between treatments and within each
     best_fitness.csv      mean best fitness per generation and treatment, with CI columns
     fitness.png           mean best fitness over generations, CI bands, per treatment
@@ -37,7 +39,7 @@ from torchsoft.analysis import (
     plot_morphology_grid,
     plot_waterfall,
     read_champions,
-    read_run_info,
+    read_run_infos,
     results_markdown,
     results_rows,
     summarize_runs,
@@ -75,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.paths[0] / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     try:
-        runs = [read_run_info(d) for d in find_run_dirs(args.paths)]
+        runs = [info for d in find_run_dirs(args.paths) for info in read_run_infos(d)]
     except ValueError as err:
         print(f"analyze: {err}", file=sys.stderr)
         return 2

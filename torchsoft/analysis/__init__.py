@@ -22,11 +22,12 @@ from torchsoft.analysis.measures import (
     best_per_generation,
     best_so_far_holders,
     best_so_far_turnover,
+    turnover_generations,
 )
 from torchsoft.analysis.overtakes import (
-    controller_lineage,
+    Overtakes,
     controller_overtakes,
-    find_overtakes,
+    lineage_overtakes,
     morphological_overtakes,
 )
 from torchsoft.analysis.report import (
@@ -37,7 +38,13 @@ from torchsoft.analysis.report import (
     within_rows,
     write_csv,
 )
-from torchsoft.analysis.runs import RunInfo, Treatment, find_run_dirs, read_run_info
+from torchsoft.analysis.runs import (
+    RunInfo,
+    Treatment,
+    find_run_dirs,
+    read_run_info,
+    read_run_infos,
+)
 from torchsoft.analysis.statistics import MeanCI, Trend, linear_trend, mean_ci, rank_sum_p
 from torchsoft.analysis.summary import (
     TreatmentSummary,
@@ -51,6 +58,7 @@ __all__ = [
     "Champion",
     "History",
     "MeanCI",
+    "Overtakes",
     "RunInfo",
     "Treatment",
     "TreatmentSummary",
@@ -62,11 +70,10 @@ __all__ = [
     "best_so_far_holders",
     "best_so_far_turnover",
     "champion_at",
-    "controller_lineage",
     "controller_overtakes",
-    "find_overtakes",
     "find_run_dirs",
     "fitness_curve",
+    "lineage_overtakes",
     "linear_trend",
     "mean_ci",
     "morph_colors",
@@ -80,10 +87,12 @@ __all__ = [
     "read_champions",
     "read_history",
     "read_run_info",
+    "read_run_infos",
     "results_markdown",
     "results_rows",
     "summarize_runs",
     "summarize_trial",
+    "turnover_generations",
     "within_rows",
     "write_csv",
 ]

@@ -82,7 +82,7 @@ class RecordingSettings:
 
 
 class TrialRecordings:
-    """One Rerun recording per trial, saved to ``run_dir/trial-<seed>.rrd``.
+    """One Rerun recording per trial, saved to ``run_dir/<name>.rrd``.
 
     Args:
         run_dir: where the ``.rrd`` files go.
@@ -92,17 +92,19 @@ class TrialRecordings:
         viewer: 'none', 'spawn' or 'web' (see :mod:`torchsoft.telemetry.viewer`).
         grid: R, the robots' voxels per side, and generations: the run's length; they
             frame the 3D cameras (see :func:`torchsoft.telemetry.layout.blueprint`).
+        names: [T] file stems and recording ids; default ``trial-<seed>``.
     """
 
     def __init__(self, run_dir: str | os.PathLike, seeds: list[int] | tuple[int, ...],
                  sim: ts.SimConfig, settings: RecordingSettings | None = None,
                  viewer: str = "none", grid: int | None = None,
-                 generations: int | None = None) -> None:
+                 generations: int | None = None,
+                 names: list[str] | tuple[str, ...] | None = None) -> None:
         self.seeds = tuple(int(s) for s in seeds)
+        names = [f"trial-{s}" for s in self.seeds] if names is None else list(names)
         self.sim, self.settings = sim, settings or RecordingSettings()
-        paths = [Path(run_dir) / f"trial-{seed}.rrd" for seed in self.seeds]
-        self.streams = open_streams(paths, [f"trial-{s}" for s in self.seeds],
-                                    self._layout(grid, generations), viewer)
+        paths = [Path(run_dir) / f"{name}.rrd" for name in names]
+        self.streams = open_streams(paths, names, self._layout(grid, generations), viewer)
         for stream in self.streams:
             for name, rgb in CURVES.items():
                 stream.log(f"fitness/{name}", rr.SeriesLines(names=CURVE_NAMES[name],
