@@ -13,7 +13,7 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "eager", "native", "triton")
 MODELS = ("beam", "lattice")
 # The backends each model has; 'auto' picks the fastest that works on the device.
-MODEL_BACKENDS = {"beam": ("auto", "eager"), "lattice": BACKENDS}
+MODEL_BACKENDS = {"beam": ("auto", "eager", "native"), "lattice": BACKENDS}
 
 
 def _positive(name: str, value: float) -> None:
@@ -60,7 +60,7 @@ class SimConfig:
             C++ CPU kernel), 'triton' (the fused GPU kernel; on CPU only under
             TRITON_INTERPRET=1, for testing), or 'auto' (native on CPU when it builds,
             triton on CUDA when triton is installed, else eager). The beam model has
-            only 'eager' so far ('auto' runs it); the kernels are the lattice's.
+            'eager' and 'native' (on CUDA 'auto' runs its eager path).
         chunk_size: robots simulated together; larger batches are split to bound memory.
     """
 

@@ -14,6 +14,7 @@ import dataclasses
 
 import torch
 
+from torchsoft.physics.beam import model as beam_model
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.lattice import model as lattice_model
 from torchsoft.physics.model import Model, build_model
@@ -123,11 +124,11 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
 def resolve_backend(cfg: SimConfig) -> str:
     """The backend that runs ``cfg.model``: 'auto' picks the fastest one that works here.
 
-    The beam model has only the eager tensor path so far; the lattice has 'native' (CPU)
-    and 'triton' (CUDA) kernels too.
+    Both models have the eager tensor path and a 'native' CPU kernel; the lattice has a
+    'triton' (CUDA) kernel too.
     """
     if cfg.model == "beam":
-        return "eager"  # SimConfig has refused the kernels the beam model lacks
+        return beam_model.resolve_backend(cfg)
     return lattice_model.resolve_backend(cfg)
 
 

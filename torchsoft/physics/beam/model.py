@@ -9,15 +9,42 @@ containment and trace frames.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import warnings
 
 import torch
 
-from torchsoft.physics.beam import collision
+from torchsoft.physics.beam import collision, native
 from torchsoft.physics.beam.body import BeamBody, build_body, link_pairs, own
 from torchsoft.physics.beam.step import BeamState, make_step, rest_state
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
+
+
+def resolve_backend(cfg: SimConfig) -> str:
+    """The backend that runs the beam model: 'auto' picks the native kernel on the CPU when
+    it builds (else, with a warning once per process, the eager path)."""
+    on_cpu = cfg.torch_device.type == "cpu"
+    if cfg.backend == "native":
+        if not on_cpu:
+            raise ValueError("backend: 'native' runs on the CPU; use 'eager' or 'auto' on CUDA")
+        if not native.available():
+            raise ValueError("backend: 'native' needs a C++ compiler (g++) that builds "
+                             f"{native.SOURCE.name}; use 'eager'")
+        return "native"
+    if cfg.backend == "auto" and on_cpu:
+        if native.available():
+            return "native"
+        _warn_fallback()
+    return "eager"
+
+
+@functools.lru_cache(maxsize=1)
+def _warn_fallback() -> None:
+    warnings.warn("backend 'auto': the beam model's native CPU kernel did not build (no g++, "
+                  "or a compile error); running the eager tensor path instead. Set "
+                  "backend='native' to see the error.", RuntimeWarning, stacklevel=3)
 
 
 class BeamModel:
@@ -26,18 +53,20 @@ class BeamModel:
     name = "beam"
 
     def __init__(self, body: BeamBody, cfg: SimConfig,
-                 pairs: collision.CollisionPairs | None) -> None:
+                 pairs: collision.CollisionPairs | None, backend: str = "eager") -> None:
         self.body = body
         self.cfg = cfg
         self.pairs = pairs
+        self.backend = backend
         self._step = make_step(body, cfg)
         self._near: collision.NearList | None = None
+        self._native: native.NativeStepper | None = None
 
     @staticmethod
     def build(robots: Robots, cfg: SimConfig) -> BeamModel:
         body = build_body(robots, cfg)
         pairs = collision.candidate_pairs(robots, cfg) if cfg.self_collision else None
-        return BeamModel(body, cfg, pairs)
+        return BeamModel(body, cfg, pairs, resolve_backend(cfg))
 
     # -- per-robot schedule ----------------------------------------------------------------
     @property
@@ -62,7 +91,7 @@ class BeamModel:
 
     def take(self, index: Tensor) -> BeamModel:
         pairs = None if self.pairs is None else self.pairs.take(index)
-        return BeamModel(self.body.take(index), self.cfg, pairs)
+        return BeamModel(self.body.take(index), self.cfg, pairs, self.backend)
 
     # -- dynamics --------------------------------------------------------------------------
     def rest_state(self) -> BeamState:
@@ -70,6 +99,10 @@ class BeamModel:
 
     def advance(self, state: BeamState, frozen: Tensor, k0: int, n: int) -> BeamState:
         """Advance from step k0 by n steps; frozen robots ([B] bool) do not move."""
+        if self.backend == "native":
+            if self._native is None:  # built once per chunk (it packs the candidate pairs)
+                self._native = native.NativeStepper(self.body, self.cfg, self.pairs)
+            return self._native.advance(state, frozen, k0, n)
         body, cfg = self.body, self.cfg
         dt64, f64 = body.dt.double(), body.frequency.double()
         for k in range(k0, k0 + n):

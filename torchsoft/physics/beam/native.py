@@ -1,0 +1,112 @@
+"""The beam model's fused CPU kernel (native_step.cpp), called via ctypes tile by tile
+(the build and the tiles: physics/cpu_kernel.py).
+
+The kernel advances the whole BeamState in place, self-collision included: each robot's
+near list lives here between calls (as candidate slots, [P, B] int32, and a count per
+robot) and is rebuilt inside the kernel every ``collision_rebuild`` steps, on the same
+schedule as the eager path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from pathlib import Path
+
+import torch
+
+from torchsoft.physics import cpu_kernel
+from torchsoft.physics.beam import collision
+from torchsoft.physics.beam.body import BeamBody
+from torchsoft.physics.beam.links import LinkTerms
+from torchsoft.physics.beam.step import BeamState
+from torchsoft.physics.config import SimConfig
+
+SOURCE = Path(__file__).with_name("native_step.cpp")
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> ctypes.CDLL | None:
+    """The compiled kernel, or None when no C++ compiler is available or it fails to build."""
+    lib = cpu_kernel.build(SOURCE)
+    if lib is None:
+        return None
+    for name in ("torchsoft_beam_steps_f32", "torchsoft_beam_steps_f64"):
+        fn = getattr(lib, name)
+        fn.argtypes = cpu_kernel.STEP_ARGS
+        fn.restype = None
+    lib.torchsoft_beam_atan_f64.argtypes = [ctypes.c_double]
+    lib.torchsoft_beam_atan_f64.restype = ctypes.c_double
+    lib.torchsoft_beam_atan_f32.argtypes = [ctypes.c_float]
+    lib.torchsoft_beam_atan_f32.restype = ctypes.c_float
+    return lib
+
+
+def available() -> bool:
+    return library() is not None
+
+
+class NativeStepper:
+    """Advances a chunk's BeamState in place, many steps per call, tile by tile."""
+
+    def __init__(self, body: BeamBody, cfg: SimConfig,
+                 pairs: collision.CollisionPairs | None, tile: int = 32):
+        lib = library()
+        if lib is None:
+            raise RuntimeError("backend: 'native' needs a C++ compiler (g++); use 'eager'")
+        dtype = body.rest_x.dtype
+        self._fn = (lib.torchsoft_beam_steps_f64 if dtype == torch.float64
+                    else lib.torchsoft_beam_steps_f32)
+        X, Y, Z = body.grid
+        B = body.batch_size
+        collide = pairs is not None and pairs.first.shape[0] > 0
+        if collide:
+            P = pairs.first.shape[0]
+            cand = [pairs.first.int(), pairs.second.int(), pairs.stiffness.to(dtype),
+                    pairs.damping.to(dtype), pairs.valid.to(torch.uint8)]
+        else:
+            P = 0
+            empty = torch.zeros((0, B), dtype=torch.int32)
+            cand = [empty, empty, empty.to(dtype), empty.to(dtype), empty.to(torch.uint8)]
+        self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
+        self._count = torch.zeros(B, dtype=torch.int32)
+        self._fresh = True  # the first call builds the near list at its first step
+        self._keep = [t.contiguous() for t in (
+            body.link_E, body.link_sqrt_E, body.damping_rate, body.global_c, body.global_c_rot,
+            body.floor_k, body.floor_c, body.actuation, body.sin_phase, body.cos_phase,
+            body.movable, body.present.to(torch.uint8), *cand,
+            body.dt.double(), body.frequency.double(), body.end_steps.long())]
+        self._dims = (ctypes.c_int64 * 5)(X, Y, Z, B, P)
+        L = cfg.voxel_size
+        m = cfg.density * L**3
+        t = LinkTerms.of(L, cfg.poisson_ratio)
+        self._scal = [cfg.settle_time, L, *cfg.gravity, cfg.static_friction,
+                      cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
+                      t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
+                      (collision.WATCH_RADIUS * L) ** 2, collision.ENVELOPE * L,
+                      1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0]
+        self._rebuild = cfg.collision_rebuild
+        self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
+
+    def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
+        """The state n steps after step k0 (its tensors are advanced in place)."""
+        h = state.history
+        s = [t.contiguous() for t in (state.x, state.v, state.q, state.w)]
+        static = state.static.contiguous()
+        hist = [t.contiguous() for t in (h.extension, h.rot_a, h.rot_b)]
+        out = BeamState(x=s[0], v=s[1], q=s[2], w=s[3], static=static,
+                        history=type(h)(extension=hist[0], rot_a=hist[1], rot_b=hist[2]))
+        if n <= 0:
+            return out
+        frozen_u8 = frozen.to(torch.uint8).contiguous()
+        tensors = [*s, static, *hist, self._near, self._count, *self._keep, frozen_u8]
+        ptrs = (ctypes.c_void_p * len(tensors))(*[t.data_ptr() for t in tensors])
+        scal = (ctypes.c_double * (len(self._scal) + 2))(
+            *self._scal, 1.0 if self._fresh else 0.0, float(self._rebuild))
+        self._fresh = False
+
+        def call(b0: int, nb: int, steps: int) -> None:
+            self._fn(self._dims, ptrs, scal, k0, steps, b0, nb)
+
+        self._tiles.run(call, k0, n)
+        return out

@@ -1,0 +1,574 @@
+// Fused multi-step kernel of the beam model: the same physics as step.py, links.py and
+// collision.py (the eager path is the reference; docs/beam.md).
+//
+// The batch is cut into tiles of robots. A call copies one tile's state and fields into
+// local buffers laid out [field][cell or link][robot], steps it many times while it stays
+// in cache, and copies the state back. In that layout a row of links along z, for all the
+// tile's robots, is one contiguous run: each link axis is one long vector loop per (x, y)
+// row, SIMD across robots, with no gathers. Self-collision keeps a per-robot near list
+// [slot][robot] (rebuilt every `rebuild` steps, as the eager path does), processed slot by
+// slot with a vector gather across robots: each lane touches only its own robot's cells.
+//
+// Every robot runs the same IEEE arithmetic in the same order whatever tile or SIMD lane it
+// lands in (no fast-math, no FMA contraction; atan, sin and cos are polynomials evaluated
+// the same way in every lane), so its result does not depend on the rest of the batch.
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+namespace {
+
+struct Dims {
+  int64_t X, Y, Z, B, P;  // grid, batch, candidate pairs per robot (padded)
+  int64_t CY() const { return Y + 1; }
+  int64_t CZ() const { return Z + 1; }
+  int64_t cells() const { return (X + 1) * (Y + 1) * (Z + 1); }
+  int64_t links() const { return X * Y * Z; }
+  int64_t cell(int64_t i, int64_t j, int64_t k) const { return (i * (Y + 1) + j) * (Z + 1) + k; }
+};
+
+template <typename T>
+struct Args {
+  Dims d;
+  // state, in and out: cells [C][B], links [NL][B]
+  T *x, *v, *q, *w;        // [3|4][C][B]
+  uint8_t* stat;           // [C][B]
+  T *ext, *rot_a, *rot_b;  // [3][NL][B], [3][3][NL][B], [3][3][NL][B]
+  int32_t *near, *near_count;  // [P][B] candidate slots of each robot's near list, [B]
+  // fields
+  const T *link_E, *link_sE;                                          // [3][NL][B]
+  const T *damp, *gc, *gcr, *fk, *fc, *amp, *sph, *cph, *movable;     // [C][B]
+  const uint8_t* present;                                             // [C][B]
+  const int32_t *c_first, *c_second;                                  // [P][B]
+  const T *c_k, *c_c;                                                 // [P][B]
+  const uint8_t* c_valid;                                             // [P][B]
+  const double *dt64, *freq;  // [B]
+  const int64_t* end_steps;   // [B]
+  const uint8_t* frozen;      // [B]
+  double settle;
+  T L, gx, gy, gz, mu_s, mu_d, m, inertia;
+  T area, a2, b2, b3, sq_a1, sq_a2, sq_b2, sq_b3;
+  T watch2, envelope;
+  bool floor, collide, fresh;  // fresh: build the near list at the first step
+  int64_t rebuild;
+};
+
+template <typename T>
+void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * nb, src + r * B + b0, sizeof(T) * nb);
+}
+template <typename T>
+void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * nb, sizeof(T) * nb);
+}
+
+// atan(x) for x >= 0 (x = +inf gives pi/2): Cephes' range reduction and rational/polynomial
+// approximations, to about 1 ulp; the same branch-free arithmetic in every SIMD lane.
+inline double atan_pos(double x) {
+  const bool big = x > 2.41421356237309504880, mid = !big && x > 0.66;
+  const double y0 = big ? 1.57079632679489661923 : (mid ? 0.78539816339744830962 : 0.0);
+  const double xr = big ? -1.0 / x : (mid ? (x - 1.0) / (x + 1.0) : x);
+  const double z = xr * xr;
+  const double p = (((-8.750608600031904122785E-1 * z - 1.615753718733365076637E1) * z -
+                     7.500855792314704667340E1) * z - 1.228866684490136173410E2) * z -
+                   6.485021904942025371773E1;
+  const double qd = ((((z + 2.485846490142306297962E1) * z + 1.650270098316988542046E2) * z +
+                      4.328810604912902668951E2) * z + 4.853903996359136964868E2) * z +
+                    1.945506571482613964425E2;
+  const double r = xr * (z * p / qd) + xr;
+  const double more = big ? 6.123233995736765886130E-17 : (mid ? 3.061616997868382943065E-17 : 0.0);
+  return y0 + (r + more);
+}
+inline float atan_pos(float x) {
+  const bool big = x > 2.414213562373095f, mid = !big && x > 0.4142135623730950f;
+  const float y0 = big ? 1.5707963267948966f : (mid ? 0.7853981633974483f : 0.0f);
+  const float xr = big ? -1.0f / x : (mid ? (x - 1.0f) / (x + 1.0f) : x);
+  const float z = xr * xr;
+  return y0 + ((((8.05374449538e-2f * z - 1.38776856032e-1f) * z + 1.99777106478e-1f) * z -
+                3.33329491539e-1f) * z * xr + xr);
+}
+
+// cos(h) and sin(h)/h by their Taylor series, exact to rounding for |h| <= pi/4 (larger h
+// are redone with the library functions, lane by lane).
+template <typename T>
+inline void cos_sinc(T h, T& c, T& s) {
+  const T z = h * h;
+  c = (T)1 + z * ((T)-0.5 + z * ((T)(1.0 / 24) + z * ((T)(-1.0 / 720) + z * ((T)(1.0 / 40320) +
+      z * ((T)(-1.0 / 3628800) + z * ((T)(1.0 / 479001600) + z * ((T)(-1.0 / 87178291200.0) +
+      z * (T)(1.0 / 20922789888000.0))))))));
+  s = (T)1 + z * ((T)(-1.0 / 6) + z * ((T)(1.0 / 120) + z * ((T)(-1.0 / 5040) + z * ((T)(1.0 / 362880) +
+      z * ((T)(-1.0 / 39916800) + z * ((T)(1.0 / 6227020800.0) + z * ((T)(-1.0 / 1307674368000.0) +
+      z * (T)(1.0 / 355687428096000.0))))))));
+}
+
+template <typename T>
+struct Q4 { T w, x, y, z; };
+template <typename T>
+struct V3 { T x, y, z; };
+
+template <typename T>
+inline Q4<T> mul(const Q4<T>& a, const Q4<T>& b) {
+  return {a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
+          a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
+          a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
+          a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w};
+}
+template <typename T>
+inline Q4<T> conj(const Q4<T>& a) { return {a.w, -a.x, -a.y, -a.z}; }
+template <typename T>
+inline V3<T> rotate(const Q4<T>& q, const V3<T>& v) {
+  const T tx = (T)2 * (q.y * v.z - q.z * v.y);
+  const T ty = (T)2 * (q.z * v.x - q.x * v.z);
+  const T tz = (T)2 * (q.x * v.y - q.y * v.x);
+  return {v.x + q.w * tx + (q.y * tz - q.z * ty), v.y + q.w * ty + (q.z * tx - q.x * tz),
+          v.z + q.w * tz + (q.x * ty - q.y * tx)};
+}
+template <typename T>
+inline V3<T> rotvec(const Q4<T>& q, T tiny) {
+  const T sign = q.w < (T)0 ? (T)-1 : (T)1;
+  const T w = q.w * sign;
+  T s2 = q.x * q.x + q.y * q.y + q.z * q.z;
+  s2 = s2 > tiny ? s2 : tiny;
+  const T s = std::sqrt(s2);
+  const T ratio = w > (T)0 ? s / w : (T)INFINITY;  // atan2(s, w) = atan(s / w) for w >= 0
+  const T factor = sign * (T)2 * atan_pos(ratio) / s;
+  return {q.x * factor, q.y * factor, q.z * factor};
+}
+
+template <typename T>
+struct Tile {
+  const Args<T>& a;
+  int64_t b0, nb, C, NL, P;
+  std::vector<T> x, v, q, w, ext, ra, rb;  // state
+  std::vector<uint8_t> stat, present;
+  std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
+  std::vector<T> size, force, moment, contact, link;                  // per step
+  std::vector<T> dt, sinc, cosc, act, turn;
+  std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
+  std::vector<T> ck, cc, nk, nc;
+  std::vector<uint8_t> cv;
+
+  Tile(const Args<T>& args, int64_t b0_, int64_t nb_) : a(args), b0(b0_), nb(nb_) {
+    const Dims& d = a.d;
+    C = d.cells(); NL = d.links(); P = d.P;
+    const int64_t B = d.B;
+    auto load = [&](std::vector<T>& dst, const T* src, int64_t rows) {
+      dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, nb);
+    };
+    load(x, a.x, 3 * C); load(v, a.v, 3 * C); load(q, a.q, 4 * C); load(w, a.w, 3 * C);
+    load(ext, a.ext, 3 * NL); load(ra, a.rot_a, 9 * NL); load(rb, a.rot_b, 9 * NL);
+    stat.resize(C * nb); gather(a.stat, stat.data(), C, B, b0, nb);
+    present.resize(C * nb); gather(a.present, present.data(), C, B, b0, nb);
+    load(lE, a.link_E, 3 * NL); load(lsE, a.link_sE, 3 * NL);
+    load(damp, a.damp, C); load(gc, a.gc, C); load(gcr, a.gcr, C); load(fk, a.fk, C);
+    load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
+    load(mov, a.movable, C);
+    size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
+    link.resize(12 * 3 * NL * nb); turn.resize(4 * C * nb);
+    dt.resize(nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    if (a.collide && P > 0) {
+      cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, nb);
+      cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, nb);
+      load(ck, a.c_k, P); load(cc, a.c_c, P);
+      cv.resize(P * nb); gather(a.c_valid, cv.data(), P, B, b0, nb);
+      contact.resize(3 * C * nb);
+      near.resize(P * nb); gather(a.near, near.data(), P, B, b0, nb);
+      count.assign(a.near_count + b0, a.near_count + b0 + nb);
+      nf.resize(P * nb); ns.resize(P * nb); nk.resize(P * nb); nc.resize(P * nb);
+      expand_near();
+    }
+  }
+
+  void store() {
+    const int64_t B = a.d.B;
+    scatter(x.data(), a.x, 3 * C, B, b0, nb); scatter(v.data(), a.v, 3 * C, B, b0, nb);
+    scatter(q.data(), a.q, 4 * C, B, b0, nb); scatter(w.data(), a.w, 3 * C, B, b0, nb);
+    scatter(stat.data(), a.stat, C, B, b0, nb);
+    scatter(ext.data(), a.ext, 3 * NL, B, b0, nb);
+    scatter(ra.data(), a.rot_a, 9 * NL, B, b0, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, nb);
+    if (!near.empty()) {
+      scatter(near.data(), a.near, P, B, b0, nb);
+      std::memcpy(a.near_count + b0, count.data(), sizeof(int32_t) * nb);
+    }
+  }
+
+  // The near list's entries (cells, k, c) from its candidate slots.
+  void expand_near() {
+    for (int64_t s = 0; s < P; ++s) {
+      const int64_t o = s * nb;
+      for (int64_t b = 0; b < nb; ++b) {
+        const int64_t p = (int64_t)near[o + b] * nb + b;
+        nf[o + b] = cf[p]; ns[o + b] = cs[p]; nk[o + b] = ck[p]; nc[o + b] = cc[p];
+      }
+    }
+  }
+
+  // Candidates whose centres lie within the watch radius, in candidate order.
+  void rebuild_near() {
+    std::fill(count.begin(), count.end(), 0);
+    const T* X0 = x.data(); const T* X1 = X0 + C * nb; const T* X2 = X1 + C * nb;
+    int32_t* cnt = count.data();
+    for (int64_t p = 0; p < P; ++p) {
+      const int32_t *f = cf.data() + p * nb, *s = cs.data() + p * nb;
+      const uint8_t* ok = cv.data() + p * nb;
+      const T *kk = ck.data() + p * nb, *cc_ = cc.data() + p * nb;
+#pragma omp simd
+      for (int64_t b = 0; b < nb; ++b) {
+        const int64_t ia = (int64_t)f[b] * nb + b, ib = (int64_t)s[b] * nb + b;
+        const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
+        const bool close = ((dx * dx + dy * dy) + dz * dz) < a.watch2 && ok[b];
+        if (close) {
+          const int64_t o = (int64_t)cnt[b] * nb + b;
+          near[o] = (int32_t)p; nf[o] = f[b]; ns[o] = s[b]; nk[o] = kk[b]; nc[o] = cc_[b];
+          cnt[b] += 1;
+        }
+      }
+    }
+  }
+
+  void contacts() {
+    std::fill(contact.begin(), contact.end(), (T)0);
+    int32_t most = 0;
+    for (int64_t b = 0; b < nb; ++b) most = count[b] > most ? count[b] : most;
+    const int64_t CN = C * nb;
+    const T *X0 = x.data(), *V0 = v.data(), *S = size.data();
+    const T envelope = a.envelope;
+    T* F0 = contact.data();
+    const int32_t* cnt = count.data();
+    for (int64_t s = 0; s < most; ++s) {
+      const int64_t o = s * nb;
+      const int32_t *f = nf.data() + o, *sc = ns.data() + o;
+      const T *kk = nk.data() + o, *cc_ = nc.data() + o;
+#pragma omp simd
+      for (int64_t b = 0; b < nb; ++b) {
+        // Every lane loads (slots past a robot's count hold valid stale cells); only the
+        // robot's own entries store.
+        const int64_t ia = (int64_t)f[b] * nb + b, ib = (int64_t)sc[b] * nb + b;
+        const T dx = X0[ib] - X0[ia], dy = X0[CN + ib] - X0[CN + ia],
+                dz = X0[2 * CN + ib] - X0[2 * CN + ia];
+        const T r = std::sqrt((dx * dx + dy * dy) + dz * dz);
+        const T overlap = envelope * (S[ia] + S[ib]) - r;
+        const T rr = r > (T)1e-30 ? r : (T)1e-30;
+        const T ux = dx / rr, uy = dy / rr, uz = dz / rr;
+        const T approach = ((V0[ia] - V0[ib]) * ux + (V0[CN + ia] - V0[CN + ib]) * uy) +
+                           (V0[2 * CN + ia] - V0[2 * CN + ib]) * uz;
+        const T mag = kk[b] * overlap + cc_[b] * approach;
+        const T fx = ux * mag, fy = uy * mag, fz = uz * mag;
+        const T bx = F0[ib], by = F0[CN + ib], bz = F0[2 * CN + ib];
+        const T ax = F0[ia], ay = F0[CN + ia], az = F0[2 * CN + ia];
+        if (s < cnt[b] && overlap > (T)0) {
+          F0[ib] = bx + fx; F0[CN + ib] = by + fy; F0[2 * CN + ib] = bz + fz;
+          F0[ia] = ax - fx; F0[CN + ia] = ay - fy; F0[2 * CN + ia] = az - fz;
+        }
+      }
+    }
+  }
+
+  // One link axis over one row of Z links for all robots: forces, moments, history.
+  void links_row(int dax, int64_t l0, int64_t ca, int64_t cb_off) {
+    const Dims& d = a.d;
+    const int64_t n = d.Z * nb, CN = C * nb, LN = NL * nb, LA = 3 * LN;
+    static const double H = 0.70710678118654752440;
+    const Q4<T> P = dax == 0 ? Q4<T>{1, 0, 0, 0}
+                  : dax == 1 ? Q4<T>{(T)H, 0, 0, (T)H} : Q4<T>{(T)H, 0, (T)-H, 0};
+    const int64_t lo = dax * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
+    const int64_t a0 = ca * nb, b0_ = ca * nb + cb_off;
+    const T *__restrict X = x.data(), *__restrict Qd = q.data(), *__restrict S = size.data(),
+            *__restrict D = damp.data();
+    const T *__restrict E = lE.data() + lo, *__restrict sE = lsE.data() + lo;
+    T *__restrict he = ext.data() + lo, *__restrict h1 = ra.data() + lo,
+      *__restrict h2 = rb.data() + lo;
+    T* __restrict out = link.data() + lo;  // 12 fields, stride LA
+    const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
+    const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
+            sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
+    const T pw = P.w, px_ = P.x, py_ = P.y, pz_ = P.z;
+    // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
+    // into arrays and then gives up on the float version.
+#pragma GCC ivdep
+    for (int64_t e = 0; e < n; ++e) {
+      const int64_t ia = a0 + e, ib = b0_ + e;
+      const Q4<T> frame{pw, px_, py_, pz_};
+      const Q4<T> qa = mul(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]}, frame);
+      const Q4<T> qb = mul(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]}, frame);
+      const V3<T> dd = rotate(conj(qa), V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
+                                              X[2 * CN + ib] - X[2 * CN + ia]});
+      const Q4<T> rel = mul(conj(qa), qb);
+      T len2 = (dd.x * dd.x + dd.y * dd.y) + dd.z * dd.z;
+      len2 = len2 > tiny ? len2 : tiny;
+      const T len = std::sqrt(len2);
+      const T inv = (T)1 / len;
+      const T cx = dd.x * inv, cy = dd.y * inv, cz = dd.z * inv;
+      const T aw = (T)1 + cx, ay = cz, az = -cy;
+      T n2 = ((aw * aw + (T)0 * (T)0) + ay * ay) + az * az;
+      n2 = n2 > tiny ? n2 : tiny;
+      const T ni = (T)1 / std::sqrt(n2);
+      const Q4<T> al{aw * ni, (T)0 * ni, ay * ni, az * ni};
+      const V3<T> t1 = rotvec(al, tiny);
+      const V3<T> t2 = rotvec(mul(al, rel), tiny);
+      const T rest = halfL * (S[ia] + S[ib]);
+      const T ex = len - rest;
+      const T strain = ex / rest;
+      const T Ee = E[e], se = sE[e];
+      const T b2 = Ee * cb2, b3 = Ee * cb3, a2 = Ee * ca2;
+      V3<T> fa{Ee * area * strain, -b2 * (t1.z + t2.z), b2 * (t1.y + t2.y)};
+      V3<T> ma{a2 * (t2.x - t1.x), -b3 * ((T)2 * t1.y + t2.y), -b3 * ((T)2 * t1.z + t2.z)};
+      V3<T> mb{a2 * (t1.x - t2.x), -b3 * (t1.y + (T)2 * t2.y), -b3 * (t1.z + (T)2 * t2.z)};
+      V3<T> fb{-fa.x, -fa.y, -fa.z};
+      const T de = (T)0.5 * (ex - he[e]);
+      const T r1x = (T)0.5 * (t1.x - h1[e]), r1y = (T)0.5 * (t1.y - h1[LA + e]),
+              r1z = (T)0.5 * (t1.z - h1[2 * LA + e]);
+      const T r2x = (T)0.5 * (t2.x - h2[e]), r2y = (T)0.5 * (t2.y - h2[LA + e]),
+              r2z = (T)0.5 * (t2.z - h2[2 * LA + e]);
+      const T qb2 = se * sq_b2, qb3 = se * sq_b3, qa2 = se * sq_a2;
+      const T px = se * sq_a1 * de, py = -qb2 * (r1z + r2z), pz = qb2 * (r1y + r2y);
+      const T Da = D[ia], Db = D[ib];
+      const T tw = qa2 * (r2x - r1x);
+      const T hA = (T)0.5 * Da, hB = (T)0.5 * Db;
+      fa.x = fa.x + Da * px; fa.y = fa.y + Da * py; fa.z = fa.z + Da * pz;
+      fb.x = fb.x - Db * px; fb.y = fb.y - Db * py; fb.z = fb.z - Db * pz;
+      ma.x = ma.x - hA * -tw;
+      ma.y = ma.y - hA * (qb3 * ((T)2 * r1y + r2y));
+      ma.z = ma.z - hA * (qb3 * ((T)2 * r1z + r2z));
+      mb.x = mb.x - hB * tw;
+      mb.y = mb.y - hB * (qb3 * (r1y + (T)2 * r2y));
+      mb.z = mb.z - hB * (qb3 * (r1z + (T)2 * r2z));
+      const Q4<T> world = mul(qa, conj(al));
+      const V3<T> Fa = rotate(world, fa), Ma = rotate(world, ma);
+      const V3<T> Fb = rotate(world, fb), Mb = rotate(world, mb);
+      he[e] = ex;
+      h1[e] = t1.x; h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
+      h2[e] = t2.x; h2[LA + e] = t2.y; h2[2 * LA + e] = t2.z;
+      out[e] = Fa.x; out[LA + e] = Fa.y; out[2 * LA + e] = Fa.z;
+      out[3 * LA + e] = Ma.x; out[4 * LA + e] = Ma.y; out[5 * LA + e] = Ma.z;
+      out[6 * LA + e] = Fb.x; out[7 * LA + e] = Fb.y; out[8 * LA + e] = Fb.z;
+      out[9 * LA + e] = Mb.x; out[10 * LA + e] = Mb.y; out[11 * LA + e] = Mb.z;
+    }
+  }
+
+  // Sum the link ends onto the cells, in the eager order: own ends (x + y + z links), then
+  // the +x, +y, +z neighbours' far ends.
+  void gather_links() {
+    const Dims& d = a.d;
+    const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
+    std::fill(force.begin(), force.end(), (T)0);
+    std::fill(moment.begin(), moment.end(), (T)0);
+    const T* L_ = link.data();
+    for (int64_t i = 0; i <= d.X; ++i)
+      for (int64_t j = 0; j <= d.Y; ++j)
+        for (int64_t k = 0; k <= d.Z; ++k) {
+          const int64_t c = d.cell(i, j, k) * nb;
+          const bool inner = i < d.X && j < d.Y && k < d.Z;
+          const int64_t l = ((i * d.Y + j) * d.Z + k) * nb;
+          const int64_t lx = i > 0 && j < d.Y && k < d.Z ? (((i - 1) * d.Y + j) * d.Z + k) * nb : -1;
+          const int64_t ly = j > 0 && i < d.X && k < d.Z ? ((i * d.Y + j - 1) * d.Z + k) * nb : -1;
+          const int64_t lz = k > 0 && i < d.X && j < d.Y ? ((i * d.Y + j) * d.Z + k - 1) * nb : -1;
+          for (int comp = 0; comp < 6; ++comp) {  // 0-2 force, 3-5 moment
+            T* out = (comp < 3 ? force.data() + comp * CN : moment.data() + (comp - 3) * CN) + c;
+            const T* own = L_ + comp * LA;       // F_a or M_a
+            const T* far = L_ + (comp + 6) * LA;  // F_b or M_b
+            if (inner) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b)
+                out[b] = (T)0 + ((own[l + b] + own[LN + l + b]) + own[2 * LN + l + b]);
+            }
+            if (lx >= 0) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b) out[b] += far[lx + b];
+            }
+            if (ly >= 0) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b) out[b] += far[LN + ly + b];
+            }
+            if (lz >= 0) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b) out[b] += far[2 * LN + lz + b];
+            }
+          }
+        }
+  }
+
+  void voxels() {
+    const int64_t CN = C * nb;
+    const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
+            halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
+    const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m;
+    const bool coll = !contact.empty();
+    for (int64_t c = 0; c < C; ++c) {
+      const int64_t o = c * nb;
+      T *x0 = x.data() + o, *x1 = x0 + CN, *x2 = x1 + CN;
+      T *v0 = v.data() + o, *v1 = v0 + CN, *v2 = v1 + CN;
+      const T *f0 = force.data() + o, *f1 = f0 + CN, *f2 = f1 + CN;
+      const T* k0 = coll ? contact.data() + o : f0;
+      const T *gcv = gc.data() + o, *mv = mov.data() + o, *sz = size.data() + o,
+              *fkv = fk.data() + o, *fcv = fc.data() + o;
+      uint8_t* st = stat.data() + o;
+      const uint8_t* pr = present.data() + o;
+      const T* h = dt.data();
+#pragma omp simd
+      for (int64_t b = 0; b < nb; ++b) {
+        T fx = f0[b], fy = f1[b], fz = f2[b];
+        if (coll) { fx = fx + k0[b]; fy = fy + k0[CN + b]; fz = fz + k0[2 * CN + b]; }
+        fx = (fx + gx) - gcv[b] * v0[b];
+        fy = (fy + gy) - gcv[b] * v1[b];
+        fz = (fz + gz) - gcv[b] * v2[b];
+        const T sdt = h[b] * mv[b];
+        T vx = v0[b], vy = v1[b], vz = v2[b];
+        if (a.floor) {
+          const T depth = halfL * sz[b] - x2[b];
+          const bool touching = depth >= (T)0 && pr[b];
+          const T normal = fkv[b] * depth;
+          fz = fz + (touching ? normal - fcv[b] * vz : (T)0);
+          const T lim = a.mu_s * normal;
+          const bool breaks = fx * fx + fy * fy > lim * lim;
+          const bool was_static = st[b] && touching;
+          bool stat_now = was_static && !breaks;
+          const bool sliding = touching && !was_static;
+          const T speed = std::sqrt(vx * vx + vy * vy);
+          const T kin = (sliding && speed > (T)0)
+                            ? a.mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
+          const T frx = -kin * vx, fry = -kin * vy;
+          fx = fx + frx; fy = fy + fry;
+          const T ax = sdt / m;
+          vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+          const T work = (frx * vx + fry * vy) * sdt;
+          const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
+          stat_now = touching && (stat_now || stops);
+          vx = stat_now ? (T)0 : vx;
+          vy = stat_now ? (T)0 : vy;
+          st[b] = stat_now;
+        } else {
+          const T ax = sdt / m;
+          vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+        }
+        v0[b] = vx; v1[b] = vy; v2[b] = vz;
+        x0[b] = x0[b] + sdt * vx; x1[b] = x1[b] + sdt * vy; x2[b] = x2[b] + sdt * vz;
+      }
+      // rotation: w += dt movable / I (M - c_rot w); the turn quaternion of w dt
+      T *w0 = w.data() + o, *w1 = w0 + CN, *w2 = w1 + CN;
+      const T *m0 = moment.data() + o, *m1 = m0 + CN, *m2 = m1 + CN, *gr = gcr.data() + o;
+      T *tw = turn.data() + o, *tx = tw + CN, *ty = tx + CN, *tz = ty + CN;
+      int large = 0;
+#pragma omp simd reduction(| : large)
+      for (int64_t b = 0; b < nb; ++b) {
+        const T rate = (h[b] * mv[b]) / inertia;
+        const T nx = w0[b] + rate * (m0[b] - gr[b] * w0[b]);
+        const T ny = w1[b] + rate * (m1[b] - gr[b] * w1[b]);
+        const T nz = w2[b] + rate * (m2[b] - gr[b] * w2[b]);
+        w0[b] = nx; w1[b] = ny; w2[b] = nz;
+        const T rx = nx * h[b], ry = ny * h[b], rz = nz * h[b];
+        const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
+        T cs, sn;
+        cos_sinc(half, cs, sn);
+        const T s = (T)0.5 * sn;
+        tw[b] = cs; tx[b] = rx * s; ty[b] = ry * s; tz[b] = rz * s;
+        large |= !(half <= (T)0.78539816339744831) ? 1 : 0;
+      }
+      if (large) {  // big turns (or NaN): the library functions, lane by lane
+        for (int64_t b = 0; b < nb; ++b) {
+          const T rx = w0[b] * h[b], ry = w1[b] * h[b], rz = w2[b] * h[b];
+          const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
+          if (half <= (T)0.78539816339744831) continue;
+          const T s = (T)0.5 * (std::sin(half) / half);
+          tw[b] = std::cos(half); tx[b] = rx * s; ty[b] = ry * s; tz[b] = rz * s;
+        }
+      }
+      T *q0 = q.data() + o, *q1 = q0 + CN, *q2 = q1 + CN, *q3 = q2 + CN;
+#pragma omp simd
+      for (int64_t b = 0; b < nb; ++b) {
+        const Q4<T> r = mul(Q4<T>{tw[b], tx[b], ty[b], tz[b]}, Q4<T>{q0[b], q1[b], q2[b], q3[b]});
+        T n2 = ((r.w * r.w + r.x * r.x) + r.y * r.y) + r.z * r.z;
+        n2 = n2 > tiny ? n2 : tiny;
+        const T inv = (T)1 / std::sqrt(n2);
+        q0[b] = r.w * inv; q1[b] = r.x * inv; q2[b] = r.y * inv; q3[b] = r.z * inv;
+      }
+    }
+  }
+
+  void run(int64_t k0, int64_t nsteps) {
+    const Dims& d = a.d;
+    const int64_t CY = d.CY(), CZ = d.CZ();
+    const int64_t stride[3] = {CY * CZ * nb, CZ * nb, nb};
+    for (int64_t s = 0; s < nsteps; ++s) {
+      const int64_t step = k0 + s;
+      for (int64_t b = 0; b < nb; ++b) {
+        const int64_t g = b0 + b;
+        const double t = (double)step * a.dt64[g];
+        const double cyc = a.freq[g] * t;
+        const double ang = 2.0 * M_PI * (cyc - std::floor(cyc));
+        sinc[b] = (T)std::sin(ang);
+        cosc[b] = (T)std::cos(ang);
+        act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
+        dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
+      }
+      for (int64_t c = 0; c < C; ++c) {
+        T* out = size.data() + c * nb;
+        const T *am = amp.data() + c * nb, *sv = sph.data() + c * nb, *cv_ = cph.data() + c * nb;
+#pragma omp simd
+        for (int64_t b = 0; b < nb; ++b)
+          out[b] = (T)1 + am[b] * act[b] * (sv[b] * cosc[b] + cv_[b] * sinc[b]);
+      }
+      for (int dax = 0; dax < 3; ++dax)
+        for (int64_t i = 0; i < d.X; ++i)
+          for (int64_t j = 0; j < d.Y; ++j)
+            links_row(dax, (i * d.Y + j) * d.Z, d.cell(i, j, 0), stride[dax]);
+      gather_links();
+      if (!contact.empty()) {
+        if ((s == 0 && a.fresh) || step % a.rebuild == 0) rebuild_near();
+        contacts();
+      }
+      voxels();
+    }
+  }
+};
+
+template <typename T>
+void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t nsteps,
+           int64_t b0, int64_t nb) {
+  Args<T> a;
+  a.d = Dims{dims[0], dims[1], dims[2], dims[3], dims[4]};
+  int i = 0;
+  a.x = (T*)p[i++]; a.v = (T*)p[i++]; a.q = (T*)p[i++]; a.w = (T*)p[i++];
+  a.stat = (uint8_t*)p[i++];
+  a.ext = (T*)p[i++]; a.rot_a = (T*)p[i++]; a.rot_b = (T*)p[i++];
+  a.near = (int32_t*)p[i++]; a.near_count = (int32_t*)p[i++];
+  a.link_E = (const T*)p[i++]; a.link_sE = (const T*)p[i++];
+  a.damp = (const T*)p[i++]; a.gc = (const T*)p[i++]; a.gcr = (const T*)p[i++];
+  a.fk = (const T*)p[i++]; a.fc = (const T*)p[i++]; a.amp = (const T*)p[i++];
+  a.sph = (const T*)p[i++]; a.cph = (const T*)p[i++]; a.movable = (const T*)p[i++];
+  a.present = (const uint8_t*)p[i++];
+  a.c_first = (const int32_t*)p[i++]; a.c_second = (const int32_t*)p[i++];
+  a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++]; a.c_valid = (const uint8_t*)p[i++];
+  a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
+  a.end_steps = (const int64_t*)p[i++]; a.frozen = (const uint8_t*)p[i++];
+  int j = 0;
+  a.settle = sc[j++];
+  a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
+  a.mu_s = (T)sc[j++]; a.mu_d = (T)sc[j++]; a.m = (T)sc[j++]; a.inertia = (T)sc[j++];
+  a.area = (T)sc[j++]; a.a2 = (T)sc[j++]; a.b2 = (T)sc[j++]; a.b3 = (T)sc[j++];
+  a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
+  a.watch2 = (T)sc[j++]; a.envelope = (T)sc[j++];
+  a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.fresh = sc[j++] != 0.0;
+  a.rebuild = (int64_t)sc[j++];
+  Tile<T> tile(a, b0, nb);
+  tile.run(k0, nsteps);
+  tile.store();
+}
+
+}  // namespace
+
+extern "C" {
+// Advance robots [b0, b0 + nb) of the batch from step k0 by nsteps steps.
+void torchsoft_beam_steps_f32(const int64_t* dims, void** p, const double* scal, int64_t k0,
+                              int64_t nsteps, int64_t b0, int64_t nb) {
+  entry<float>(dims, p, scal, k0, nsteps, b0, nb);
+}
+void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal, int64_t k0,
+                              int64_t nsteps, int64_t b0, int64_t nb) {
+  entry<double>(dims, p, scal, k0, nsteps, b0, nb);
+}
+// atan for x >= 0 as the kernel computes it, for the tests.
+double torchsoft_beam_atan_f64(double x) { return atan_pos(x); }
+float torchsoft_beam_atan_f32(float x) { return atan_pos(x); }
+}

@@ -1,0 +1,135 @@
+"""What the fused CPU kernels share: building them, and running them tile by tile.
+
+Each kernel (lattice/native_step.cpp, beam/native_step.cpp) is compiled on first use (a
+few seconds) with the system C++ compiler into a per-machine cache (``$TORCHSOFT_CACHE``
+or ``~/.cache/torchsoft``) keyed by the source, the flags and the CPU. The kernels need no
+PyTorch headers. ctypes releases the GIL during a call, so tiles of robots run in
+parallel on ``torch.get_num_threads()`` Python threads.
+"""
+
+from __future__ import annotations
+
+import bisect
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import torch
+
+# -fopenmp-simd honours the kernels' `omp simd` loops without an OpenMP runtime;
+# -ffp-contract=off keeps SIMD lanes and scalar tails bit-identical (no FMA contraction).
+FLAGS = ["-O3", "-march=native", "-mprefer-vector-width=512", "-fopenmp-simd",
+         "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-std=c++17"]
+# Every kernel entry point: (dims, pointers, scalars, k0, nsteps, b0, nb).
+STEP_ARGS = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64,
+             ctypes.c_int64, ctypes.c_int64, ctypes.c_int64]
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("TORCHSOFT_CACHE") or Path.home() / ".cache" / "torchsoft"
+    return Path(root)
+
+
+def _cpu_id() -> str:
+    try:
+        flags = [ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                 if ln.startswith(("flags", "model name"))][:2]
+    except OSError:
+        flags = []
+    return platform.machine() + "|".join(flags)
+
+
+@functools.lru_cache(maxsize=8)
+def build(source: Path) -> ctypes.CDLL | None:
+    """The compiled ``source``, or None when no C++ compiler is there or the build fails."""
+    compiler = shutil.which(os.environ.get("CXX", "g++")) or shutil.which("c++")
+    if compiler is None:
+        return None
+    key = hashlib.sha256(
+        source.read_bytes() + " ".join(FLAGS).encode() + compiler.encode() + _cpu_id().encode()
+    ).hexdigest()[:16]
+    target = _cache_dir() / f"{source.parent.name}-{source.stem}-{key}.so"
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError:  # e.g. a read-only home: build into the temp folder instead
+        target = Path(tempfile.gettempdir()) / "torchsoft-native-cache" / target.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+    if not target.exists():
+        fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so")
+        os.close(fd)
+        try:
+            subprocess.run([compiler, *FLAGS, str(source), "-o", tmp], check=True,
+                           capture_output=True, text=True)
+            os.replace(tmp, target)  # atomic: concurrent builders race harmlessly
+        except (subprocess.CalledProcessError, OSError):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            return None
+    return ctypes.CDLL(str(target))
+
+
+class Tiles:
+    """Balanced tiles of at most ``tile`` robots over ``torch.get_num_threads()`` threads.
+
+    Callers sort robots by duration, so the finished robots are a prefix. While more than
+    ``tile`` per thread run, the tiles are the fixed ones (at most ``tile`` robots, a
+    multiple of the thread count of them), the first trimmed to its running robots; below
+    that, the running robots are split evenly, one tile per thread, so that small batches
+    keep every thread busy to the end. A robot's arithmetic does not depend on its tile,
+    so re-tiling changes no result.
+    """
+
+    def __init__(self, end_steps: list[int], tile: int = 32):
+        self.threads = max(1, torch.get_num_threads())
+        self.tile = tile
+        self.ends = end_steps
+        self._sorted = all(a <= b for a, b in zip(end_steps, end_steps[1:], strict=False))
+        B = len(end_steps)
+        count = self.threads * -(-B // (tile * self.threads)) if B else 1
+        size = max(1, -(-B // count))
+        self._fixed = [(b0, min(size, B - b0)) for b0 in range(0, B, size)]
+        self._tilings: dict[int, list[tuple[int, int, int]]] = {}
+
+    def at(self, k0: int) -> list[tuple[int, int, int]]:
+        """Tiles (b0, nb, last step) of the robots still running at step k0."""
+        first = bisect.bisect_right(self.ends, k0) if self._sorted else 0
+        if first not in self._tilings:
+            B = len(self.ends)
+            live = B - first
+            if live > self.tile * self.threads:
+                spans = [(max(b0, first), b0 + nb) for b0, nb in self._fixed if b0 + nb > first]
+            else:
+                size = -(-live // self.threads) if live else 1
+                spans = [(b0, min(b0 + size, B)) for b0 in range(first, B, size)]
+            self._tilings[first] = [(b0, b1 - b0, max(self.ends[b0:b1])) for b0, b1 in spans]
+        return self._tilings[first]
+
+    def run(self, call: Callable[[int, int, int], None], k0: int, n: int) -> None:
+        """``call(b0, nb, steps)`` for every tile with steps left, on the thread pool."""
+        def one(tile: tuple[int, int, int]) -> None:
+            b0, nb, last = tile
+            steps = min(n, last - k0)
+            if steps > 0:
+                call(b0, nb, steps)
+
+        tiles = self.at(k0)
+        workers = min(self.threads, len(tiles))
+        if workers <= 1:
+            for tile in tiles:
+                one(tile)
+        else:
+            list(_pool(workers).map(one, tiles))
+
+
+@functools.lru_cache(maxsize=4)
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A long-lived pool per thread count (threads idle between calls)."""
+    return ThreadPoolExecutor(workers, thread_name_prefix="torchsoft-native")
