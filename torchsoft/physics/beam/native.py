@@ -35,10 +35,10 @@ def library() -> ctypes.CDLL | None:
         fn = getattr(lib, name)
         fn.argtypes = cpu_kernel.STEP_ARGS
         fn.restype = None
-    lib.torchsoft_beam_atan_f64.argtypes = [ctypes.c_double]
-    lib.torchsoft_beam_atan_f64.restype = ctypes.c_double
-    lib.torchsoft_beam_atan_f32.argtypes = [ctypes.c_float]
-    lib.torchsoft_beam_atan_f32.restype = ctypes.c_float
+    for name, c_type in (("f64", ctypes.c_double), ("f32", ctypes.c_float)):
+        fn = getattr(lib, f"torchsoft_beam_angle_factor_{name}")
+        fn.argtypes = [c_type, c_type]
+        fn.restype = c_type
     return lib
 
 

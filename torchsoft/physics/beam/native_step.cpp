@@ -63,12 +63,16 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
   for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * nb, sizeof(T) * nb);
 }
 
-// atan(x) for x >= 0 (x = +inf gives pi/2): Cephes' range reduction and rational/polynomial
-// approximations, to about 1 ulp; the same branch-free arithmetic in every SIMD lane.
-inline double atan_pos(double x) {
-  const bool big = x > 2.41421356237309504880, mid = !big && x > 0.66;
+// 2 atan2(s, w) / s for s > 0, w >= 0 (the rotation vector's length over |u|), with
+// Cephes' range reduction and approximations of atan (about 1 ulp). The reduced argument
+// N/D and 1/s share one division: 1/(s D). The same branch-free arithmetic in every lane.
+inline double angle_factor(double s, double w) {
+  const bool big = s > 2.41421356237309504880 * w, mid = !big && s > 0.66 * w;
   const double y0 = big ? 1.57079632679489661923 : (mid ? 0.78539816339744830962 : 0.0);
-  const double xr = big ? -1.0 / x : (mid ? (x - 1.0) / (x + 1.0) : x);
+  const double more = big ? 6.123233995736765886130E-17 : (mid ? 3.061616997868382943065E-17 : 0.0);
+  const double N = big ? -w : (mid ? s - w : s), D = big ? s : (mid ? s + w : w);
+  const double inv = 1.0 / (s * D);
+  const double xr = N * s * inv;  // N / D, in [-0.42, 0.66]
   const double z = xr * xr;
   const double p = (((-8.750608600031904122785E-1 * z - 1.615753718733365076637E1) * z -
                      7.500855792314704667340E1) * z - 1.228866684490136173410E2) * z -
@@ -76,17 +80,19 @@ inline double atan_pos(double x) {
   const double qd = ((((z + 2.485846490142306297962E1) * z + 1.650270098316988542046E2) * z +
                       4.328810604912902668951E2) * z + 4.853903996359136964868E2) * z +
                     1.945506571482613964425E2;
-  const double r = xr * (z * p / qd) + xr;
-  const double more = big ? 6.123233995736765886130E-17 : (mid ? 3.061616997868382943065E-17 : 0.0);
-  return y0 + (r + more);
+  const double angle = y0 + ((xr * (z * p / qd) + xr) + more);
+  return 2.0 * angle * (D * inv);
 }
-inline float atan_pos(float x) {
-  const bool big = x > 2.414213562373095f, mid = !big && x > 0.4142135623730950f;
+inline float angle_factor(float s, float w) {
+  const bool big = s > 2.414213562373095f * w, mid = !big && s > 0.4142135623730950f * w;
   const float y0 = big ? 1.5707963267948966f : (mid ? 0.7853981633974483f : 0.0f);
-  const float xr = big ? -1.0f / x : (mid ? (x - 1.0f) / (x + 1.0f) : x);
+  const float N = big ? -w : (mid ? s - w : s), D = big ? s : (mid ? s + w : w);
+  const float inv = 1.0f / (s * D);
+  const float xr = N * s * inv;  // N / D, in [-0.42, 0.42]
   const float z = xr * xr;
-  return y0 + ((((8.05374449538e-2f * z - 1.38776856032e-1f) * z + 1.99777106478e-1f) * z -
-                3.33329491539e-1f) * z * xr + xr);
+  const float angle = y0 + ((((8.05374449538e-2f * z - 1.38776856032e-1f) * z +
+                              1.99777106478e-1f) * z - 3.33329491539e-1f) * z * xr + xr);
+  return 2.0f * angle * (D * inv);
 }
 
 // cos(h) and sin(h)/h by their Taylor series, exact to rounding for |h| <= pi/4 (larger h
@@ -130,9 +136,7 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
   const T w = q.w * sign;
   T s2 = q.x * q.x + q.y * q.y + q.z * q.z;
   s2 = s2 > tiny ? s2 : tiny;
-  const T s = std::sqrt(s2);
-  const T ratio = w > (T)0 ? s / w : (T)INFINITY;  // atan2(s, w) = atan(s / w) for w >= 0
-  const T factor = sign * (T)2 * atan_pos(ratio) / s;
+  const T factor = sign * angle_factor(std::sqrt(s2), w);
   return {q.x * factor, q.y * factor, q.z * factor};
 }
 
@@ -144,7 +148,7 @@ struct Tile {
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
   std::vector<T> size, force, moment, contact, link;                  // per step
-  std::vector<T> dt, sinc, cosc, act, turn;
+  std::vector<T> dt, hc, sinc, cosc, act, turn;
   std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
   std::vector<T> ck, cc, nk, nc;
   std::vector<uint8_t> cv;
@@ -166,7 +170,7 @@ struct Tile {
     load(mov, a.movable, C);
     size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
     link.resize(12 * 3 * NL * nb); turn.resize(4 * C * nb);
-    dt.resize(nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    dt.resize(nb); hc.resize(C * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     if (a.collide && P > 0) {
       cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, nb);
       cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, nb);
@@ -209,6 +213,7 @@ struct Tile {
     std::fill(count.begin(), count.end(), 0);
     const T* X0 = x.data(); const T* X1 = X0 + C * nb; const T* X2 = X1 + C * nb;
     int32_t* cnt = count.data();
+    const T watch2 = a.watch2;
     for (int64_t p = 0; p < P; ++p) {
       const int32_t *f = cf.data() + p * nb, *s = cs.data() + p * nb;
       const uint8_t* ok = cv.data() + p * nb;
@@ -217,7 +222,7 @@ struct Tile {
       for (int64_t b = 0; b < nb; ++b) {
         const int64_t ia = (int64_t)f[b] * nb + b, ib = (int64_t)s[b] * nb + b;
         const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
-        const bool close = ((dx * dx + dy * dy) + dz * dz) < a.watch2 && ok[b];
+        const bool close = ((dx * dx + dy * dy) + dz * dz) < watch2 && ok[b];
         if (close) {
           const int64_t o = (int64_t)cnt[b] * nb + b;
           near[o] = (int32_t)p; nf[o] = f[b]; ns[o] = s[b]; nk[o] = kk[b]; nc[o] = cc_[b];
@@ -334,6 +339,9 @@ struct Tile {
       mb.x = mb.x - hB * tw;
       mb.y = mb.y - hB * (qb3 * (r1y + (T)2 * r2y));
       mb.z = mb.z - hB * (qb3 * (r1z + (T)2 * r2z));
+      // (A rotation matrix would save work here, but its 1 - 2 (y^2 + z^2) diagonal is not
+      // exactly 0 for the axis frames, and the floor's static friction turns such 1e-16
+      // leaks into visible differences from the eager path.)
       const Q4<T> world = mul(qa, conj(al));
       const V3<T> Fa = rotate(world, fa), Ma = rotate(world, ma);
       const V3<T> Fb = rotate(world, fb), Mb = rotate(world, mb);
@@ -389,100 +397,106 @@ struct Tile {
         }
   }
 
+  // The voxel update, one long loop per stage over every cell of every robot (cells
+  // [C][nb] are contiguous); hc holds each element's robot time step.
+  template <bool COLL, bool FLOOR>
   void voxels() {
     const int64_t CN = C * nb;
     const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
             halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
-    const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m;
-    const bool coll = !contact.empty();
-    for (int64_t c = 0; c < C; ++c) {
-      const int64_t o = c * nb;
-      T *x0 = x.data() + o, *x1 = x0 + CN, *x2 = x1 + CN;
-      T *v0 = v.data() + o, *v1 = v0 + CN, *v2 = v1 + CN;
-      const T *f0 = force.data() + o, *f1 = f0 + CN, *f2 = f1 + CN;
-      const T* k0 = coll ? contact.data() + o : f0;
-      const T *gcv = gc.data() + o, *mv = mov.data() + o, *sz = size.data() + o,
-              *fkv = fk.data() + o, *fcv = fc.data() + o;
-      uint8_t* st = stat.data() + o;
-      const uint8_t* pr = present.data() + o;
-      const T* h = dt.data();
+    const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
+    T *__restrict x0 = x.data(), *__restrict x1 = x0 + CN, *__restrict x2 = x1 + CN;
+    T *__restrict v0 = v.data(), *__restrict v1 = v0 + CN, *__restrict v2 = v1 + CN;
+    const T *__restrict f0 = force.data(), *__restrict f1 = f0 + CN, *__restrict f2 = f1 + CN;
+    const T* __restrict k0 = COLL ? contact.data() : f0;
+    const T *__restrict gcv = gc.data(), *__restrict mv = mov.data(), *__restrict sz = size.data(),
+            *__restrict fkv = fk.data(), *__restrict fcv = fc.data(), *__restrict h = hc.data();
+    uint8_t* __restrict st = stat.data();
+    const uint8_t* __restrict pr = present.data();
 #pragma omp simd
-      for (int64_t b = 0; b < nb; ++b) {
-        T fx = f0[b], fy = f1[b], fz = f2[b];
-        if (coll) { fx = fx + k0[b]; fy = fy + k0[CN + b]; fz = fz + k0[2 * CN + b]; }
-        fx = (fx + gx) - gcv[b] * v0[b];
-        fy = (fy + gy) - gcv[b] * v1[b];
-        fz = (fz + gz) - gcv[b] * v2[b];
-        const T sdt = h[b] * mv[b];
-        T vx = v0[b], vy = v1[b], vz = v2[b];
-        if (a.floor) {
-          const T depth = halfL * sz[b] - x2[b];
-          const bool touching = depth >= (T)0 && pr[b];
-          const T normal = fkv[b] * depth;
-          fz = fz + (touching ? normal - fcv[b] * vz : (T)0);
-          const T lim = a.mu_s * normal;
-          const bool breaks = fx * fx + fy * fy > lim * lim;
-          const bool was_static = st[b] && touching;
-          bool stat_now = was_static && !breaks;
-          const bool sliding = touching && !was_static;
-          const T speed = std::sqrt(vx * vx + vy * vy);
-          const T kin = (sliding && speed > (T)0)
-                            ? a.mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
-          const T frx = -kin * vx, fry = -kin * vy;
-          fx = fx + frx; fy = fy + fry;
-          const T ax = sdt / m;
-          vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
-          const T work = (frx * vx + fry * vy) * sdt;
-          const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
-          stat_now = touching && (stat_now || stops);
-          vx = stat_now ? (T)0 : vx;
-          vy = stat_now ? (T)0 : vy;
-          st[b] = stat_now;
-        } else {
-          const T ax = sdt / m;
-          vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
-        }
-        v0[b] = vx; v1[b] = vy; v2[b] = vz;
-        x0[b] = x0[b] + sdt * vx; x1[b] = x1[b] + sdt * vy; x2[b] = x2[b] + sdt * vz;
+    for (int64_t e = 0; e < CN; ++e) {
+      T fx = f0[e], fy = f1[e], fz = f2[e];
+      if (COLL) { fx = fx + k0[e]; fy = fy + k0[CN + e]; fz = fz + k0[2 * CN + e]; }
+      fx = (fx + gx) - gcv[e] * v0[e];
+      fy = (fy + gy) - gcv[e] * v1[e];
+      fz = (fz + gz) - gcv[e] * v2[e];
+      const T sdt = h[e] * mv[e];
+      T vx = v0[e], vy = v1[e], vz = v2[e];
+      if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
+        const T depth = halfL * sz[e] - x2[e];
+        const bool touching = (depth >= (T)0) & (pr[e] != 0);
+        const T normal = fkv[e] * depth;
+        fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
+        const T lim = mu_s * normal;
+        const bool breaks = fx * fx + fy * fy > lim * lim;
+        const bool was_static = (st[e] != 0) & touching;
+        bool stat_now = was_static & !breaks;
+        const bool sliding = touching & !was_static;
+        const T speed = std::sqrt(vx * vx + vy * vy);
+        const T kin = (sliding & (speed > (T)0))
+                          ? mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
+        const T frx = -kin * vx, fry = -kin * vy;
+        fx = fx + frx; fy = fy + fry;
+        const T ax = sdt / m;
+        vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+        const T work = (frx * vx + fry * vy) * sdt;
+        const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
+        stat_now = touching & (stat_now | stops);
+        vx = stat_now ? (T)0 : vx;
+        vy = stat_now ? (T)0 : vy;
+        st[e] = stat_now;
+      } else {
+        const T ax = sdt / m;
+        vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
       }
-      // rotation: w += dt movable / I (M - c_rot w); the turn quaternion of w dt
-      T *w0 = w.data() + o, *w1 = w0 + CN, *w2 = w1 + CN;
-      const T *m0 = moment.data() + o, *m1 = m0 + CN, *m2 = m1 + CN, *gr = gcr.data() + o;
-      T *tw = turn.data() + o, *tx = tw + CN, *ty = tx + CN, *tz = ty + CN;
-      int large = 0;
+      v0[e] = vx; v1[e] = vy; v2[e] = vz;
+      x0[e] = x0[e] + sdt * vx; x1[e] = x1[e] + sdt * vy; x2[e] = x2[e] + sdt * vz;
+    }
+    // rotation: w += dt movable / I (M - c_rot w); the turn quaternion of w dt
+    T *__restrict w0 = w.data(), *__restrict w1 = w0 + CN, *__restrict w2 = w1 + CN;
+    const T *__restrict m0 = moment.data(), *__restrict m1 = m0 + CN, *__restrict m2 = m1 + CN,
+            *__restrict gr = gcr.data();
+    T *__restrict tw = turn.data(), *__restrict tx = tw + CN, *__restrict ty = tx + CN,
+      *__restrict tz = ty + CN;
+    int large = 0;
 #pragma omp simd reduction(| : large)
-      for (int64_t b = 0; b < nb; ++b) {
-        const T rate = (h[b] * mv[b]) / inertia;
-        const T nx = w0[b] + rate * (m0[b] - gr[b] * w0[b]);
-        const T ny = w1[b] + rate * (m1[b] - gr[b] * w1[b]);
-        const T nz = w2[b] + rate * (m2[b] - gr[b] * w2[b]);
-        w0[b] = nx; w1[b] = ny; w2[b] = nz;
-        const T rx = nx * h[b], ry = ny * h[b], rz = nz * h[b];
+    for (int64_t e = 0; e < CN; ++e) {
+      const T rate = (h[e] * mv[e]) / inertia;
+      const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
+      const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
+      const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
+      w0[e] = nx; w1[e] = ny; w2[e] = nz;
+      const T rx = nx * h[e], ry = ny * h[e], rz = nz * h[e];
+      const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
+      T cs, sn;
+      cos_sinc(half, cs, sn);
+      const T s = (T)0.5 * sn;
+      tw[e] = cs; tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
+      large |= !(half <= (T)0.78539816339744831) ? 1 : 0;
+    }
+    if (large) {  // big turns (or NaN): the library functions, element by element
+      for (int64_t e = 0; e < CN; ++e) {
+        const T rx = w0[e] * h[e], ry = w1[e] * h[e], rz = w2[e] * h[e];
         const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
-        T cs, sn;
-        cos_sinc(half, cs, sn);
-        const T s = (T)0.5 * sn;
-        tw[b] = cs; tx[b] = rx * s; ty[b] = ry * s; tz[b] = rz * s;
-        large |= !(half <= (T)0.78539816339744831) ? 1 : 0;
+        if (half <= (T)0.78539816339744831) continue;
+        const T s = (T)0.5 * (std::sin(half) / half);
+        tw[e] = std::cos(half); tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
       }
-      if (large) {  // big turns (or NaN): the library functions, lane by lane
-        for (int64_t b = 0; b < nb; ++b) {
-          const T rx = w0[b] * h[b], ry = w1[b] * h[b], rz = w2[b] * h[b];
-          const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
-          if (half <= (T)0.78539816339744831) continue;
-          const T s = (T)0.5 * (std::sin(half) / half);
-          tw[b] = std::cos(half); tx[b] = rx * s; ty[b] = ry * s; tz[b] = rz * s;
-        }
-      }
-      T *q0 = q.data() + o, *q1 = q0 + CN, *q2 = q1 + CN, *q3 = q2 + CN;
-#pragma omp simd
-      for (int64_t b = 0; b < nb; ++b) {
-        const Q4<T> r = mul(Q4<T>{tw[b], tx[b], ty[b], tz[b]}, Q4<T>{q0[b], q1[b], q2[b], q3[b]});
-        T n2 = ((r.w * r.w + r.x * r.x) + r.y * r.y) + r.z * r.z;
-        n2 = n2 > tiny ? n2 : tiny;
-        const T inv = (T)1 / std::sqrt(n2);
-        q0[b] = r.w * inv; q1[b] = r.x * inv; q2[b] = r.y * inv; q3[b] = r.z * inv;
-      }
+    }
+    T *__restrict q0 = q.data(), *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
+      *__restrict q3 = q2 + CN;
+#pragma GCC ivdep
+    for (int64_t e = 0; e < CN; ++e) {
+      const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
+      const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
+      const T rw = aw * bw - ax * bx - ay * by - az * bz;
+      const T rx = aw * bx + ax * bw + ay * bz - az * by;
+      const T ry = aw * by - ax * bz + ay * bw + az * bx;
+      const T rz = aw * bz + ax * by - ay * bx + az * bw;
+      T n2 = ((rw * rw + rx * rx) + ry * ry) + rz * rz;
+      n2 = n2 > tiny ? n2 : tiny;
+      const T inv = (T)1 / std::sqrt(n2);
+      q0[e] = rw * inv; q1[e] = rx * inv; q2[e] = ry * inv; q3[e] = rz * inv;
     }
   }
 
@@ -502,6 +516,7 @@ struct Tile {
         act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
         dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
       }
+      for (int64_t c = 0; c < C; ++c) std::memcpy(hc.data() + c * nb, dt.data(), sizeof(T) * nb);
       for (int64_t c = 0; c < C; ++c) {
         T* out = size.data() + c * nb;
         const T *am = amp.data() + c * nb, *sv = sph.data() + c * nb, *cv_ = cph.data() + c * nb;
@@ -518,7 +533,12 @@ struct Tile {
         if ((s == 0 && a.fresh) || step % a.rebuild == 0) rebuild_near();
         contacts();
       }
-      voxels();
+      const bool coll = !contact.empty();
+      if (a.floor) {
+        if (coll) voxels<true, true>(); else voxels<false, true>();
+      } else {
+        if (coll) voxels<true, false>(); else voxels<false, false>();
+      }
     }
   }
 };
@@ -568,7 +588,7 @@ void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal,
                               int64_t nsteps, int64_t b0, int64_t nb) {
   entry<double>(dims, p, scal, k0, nsteps, b0, nb);
 }
-// atan for x >= 0 as the kernel computes it, for the tests.
-double torchsoft_beam_atan_f64(double x) { return atan_pos(x); }
-float torchsoft_beam_atan_f32(float x) { return atan_pos(x); }
+// 2 atan2(s, w) / s as the kernel computes it, for the tests.
+double torchsoft_beam_angle_factor_f64(double s, double w) { return angle_factor(s, w); }
+float torchsoft_beam_angle_factor_f32(float s, float w) { return angle_factor(s, w); }
 }
