@@ -130,6 +130,17 @@ inline V3<T> rotate(const Q4<T>& q, const V3<T>& v) {
   return {v.x + q.w * tx + (q.y * tz - q.z * ty), v.y + q.w * ty + (q.z * tx - q.x * tz),
           v.z + q.w * tz + (q.x * ty - q.y * tx)};
 }
+// q P_d, P_d the link axis frame (identity; +90 deg about z; -90 deg about y): the Hamilton
+// product with P_d's zeros dropped, the remaining terms in the product's order.
+template <int DAX, typename T>
+inline Q4<T> link_frame(const Q4<T>& q) {
+  const T H = (T)0.70710678118654752440;
+  if (DAX == 0) return q;
+  if (DAX == 1)
+    return {q.w * H - q.z * H, q.x * H + q.y * H, q.y * H - q.x * H, q.w * H + q.z * H};
+  return {q.w * H + q.y * H, q.x * H + q.z * H, q.y * H - q.w * H, q.z * H - q.x * H};
+}
+
 template <typename T>
 inline V3<T> rotvec(const Q4<T>& q, T tiny) {
   const T sign = q.w < (T)0 ? (T)-1 : (T)1;
@@ -152,6 +163,10 @@ struct Tile {
   std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
   std::vector<T> ck, cc, nk, nc;
   std::vector<uint8_t> cv;
+  // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
+  // the others give exactly zero (their slots in `link` stay zero) and are skipped.
+  struct Run { int d; int64_t i, j, k_lo, k_hi; };
+  std::vector<Run> runs;
 
   Tile(const Args<T>& args, int64_t b0_, int64_t nb_) : a(args), b0(b0_), nb(nb_) {
     const Dims& d = a.d;
@@ -169,7 +184,19 @@ struct Tile {
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
     load(mov, a.movable, C);
     size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
-    link.resize(12 * 3 * NL * nb); turn.resize(4 * C * nb);
+    link.assign(12 * 3 * NL * nb, (T)0); turn.resize(4 * C * nb);
+    for (int dd = 0; dd < 3; ++dd)
+      for (int64_t i = 0; i < d.X; ++i)
+        for (int64_t j = 0; j < d.Y; ++j) {
+          int64_t k_lo = d.Z, k_hi = 0;
+          for (int64_t k = 0; k < d.Z; ++k) {
+            const T* e = lE.data() + (dd * NL + (i * d.Y + j) * d.Z + k) * nb;
+            bool any = false;
+            for (int64_t b = 0; b < nb; ++b) any = any || e[b] > (T)0;
+            if (any) { k_lo = k < k_lo ? k : k_lo; k_hi = k + 1; }
+          }
+          if (k_lo < k_hi) runs.push_back({dd, i, j, k_lo, k_hi});
+        }
     dt.resize(nb); hc.resize(C * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     if (a.collide && P > 0) {
       cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, nb);
@@ -271,13 +298,10 @@ struct Tile {
   }
 
   // One link axis over one row of Z links for all robots: forces, moments, history.
-  void links_row(int dax, int64_t l0, int64_t ca, int64_t cb_off) {
-    const Dims& d = a.d;
-    const int64_t n = d.Z * nb, CN = C * nb, LN = NL * nb, LA = 3 * LN;
-    static const double H = 0.70710678118654752440;
-    const Q4<T> P = dax == 0 ? Q4<T>{1, 0, 0, 0}
-                  : dax == 1 ? Q4<T>{(T)H, 0, 0, (T)H} : Q4<T>{(T)H, 0, (T)-H, 0};
-    const int64_t lo = dax * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
+  template <int DAX>
+  void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
+    const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
+    const int64_t lo = DAX * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
     const int64_t a0 = ca * nb, b0_ = ca * nb + cb_off;
     const T *__restrict X = x.data(), *__restrict Qd = q.data(), *__restrict S = size.data(),
             *__restrict D = damp.data();
@@ -288,15 +312,14 @@ struct Tile {
     const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
     const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
             sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
-    const T pw = P.w, px_ = P.x, py_ = P.y, pz_ = P.z;
+    const int64_t e0 = k_lo * nb, e1 = k_hi * nb;
     // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
     // into arrays and then gives up on the float version.
 #pragma GCC ivdep
-    for (int64_t e = 0; e < n; ++e) {
+    for (int64_t e = e0; e < e1; ++e) {
       const int64_t ia = a0 + e, ib = b0_ + e;
-      const Q4<T> frame{pw, px_, py_, pz_};
-      const Q4<T> qa = mul(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]}, frame);
-      const Q4<T> qb = mul(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]}, frame);
+      const Q4<T> qa = link_frame<DAX>(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]});
+      const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
       const V3<T> dd = rotate(conj(qa), V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
                                               X[2 * CN + ib] - X[2 * CN + ia]});
       const Q4<T> rel = mul(conj(qa), qb);
@@ -524,10 +547,12 @@ struct Tile {
         for (int64_t b = 0; b < nb; ++b)
           out[b] = (T)1 + am[b] * act[b] * (sv[b] * cosc[b] + cv_[b] * sinc[b]);
       }
-      for (int dax = 0; dax < 3; ++dax)
-        for (int64_t i = 0; i < d.X; ++i)
-          for (int64_t j = 0; j < d.Y; ++j)
-            links_row(dax, (i * d.Y + j) * d.Z, d.cell(i, j, 0), stride[dax]);
+      for (const Run& r : runs) {
+        const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
+        if (r.d == 0) links_row<0>(l0, ca, stride[0], r.k_lo, r.k_hi);
+        else if (r.d == 1) links_row<1>(l0, ca, stride[1], r.k_lo, r.k_hi);
+        else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
+      }
       gather_links();
       if (!contact.empty()) {
         if ((s == 0 && a.fresh) || step % a.rebuild == 0) rebuild_near();
