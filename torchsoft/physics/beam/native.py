@@ -83,7 +83,8 @@ class NativeStepper:
         self._scal = [cfg.settle_time, L, *cfg.gravity, cfg.static_friction,
                       cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
-                      (collision.WATCH_RADIUS * L) ** 2, collision.ENVELOPE * L,
+                      (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 1.0) * L) ** 2,
+                      (0.45 * L) ** 2, collision.ENVELOPE * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0]
         self._rebuild = cfg.collision_rebuild
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)

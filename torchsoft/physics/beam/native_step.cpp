@@ -49,7 +49,7 @@ struct Args {
   double settle;
   T L, gx, gy, gz, mu_s, mu_d, m, inertia;
   T area, a2, b2, b3, sq_a1, sq_a2, sq_b2, sq_b3;
-  T watch2, envelope;
+  T watch2, far2, moved2, envelope;
   bool floor, collide, fresh;  // fresh: build the near list at the first step
   int64_t rebuild;
 };
@@ -162,7 +162,10 @@ struct Tile {
   std::vector<T> dt, hc, sinc, cosc, act, turn;
   std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
   std::vector<T> ck, cc, nk, nc;
-  std::vector<uint8_t> cv;
+  std::vector<uint8_t> cv, far_ok;
+  std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
+  std::vector<T> xref;
+  std::vector<int32_t> ref;
   // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
   // the others give exactly zero (their slots in `link` stay zero) and are skipped.
   struct Run { int d; int64_t i, j, k_lo, k_hi; };
@@ -208,6 +211,8 @@ struct Tile {
       count.assign(a.near_count + b0, a.near_count + b0 + nb);
       nf.resize(P * nb); ns.resize(P * nb); nk.resize(P * nb); nc.resize(P * nb);
       expand_near();
+      far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
+      ref.assign(cf.begin(), cf.begin() + nb);  // each robot's first candidate voxel
     }
   }
 
@@ -235,27 +240,56 @@ struct Tile {
     }
   }
 
-  // Candidates whose centres lie within the watch radius, in candidate order.
+  // The candidates whose centres lie within the watch radius, in candidate order: exactly
+  // the eager near list. Scanning every candidate (10^5 per robot at 10^3 voxels) each
+  // rebuild would dominate the step, so each robot keeps a "far" list, the candidates
+  // within watch + 1 L when it was made, and filters only that while no voxel has moved
+  // 0.45 L relative to a reference voxel since: a pair outside the far list is then still
+  // more than watch + 1 L - 2 * 0.45 L away, so it cannot be near. A robot's lists depend
+  // on its own state only.
   void rebuild_near() {
-    std::fill(count.begin(), count.end(), 0);
-    const T* X0 = x.data(); const T* X1 = X0 + C * nb; const T* X2 = X1 + C * nb;
-    int32_t* cnt = count.data();
-    const T watch2 = a.watch2;
-    for (int64_t p = 0; p < P; ++p) {
-      const int32_t *f = cf.data() + p * nb, *s = cs.data() + p * nb;
-      const uint8_t* ok = cv.data() + p * nb;
-      const T *kk = ck.data() + p * nb, *cc_ = cc.data() + p * nb;
+    const int64_t CN = C * nb;
+    const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
+    const T watch2 = a.watch2, far2 = a.far2, moved2 = a.moved2;
+    // the largest displacement relative to the reference voxel, per robot
+    std::vector<T> ux(nb), uy(nb), uz(nb), worst(nb, (T)0);
+    for (int64_t b = 0; b < nb; ++b) {
+      const int64_t r = (int64_t)ref[b] * nb + b;
+      ux[b] = X0[r] - xref[r]; uy[b] = X1[r] - xref[CN + r]; uz[b] = X2[r] - xref[2 * CN + r];
+    }
+    for (int64_t c = 0; c < C; ++c) {
+      const int64_t o = c * nb;
+      const uint8_t* pr = present.data() + o;
 #pragma omp simd
       for (int64_t b = 0; b < nb; ++b) {
-        const int64_t ia = (int64_t)f[b] * nb + b, ib = (int64_t)s[b] * nb + b;
-        const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
-        const bool close = ((dx * dx + dy * dy) + dz * dz) < watch2 && ok[b];
-        if (close) {
-          const int64_t o = (int64_t)cnt[b] * nb + b;
-          near[o] = (int32_t)p; nf[o] = f[b]; ns[o] = s[b]; nk[o] = kk[b]; nc[o] = cc_[b];
-          cnt[b] += 1;
-        }
+        const T dx = (X0[o + b] - xref[o + b]) - ux[b];
+        const T dy = (X1[o + b] - xref[CN + o + b]) - uy[b];
+        const T dz = (X2[o + b] - xref[2 * CN + o + b]) - uz[b];
+        const T m = pr[b] ? (dx * dx + dy * dy) + dz * dz : (T)0;
+        worst[b] = m > worst[b] ? m : worst[b];
       }
+    }
+    for (int64_t b = 0; b < nb; ++b) {
+      auto dist2 = [&](int64_t p) {
+        const int64_t ia = (int64_t)cf[p * nb + b] * nb + b, ib = (int64_t)cs[p * nb + b] * nb + b;
+        const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
+        return (dx * dx + dy * dy) + dz * dz;
+      };
+      if (!far_ok[b] || !(worst[b] <= moved2)) {  // (NaN positions rescan too)
+        far[b].clear();
+        for (int64_t p = 0; p < P; ++p)
+          if (cv[p * nb + b] && dist2(p) < far2) far[b].push_back((int32_t)p);
+        for (int64_t c = 0; c < 3 * C; ++c) xref[c * nb + b] = x[c * nb + b];
+        far_ok[b] = 1;
+      }
+      int32_t n = 0;
+      for (const int32_t p : far[b]) {
+        if (!(dist2(p) < watch2)) continue;
+        const int64_t o = (int64_t)n * nb + b, q_ = (int64_t)p * nb + b;
+        near[o] = p; nf[o] = cf[q_]; ns[o] = cs[q_]; nk[o] = ck[q_]; nc[o] = cc[q_];
+        ++n;
+      }
+      count[b] = n;
     }
   }
 
@@ -593,7 +627,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.mu_s = (T)sc[j++]; a.mu_d = (T)sc[j++]; a.m = (T)sc[j++]; a.inertia = (T)sc[j++];
   a.area = (T)sc[j++]; a.a2 = (T)sc[j++]; a.b2 = (T)sc[j++]; a.b3 = (T)sc[j++];
   a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
-  a.watch2 = (T)sc[j++]; a.envelope = (T)sc[j++];
+  a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
   a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.fresh = sc[j++] != 0.0;
   a.rebuild = (int64_t)sc[j++];
   Tile<T> tile(a, b0, nb);
