@@ -35,10 +35,6 @@ def library() -> ctypes.CDLL | None:
         fn = getattr(lib, name)
         fn.argtypes = cpu_kernel.STEP_ARGS
         fn.restype = None
-    for name, c_type in (("f64", ctypes.c_double), ("f32", ctypes.c_float)):
-        fn = getattr(lib, f"torchsoft_beam_angle_factor_{name}")
-        fn.argtypes = [c_type, c_type]
-        fn.restype = c_type
     return lib
 
 

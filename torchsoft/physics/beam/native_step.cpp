@@ -63,49 +63,29 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
   for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * nb, sizeof(T) * nb);
 }
 
-// 2 atan2(s, w) / s for s > 0, w >= 0 (the rotation vector's length over |u|), with
-// Cephes' range reduction and approximations of atan (about 1 ulp). The reduced argument
-// N/D and 1/s share one division: 1/(s D). The same branch-free arithmetic in every lane.
-inline double angle_factor(double s, double w) {
-  const bool big = s > 2.41421356237309504880 * w, mid = !big && s > 0.66 * w;
-  const double y0 = big ? 1.57079632679489661923 : (mid ? 0.78539816339744830962 : 0.0);
-  const double more = big ? 6.123233995736765886130E-17 : (mid ? 3.061616997868382943065E-17 : 0.0);
-  const double N = big ? -w : (mid ? s - w : s), D = big ? s : (mid ? s + w : w);
-  const double inv = 1.0 / (s * D);
-  const double xr = N * s * inv;  // N / D, in [-0.42, 0.66]
-  const double z = xr * xr;
-  const double p = (((-8.750608600031904122785E-1 * z - 1.615753718733365076637E1) * z -
-                     7.500855792314704667340E1) * z - 1.228866684490136173410E2) * z -
-                   6.485021904942025371773E1;
-  const double qd = ((((z + 2.485846490142306297962E1) * z + 1.650270098316988542046E2) * z +
-                      4.328810604912902668951E2) * z + 4.853903996359136964868E2) * z +
-                    1.945506571482613964425E2;
-  const double angle = y0 + ((xr * (z * p / qd) + xr) + more);
-  return 2.0 * angle * (D * inv);
-}
-inline float angle_factor(float s, float w) {
-  const bool big = s > 2.414213562373095f * w, mid = !big && s > 0.4142135623730950f * w;
-  const float y0 = big ? 1.5707963267948966f : (mid ? 0.7853981633974483f : 0.0f);
-  const float N = big ? -w : (mid ? s - w : s), D = big ? s : (mid ? s + w : w);
-  const float inv = 1.0f / (s * D);
-  const float xr = N * s * inv;  // N / D, in [-0.42, 0.42]
-  const float z = xr * xr;
-  const float angle = y0 + ((((8.05374449538e-2f * z - 1.38776856032e-1f) * z +
-                              1.99777106478e-1f) * z - 3.33329491539e-1f) * z * xr + xr);
-  return 2.0f * angle * (D * inv);
-}
-
-// cos(h) and sin(h)/h by their Taylor series, exact to rounding for |h| <= pi/4 (larger h
-// are redone with the library functions, lane by lane).
+// Horner sums of the series the eager path uses (quaternion.py): atan(t)/t in t^2 to t^20,
+// and cos h, sin(h)/h in h^2 to h^12. Only +, *, /, sqrt: every lane rounds the same way.
 template <typename T>
-inline void cos_sinc(T h, T& c, T& s) {
-  const T z = h * h;
-  c = (T)1 + z * ((T)-0.5 + z * ((T)(1.0 / 24) + z * ((T)(-1.0 / 720) + z * ((T)(1.0 / 40320) +
-      z * ((T)(-1.0 / 3628800) + z * ((T)(1.0 / 479001600) + z * ((T)(-1.0 / 87178291200.0) +
-      z * (T)(1.0 / 20922789888000.0))))))));
-  s = (T)1 + z * ((T)(-1.0 / 6) + z * ((T)(1.0 / 120) + z * ((T)(-1.0 / 5040) + z * ((T)(1.0 / 362880) +
-      z * ((T)(-1.0 / 39916800) + z * ((T)(1.0 / 6227020800.0) + z * ((T)(-1.0 / 1307674368000.0) +
-      z * (T)(1.0 / 355687428096000.0))))))));
+inline T atan_series(T z) {
+  T out = (T)(1.0 / 21);
+  const double c[10] = {-1.0 / 19, 1.0 / 17, -1.0 / 15, 1.0 / 13, -1.0 / 11,
+                        1.0 / 9, -1.0 / 7, 1.0 / 5, -1.0 / 3, 1.0};
+  for (int n = 0; n < 10; ++n) out = out * z + (T)c[n];
+  return out;
+}
+template <typename T>
+inline T cos_series(T z) {  // z = h^2
+  T out = (T)(1.0 / 479001600);
+  const double c[6] = {-1.0 / 3628800, 1.0 / 40320, -1.0 / 720, 1.0 / 24, -1.0 / 2, 1.0};
+  for (int n = 0; n < 6; ++n) out = out * z + (T)c[n];
+  return out;
+}
+template <typename T>
+inline T sinc_series(T z) {  // z = h^2
+  T out = (T)(1.0 / 6227020800.0);
+  const double c[6] = {-1.0 / 39916800, 1.0 / 362880, -1.0 / 5040, 1.0 / 120, -1.0 / 6, 1.0};
+  for (int n = 0; n < 6; ++n) out = out * z + (T)c[n];
+  return out;
 }
 
 template <typename T>
@@ -115,13 +95,22 @@ struct V3 { T x, y, z; };
 
 template <typename T>
 inline Q4<T> mul(const Q4<T>& a, const Q4<T>& b) {
-  return {a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
-          a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
-          a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
-          a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w};
+  // (aw bw - u.v, aw v + bw u + u x v), u = a's vector part, v = b's
+  return {a.w * b.w - ((a.x * b.x + a.y * b.y) + a.z * b.z),
+          (a.w * b.x + b.w * a.x) + (a.y * b.z - a.z * b.y),
+          (a.w * b.y + b.w * a.y) + (a.z * b.x - a.x * b.z),
+          (a.w * b.z + b.w * a.z) + (a.x * b.y - a.y * b.x)};
 }
 template <typename T>
 inline Q4<T> conj(const Q4<T>& a) { return {a.w, -a.x, -a.y, -a.z}; }
+template <typename T>
+inline V3<T> rotate_inverse(const Q4<T>& q, const V3<T>& v) {  // q* v q: v - w t + u x t
+  const T tx = (T)2 * (q.y * v.z - q.z * v.y);
+  const T ty = (T)2 * (q.z * v.x - q.x * v.z);
+  const T tz = (T)2 * (q.x * v.y - q.y * v.x);
+  return {(v.x - q.w * tx) + (q.y * tz - q.z * ty), (v.y - q.w * ty) + (q.z * tx - q.x * tz),
+          (v.z - q.w * tz) + (q.x * ty - q.y * tx)};
+}
 template <typename T>
 inline V3<T> rotate(const Q4<T>& q, const V3<T>& v) {
   const T tx = (T)2 * (q.y * v.z - q.z * v.y);
@@ -141,13 +130,21 @@ inline Q4<T> link_frame(const Q4<T>& q) {
   return {q.w * H + q.y * H, q.x * H + q.z * H, q.y * H - q.w * H, q.z * H - q.x * H};
 }
 
+// The rotation vector of a unit quaternion, as quaternion.to_rotation_vector: two half-angle
+// steps bring tan(phi/8) <= 0.199 into atan's series.
 template <typename T>
 inline V3<T> rotvec(const Q4<T>& q, T tiny) {
-  const T sign = q.w < (T)0 ? (T)-1 : (T)1;
-  const T w = q.w * sign;
-  T s2 = q.x * q.x + q.y * q.y + q.z * q.z;
-  s2 = s2 > tiny ? s2 : tiny;
-  const T factor = sign * angle_factor(std::sqrt(s2), w);
+  const T w = std::fabs(q.w);
+  const T s2 = (q.x * q.x + q.y * q.y) + q.z * q.z;
+  const T r = std::sqrt(s2 + w * w);
+  const T t1 = std::sqrt(s2) / (r + w);
+  const T g1 = (T)1 + std::sqrt((T)1 + t1 * t1);
+  const T t2 = t1 / g1;
+  const T g2 = (T)1 + std::sqrt((T)1 + t2 * t2);
+  const T t3 = t2 / g2;
+  const T rw = r + w;
+  const T factor = std::copysign((T)16 * atan_series(t3 * t3) / (((rw > tiny ? rw : tiny) * g1) * g2),
+                                 q.w);
   return {q.x * factor, q.y * factor, q.z * factor};
 }
 
@@ -354,14 +351,13 @@ struct Tile {
       const int64_t ia = a0 + e, ib = b0_ + e;
       const Q4<T> qa = link_frame<DAX>(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]});
       const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
-      const V3<T> dd = rotate(conj(qa), V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
+      const V3<T> dd = rotate_inverse(qa, V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
                                               X[2 * CN + ib] - X[2 * CN + ia]});
       const Q4<T> rel = mul(conj(qa), qb);
       T len2 = (dd.x * dd.x + dd.y * dd.y) + dd.z * dd.z;
       len2 = len2 > tiny ? len2 : tiny;
       const T len = std::sqrt(len2);
-      const T inv = (T)1 / len;
-      const T cx = dd.x * inv, cy = dd.y * inv, cz = dd.z * inv;
+      const T cx = dd.x / len, cy = dd.y / len, cz = dd.z / len;
       const T aw = (T)1 + cx, ay = cz, az = -cy;
       T n2 = ((aw * aw + (T)0 * (T)0) + ay * ay) + az * az;
       n2 = n2 > tiny ? n2 : tiny;
@@ -374,28 +370,30 @@ struct Tile {
       const T strain = ex / rest;
       const T Ee = E[e], se = sE[e];
       const T b2 = Ee * cb2, b3 = Ee * cb3, a2 = Ee * ca2;
-      V3<T> fa{Ee * area * strain, -b2 * (t1.z + t2.z), b2 * (t1.y + t2.y)};
-      V3<T> ma{a2 * (t2.x - t1.x), -b3 * ((T)2 * t1.y + t2.y), -b3 * ((T)2 * t1.z + t2.z)};
-      V3<T> mb{a2 * (t1.x - t2.x), -b3 * (t1.y + (T)2 * t2.y), -b3 * (t1.z + (T)2 * t2.z)};
-      V3<T> fb{-fa.x, -fa.y, -fa.z};
+      const T by = t1.y + t2.y, bz = t1.z + t2.z;  // bend = t1 + t2
+      const T fa_x = Ee * area * strain, fa_y = -b2 * bz, fa_z = b2 * by;
+      V3<T> ma{a2 * (t2.x - t1.x), -b3 * (t1.y + by), -b3 * (t1.z + bz)};
+      V3<T> mb{-ma.x, -b3 * (t2.y + by), -b3 * (t2.z + bz)};
+      // damping on the half-changes since the last step
       const T de = (T)0.5 * (ex - he[e]);
       const T r1x = (T)0.5 * (t1.x - h1[e]), r1y = (T)0.5 * (t1.y - h1[LA + e]),
               r1z = (T)0.5 * (t1.z - h1[2 * LA + e]);
       const T r2x = (T)0.5 * (t2.x - h2[e]), r2y = (T)0.5 * (t2.y - h2[LA + e]),
               r2z = (T)0.5 * (t2.z - h2[2 * LA + e]);
-      const T qb2 = se * sq_b2, qb3 = se * sq_b3, qa2 = se * sq_a2;
-      const T px = se * sq_a1 * de, py = -qb2 * (r1z + r2z), pz = qb2 * (r1y + r2y);
+      const T r12y = r1y + r2y, r12z = r1z + r2z;
+      const T qb2 = se * sq_b2, qb3 = se * sq_b3;
+      const T px = se * sq_a1 * de, py = -qb2 * r12z, pz = qb2 * r12y;
+      const T tw = se * sq_a2 * (r2x - r1x);
       const T Da = D[ia], Db = D[ib];
-      const T tw = qa2 * (r2x - r1x);
+      const V3<T> fb{-fa_x - Db * px, -fa_y - Db * py, -fa_z - Db * pz};
+      const V3<T> fa{fa_x + Da * px, fa_y + Da * py, fa_z + Da * pz};
       const T hA = (T)0.5 * Da, hB = (T)0.5 * Db;
-      fa.x = fa.x + Da * px; fa.y = fa.y + Da * py; fa.z = fa.z + Da * pz;
-      fb.x = fb.x - Db * px; fb.y = fb.y - Db * py; fb.z = fb.z - Db * pz;
       ma.x = ma.x - hA * -tw;
-      ma.y = ma.y - hA * (qb3 * ((T)2 * r1y + r2y));
-      ma.z = ma.z - hA * (qb3 * ((T)2 * r1z + r2z));
+      ma.y = ma.y - hA * (qb3 * (r1y + r12y));
+      ma.z = ma.z - hA * (qb3 * (r1z + r12z));
       mb.x = mb.x - hB * tw;
-      mb.y = mb.y - hB * (qb3 * (r1y + (T)2 * r2y));
-      mb.z = mb.z - hB * (qb3 * (r1z + (T)2 * r2z));
+      mb.y = mb.y - hB * (qb3 * (r2y + r12y));
+      mb.z = mb.z - hB * (qb3 * (r2z + r12z));
       // (A rotation matrix would save work here, but its 1 - 2 (y^2 + z^2) diagonal is not
       // exactly 0 for the axis frames, and the floor's static friction turns such 1e-16
       // leaks into visible differences from the eager path.)
@@ -515,8 +513,7 @@ struct Tile {
             *__restrict gr = gcr.data();
     T *__restrict tw = turn.data(), *__restrict tx = tw + CN, *__restrict ty = tx + CN,
       *__restrict tz = ty + CN;
-    int large = 0;
-#pragma omp simd reduction(| : large)
+#pragma omp simd
     for (int64_t e = 0; e < CN; ++e) {
       const T rate = (h[e] * mv[e]) / inertia;
       const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
@@ -524,21 +521,9 @@ struct Tile {
       const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
       w0[e] = nx; w1[e] = ny; w2[e] = nz;
       const T rx = nx * h[e], ry = ny * h[e], rz = nz * h[e];
-      const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
-      T cs, sn;
-      cos_sinc(half, cs, sn);
-      const T s = (T)0.5 * sn;
-      tw[e] = cs; tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
-      large |= !(half <= (T)0.78539816339744831) ? 1 : 0;
-    }
-    if (large) {  // big turns (or NaN): the library functions, element by element
-      for (int64_t e = 0; e < CN; ++e) {
-        const T rx = w0[e] * h[e], ry = w1[e] * h[e], rz = w2[e] * h[e];
-        const T half = (T)0.5 * std::sqrt((rx * rx + ry * ry) + rz * rz);
-        if (half <= (T)0.78539816339744831) continue;
-        const T s = (T)0.5 * (std::sin(half) / half);
-        tw[e] = std::cos(half); tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
-      }
+      const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
+      const T s = (T)0.5 * sinc_series(h2);
+      tw[e] = cos_series(h2); tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
     }
     T *__restrict q0 = q.data(), *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
       *__restrict q3 = q2 + CN;
@@ -546,10 +531,10 @@ struct Tile {
     for (int64_t e = 0; e < CN; ++e) {
       const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
       const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
-      const T rw = aw * bw - ax * bx - ay * by - az * bz;
-      const T rx = aw * bx + ax * bw + ay * bz - az * by;
-      const T ry = aw * by - ax * bz + ay * bw + az * bx;
-      const T rz = aw * bz + ax * by - ay * bx + az * bw;
+      const T rw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
+      const T rx = (aw * bx + bw * ax) + (ay * bz - az * by);
+      const T ry = (aw * by + bw * ay) + (az * bx - ax * bz);
+      const T rz = (aw * bz + bw * az) + (ax * by - ay * bx);
       T n2 = ((rw * rw + rx * rx) + ry * ry) + rz * rz;
       n2 = n2 > tiny ? n2 : tiny;
       const T inv = (T)1 / std::sqrt(n2);
@@ -647,7 +632,5 @@ void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal,
                               int64_t nsteps, int64_t b0, int64_t nb) {
   entry<double>(dims, p, scal, k0, nsteps, b0, nb);
 }
-// 2 atan2(s, w) / s as the kernel computes it, for the tests.
-double torchsoft_beam_angle_factor_f64(double s, double w) { return angle_factor(s, w); }
-float torchsoft_beam_angle_factor_f32(float s, float w) { return angle_factor(s, w); }
+
 }
