@@ -161,9 +161,9 @@ def test_float32_follows_float64():
 
 def test_beam_backends_are_checked():
     assert ts.SimConfig(model="beam", backend="auto").backend == "auto"
-    for backend in ("native", "triton"):
-        with pytest.raises(ValueError, match="^backend: .* for model='beam'.*'lattice'"):
-            ts.SimConfig(model="beam", backend=backend)
+    assert ts.SimConfig(model="beam", backend="native").backend == "native"
+    with pytest.raises(ValueError, match="^backend: 'triton' .* for model='beam'.*'lattice'"):
+        ts.SimConfig(model="beam", backend="triton")
     with pytest.raises(ValueError, match="^model:"):
         ts.SimConfig(model="springs")
     with pytest.raises(ValueError, match="^poisson_ratio:"):

@@ -1,0 +1,150 @@
+"""The beam model's fused CPU kernel against the eager tensor path (the reference)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+import torchsoft as ts
+from tests.physics.helpers import L, random_robots
+from torchsoft.physics.beam import collision, native
+from torchsoft.physics.beam import model as beam_model
+from torchsoft.physics.beam.model import BeamModel
+
+pytestmark = pytest.mark.skipif(not native.available(), reason="needs a C++ compiler")
+
+FIELDS = ("x", "v", "q", "w")
+
+
+def with_fixed(bots: ts.Robots) -> ts.Robots:
+    """The robots with the voxels of their lowest layer's first row clamped."""
+    fixed = torch.zeros_like(bots.material, dtype=torch.bool)
+    fixed[:, :, 0, 0] = bots.material[:, :, 0, 0] > 0
+    return dataclasses.replace(bots, fixed=fixed)
+
+
+def run_both(bots: ts.Robots, cfg: ts.SimConfig, calls: list[int]):
+    """Advance eager and native models by the same calls; yield both states after each."""
+    models = {b: BeamModel.build(bots, cfg.replace(backend=b)) for b in ("eager", "native")}
+    assert models["native"].backend == "native" and models["eager"].backend == "eager"
+    states = {b: m.rest_state() for b, m in models.items()}
+    frozen = torch.zeros(bots.batch_size, dtype=torch.bool)
+    frozen[-1] = True  # a diverged robot stands still in both
+    k = 0
+    for n in calls:
+        for b in states:
+            states[b] = models[b].advance(states[b], frozen, k, n)
+        k += n
+        yield states["eager"], states["native"]
+
+
+WORLDS = {
+    "floor": {},
+    "no-collision": {"self_collision": False},
+    "vacuum": {"floor": False, "gravity": (0.0, 0.0, 0.0)},
+    "no-floor-gravity": {"floor": False, "global_damping": 0.05},
+    "fixed": {"fixed": True},
+}
+
+
+@pytest.mark.parametrize("world", list(WORLDS))
+def test_native_equals_eager_in_float64(world):
+    changes = dict(WORLDS[world])
+    bots = random_robots(4, (3, 3, 3), seed=11, fill=0.8)
+    if changes.pop("fixed", False):
+        bots = with_fixed(bots)
+    # short settle, high frequency: the actuation starts within the run, and the robots'
+    # own ends (2 of them) fall inside a call
+    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.02, cycles=0.6,
+                       **changes)
+    ends = BeamModel.build(bots, cfg).end_steps
+    assert int(ends.min()) < 300 < int(ends.max()) + 60
+    for eager, fused in run_both(bots, cfg, [1, 30, 97, 250]):
+        for f in FIELDS:
+            a, b = getattr(eager, f), getattr(fused, f)
+            scale = float(a.abs().max()) + 1e-30
+            assert float((a - b).abs().max()) <= 1e-10 * scale, f
+    moved = (fused.x - BeamModel.build(bots, cfg).body.rest_x).abs().max()
+    assert float(moved) > 1e-3 * L  # the comparison saw motion
+
+
+def test_native_follows_eager_in_float32():
+    bots = random_robots(4, (3, 3, 3), seed=12, fill=0.8)
+    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.6)
+    for eager, fused in run_both(bots, cfg, [50, 250]):
+        assert fused.x.dtype == torch.float32
+        # contact switches (stick/slip) amplify rounding: agreement to 1% of a voxel
+        torch.testing.assert_close(fused.x, eager.x, rtol=0, atol=1e-2 * L)
+
+
+def test_simulate_native_equals_eager_with_events():
+    bots = random_robots(3, (3, 3, 2), seed=13, fill=0.9)
+    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.03, cycles=1.0,
+                       check_every=100)
+    eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=70)
+    fused = ts.simulate(bots, cfg.replace(backend="native"), record_every=70)
+    assert len(set(fused.steps.tolist())) == 3
+    torch.testing.assert_close(fused.fitness, eager.fitness, rtol=0, atol=1e-9)
+    torch.testing.assert_close(fused.trace.positions, eager.trace.positions, rtol=0,
+                               atol=1e-10 * L)
+    torch.testing.assert_close(fused.trace.orientations, eager.trace.orientations, rtol=0,
+                               atol=1e-9)
+
+
+def test_a_robot_is_bit_identical_alone_and_in_a_large_batch():
+    crowd = random_robots(70, (3, 3, 3), seed=14, fill=0.8)  # more than two tiles
+    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.3)
+    for dtype in ("float32", "float64"):
+        together = ts.simulate(crowd, cfg.replace(dtype=dtype, backend="native"))
+        for b in (0, 41, 69):
+            alone = ts.simulate(crowd[b], cfg.replace(dtype=dtype, backend="native"))
+            assert torch.equal(alone.fitness, together.fitness[b:b + 1])
+            assert torch.equal(alone.voxel_centers.nan_to_num(),
+                               together.voxel_centers[b:b + 1].nan_to_num())
+
+
+def test_the_near_lists_are_the_eager_ones_while_a_body_folds():
+    # A hairpin (as in test_beam_collision) folds onto itself: pairs come near, and the
+    # kernel's far lists go stale and are rebuilt on the way.
+    material = torch.zeros(2, 7, 1, 3, dtype=torch.long)
+    material[:, :, 0, 0] = 1
+    material[:, :, 0, 2] = 1
+    material[:, 0, 0, 1] = 1
+    bots = ts.Robots(material=material, phase=torch.zeros(material.shape, dtype=torch.float64),
+                     frequency=torch.tensor([2.0, 3.0], dtype=torch.float64))
+    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.4, cycles=0.0,
+                       backend="native")
+    model = BeamModel.build(bots, cfg)
+    state = model.rest_state()
+    frozen = torch.zeros(2, dtype=torch.bool)
+    sizes = []
+    for k in range(0, 900, 10):  # each call's list was built from the state it started at
+        before = state.x.clone()
+        state = model.advance(state, frozen, k, 10)
+        eager = collision.near_list(model.pairs, before, cfg)
+        count = model._native._count
+        assert torch.equal(count, eager.valid.sum(0).int())
+        slots = model._native._near[:eager.first.shape[0]].long()
+        kernel_first = torch.gather(model.pairs.first, 0, slots)
+        kernel_second = torch.gather(model.pairs.second, 0, slots)
+        assert torch.equal(torch.where(eager.valid, kernel_first, -1),
+                           torch.where(eager.valid, eager.first, -1))
+        assert torch.equal(torch.where(eager.valid, kernel_second, -1),
+                           torch.where(eager.valid, eager.second, -1))
+        sizes.append(int(count.max()))
+    assert max(sizes) > sizes[0]  # more pairs came within the watch radius as it folded
+
+
+def test_auto_falls_back_to_eager_with_a_warning_when_the_kernel_does_not_build(monkeypatch):
+    monkeypatch.setattr(native, "available", lambda: False)
+    beam_model._warn_fallback.cache_clear()
+    bots = random_robots(1, (2, 2, 2), seed=15, fill=1.0)
+    with pytest.warns(RuntimeWarning, match="native CPU kernel did not build"):
+        res = ts.simulate(bots, ts.SimConfig(model="beam", settle_time=0.01, cycles=0.1))
+    assert bool(torch.isfinite(res.fitness).all())
+    assert BeamModel.build(bots, ts.SimConfig(model="beam")).backend == "eager"
+    with pytest.raises(ValueError, match="^backend: 'native' needs a C\\+\\+ compiler"):
+        ts.simulate(bots, ts.SimConfig(model="beam", backend="native"))
+    beam_model._warn_fallback.cache_clear()
