@@ -148,3 +148,13 @@ def test_auto_falls_back_to_eager_with_a_warning_when_the_kernel_does_not_build(
     with pytest.raises(ValueError, match="^backend: 'native' needs a C\\+\\+ compiler"):
         ts.simulate(bots, ts.SimConfig(model="beam", backend="native"))
     beam_model._warn_fallback.cache_clear()
+
+
+def test_the_kernel_finds_the_same_candidate_pairs_as_the_tensor_search():
+    bots = ts.Robots.cat([random_robots(5, (4, 3, 3), seed=16, fill=0.7),
+                          random_robots(1, (4, 3, 3), seed=17, fill=0.0)])  # one empty
+    cfg = ts.SimConfig(model="beam")
+    ours, reference = native.candidate_pairs(bots, cfg), collision.candidate_pairs(bots, cfg)
+    assert int(reference.valid.sum()) > 0
+    for f in dataclasses.fields(reference):
+        assert torch.equal(getattr(ours, f.name), getattr(reference, f.name)), f.name

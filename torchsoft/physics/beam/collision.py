@@ -109,7 +109,7 @@ def _dilate(reach: Tensor, present: Tensor) -> Tensor:
 
 def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
     """Surface-voxel pairs farther apart than LINK_DEPTH links, per robot."""
-    dev, dt_ = cfg.torch_device, cfg.torch_dtype
+    dev = cfg.torch_device
     material = robots.material.to(dev).permute(1, 2, 3, 0)  # [X, Y, Z, B]
     X, Y, Z, B = material.shape
     present = material > 0
@@ -144,7 +144,15 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
         torch.zeros((0, B), dtype=torch.long, device=dev),
         torch.zeros((0, B), dtype=torch.bool, device=dev))
     first, second = padded_index[slot // N], padded_index[slot % N]
+    return pair_terms(robots, cfg, first, second, valid)
 
+
+def pair_terms(robots: Robots, cfg: SimConfig, first: Tensor, second: Tensor,
+               valid: Tensor) -> CollisionPairs:
+    """The candidate pairs (first, second, valid: [P, B]) with their stiffness and damping."""
+    dev, dt_ = cfg.torch_device, cfg.torch_dtype
+    material = robots.material.to(dev).permute(1, 2, 3, 0)  # [X, Y, Z, B]
+    present = material > 0
     L = cfg.voxel_size
     cell_E = pad_high(torch.where(material == HARD, cfg.hard_modulus, cfg.youngs_modulus)
                       .to(dt_) * present).flatten(0, 2)  # [N1, B]

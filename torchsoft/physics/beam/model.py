@@ -65,8 +65,12 @@ class BeamModel:
     @staticmethod
     def build(robots: Robots, cfg: SimConfig) -> BeamModel:
         body = build_body(robots, cfg)
-        pairs = collision.candidate_pairs(robots, cfg) if cfg.self_collision else None
-        return BeamModel(body, cfg, pairs, resolve_backend(cfg))
+        backend = resolve_backend(cfg)
+        pairs = None
+        if cfg.self_collision:
+            find = native.candidate_pairs if backend == "native" else collision.candidate_pairs
+            pairs = find(robots, cfg)
+        return BeamModel(body, cfg, pairs, backend)
 
     # -- per-robot schedule ----------------------------------------------------------------
     @property

@@ -21,6 +21,7 @@ from torchsoft.physics.beam.body import BeamBody
 from torchsoft.physics.beam.links import LinkTerms
 from torchsoft.physics.beam.step import BeamState
 from torchsoft.physics.config import SimConfig
+from torchsoft.physics.robots import Robots
 
 SOURCE = Path(__file__).with_name("native_step.cpp")
 
@@ -35,11 +36,38 @@ def library() -> ctypes.CDLL | None:
         fn = getattr(lib, name)
         fn.argtypes = cpu_kernel.STEP_ARGS
         fn.restype = None
+    fn = lib.torchsoft_beam_candidates
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
+                   ctypes.c_void_p, ctypes.c_void_p]
+    fn.restype = ctypes.c_int64
     return lib
 
 
 def available() -> bool:
     return library() is not None
+
+
+def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
+    """collision.candidate_pairs by a breadth-first search per surface voxel in C++ (the
+    same pairs in the same order; the tensor version's [N, N] reach sets cost seconds per
+    batch at R=10)."""
+    lib = library()
+    material = robots.material.cpu().permute(1, 2, 3, 0)  # [X, Y, Z, B]
+    X, Y, Z, B = material.shape
+    present = (material > 0).to(torch.uint8).contiguous()
+    dims = (ctypes.c_int64 * 4)(X, Y, Z, B)
+    fn = lib.torchsoft_beam_candidates
+    depth = collision.LINK_DEPTH
+    counts = [fn(dims, present.data_ptr(), b, depth, None, None) for b in range(B)]
+    P = max(counts, default=0)
+    first = torch.zeros((B, P), dtype=torch.int32)
+    second = torch.zeros((B, P), dtype=torch.int32)
+    for b in range(B):
+        fn(dims, present.data_ptr(), b, depth, first[b].data_ptr(), second[b].data_ptr())
+    valid = torch.arange(P).view(1, P) < torch.tensor(counts, dtype=torch.long).view(B, 1)
+    dev = cfg.torch_device
+    return collision.pair_terms(robots, cfg, first.T.long().contiguous().to(dev),
+                                second.T.long().contiguous().to(dev), valid.T.contiguous().to(dev))
 
 
 class NativeStepper:

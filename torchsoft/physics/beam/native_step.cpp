@@ -634,3 +634,59 @@ void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal,
 }
 
 }
+
+// Self-collision candidates of one robot (as collision.candidate_pairs): pairs i < j of
+// surface voxels (flat indices into the unpadded [X][Y][Z] grid) more than `depth` links
+// apart through the body, in (i, j) order, written as padded-cell indices. Returns their
+// number; with first == nullptr only counts.
+extern "C" int64_t torchsoft_beam_candidates(const int64_t* dims, const uint8_t* present,
+                                             int64_t b, int64_t depth, int32_t* first,
+                                             int32_t* second) {
+  const int64_t X = dims[0], Y = dims[1], Z = dims[2], B = dims[3], N = X * Y * Z;
+  auto in = [&](int64_t x, int64_t y, int64_t z) {
+    return x >= 0 && y >= 0 && z >= 0 && x < X && y < Y && z < Z &&
+           present[((x * Y + y) * Z + z) * B + b];
+  };
+  static const int step[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  std::vector<uint8_t> surface(N, 0);
+  for (int64_t x = 0; x < X; ++x)
+    for (int64_t y = 0; y < Y; ++y)
+      for (int64_t z = 0; z < Z; ++z) {
+        if (!in(x, y, z)) continue;
+        bool inner = true;
+        for (const auto& s : step) inner = inner && in(x + s[0], y + s[1], z + s[2]);
+        surface[(x * Y + y) * Z + z] = !inner;
+      }
+  std::vector<int8_t> dist(N, -1);
+  std::vector<int64_t> frontier, next, seen;
+  int64_t count = 0;
+  for (int64_t i = 0; i < N; ++i) {
+    if (!surface[i]) continue;
+    frontier.assign(1, i); seen.assign(1, i); dist[i] = 0;
+    for (int64_t d = 1; d <= depth && !frontier.empty(); ++d) {
+      next.clear();
+      for (const int64_t c : frontier) {
+        const int64_t x = c / (Y * Z), y = (c / Z) % Y, z = c % Z;
+        for (const auto& s : step) {
+          if (!in(x + s[0], y + s[1], z + s[2])) continue;
+          const int64_t n = ((x + s[0]) * Y + y + s[1]) * Z + z + s[2];
+          if (dist[n] >= 0) continue;
+          dist[n] = (int8_t)d; next.push_back(n); seen.push_back(n);
+        }
+      }
+      frontier.swap(next);
+    }
+    for (int64_t j = i + 1; j < N; ++j) {
+      if (!surface[j] || dist[j] >= 0) continue;
+      if (first != nullptr) {
+        auto padded = [&](int64_t c) {
+          return (int32_t)(((c / (Y * Z)) * (Y + 1) + (c / Z) % Y) * (Z + 1) + c % Z);
+        };
+        first[count] = padded(i); second[count] = padded(j);
+      }
+      ++count;
+    }
+    for (const int64_t c : seen) dist[c] = -1;
+  }
+  return count;
+}
