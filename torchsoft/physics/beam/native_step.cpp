@@ -1,0 +1,692 @@
+// Fused multi-step kernel of the beam model: the same physics as step.py, links.py and
+// collision.py (the eager path is the reference; docs/beam.md).
+//
+// The batch is cut into tiles of robots. A call copies one tile's state and fields into
+// local buffers laid out [field][cell or link][robot], steps it many times while it stays
+// in cache, and copies the state back. In that layout a row of links along z, for all the
+// tile's robots, is one contiguous run: each link axis is one long vector loop per (x, y)
+// row, SIMD across robots, with no gathers. Self-collision keeps a per-robot near list
+// [slot][robot] (rebuilt every `rebuild` steps, as the eager path does), processed slot by
+// slot with a vector gather across robots: each lane touches only its own robot's cells.
+//
+// Every robot runs the same IEEE arithmetic in the same order whatever tile or SIMD lane it
+// lands in (no fast-math, no FMA contraction; atan, sin and cos are polynomials evaluated
+// the same way in every lane), so its result does not depend on the rest of the batch.
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+namespace {
+
+struct Dims {
+  int64_t X, Y, Z, B, P;  // grid, batch, candidate pairs per robot (padded)
+  int64_t CY() const { return Y + 1; }
+  int64_t CZ() const { return Z + 1; }
+  int64_t cells() const { return (X + 1) * (Y + 1) * (Z + 1); }
+  int64_t links() const { return X * Y * Z; }
+  int64_t cell(int64_t i, int64_t j, int64_t k) const { return (i * (Y + 1) + j) * (Z + 1) + k; }
+};
+
+template <typename T>
+struct Args {
+  Dims d;
+  // state, in and out: cells [C][B], links [NL][B]
+  T *x, *v, *q, *w;        // [3|4][C][B]
+  uint8_t* stat;           // [C][B]
+  T *ext, *rot_a, *rot_b;  // [3][NL][B], [3][3][NL][B], [3][3][NL][B]
+  int32_t *near, *near_count;  // [P][B] candidate slots of each robot's near list, [B]
+  // fields
+  const T *link_E, *link_sE;                                          // [3][NL][B]
+  const T *damp, *gc, *gcr, *fk, *fc, *amp, *sph, *cph, *movable;     // [C][B]
+  const uint8_t* present;                                             // [C][B]
+  const int32_t *c_first, *c_second;                                  // [P][B]
+  const T *c_k, *c_c;                                                 // [P][B]
+  const uint8_t* c_valid;                                             // [P][B]
+  const double *dt64, *freq;  // [B]
+  const int64_t* end_steps;   // [B]
+  const uint8_t* frozen;      // [B]
+  double settle;
+  T L, gx, gy, gz, mu_s, mu_d, m, inertia;
+  T area, a2, b2, b3, sq_a1, sq_a2, sq_b2, sq_b3;
+  T watch2, far2, moved2, envelope;
+  bool floor, collide, fresh;  // fresh: build the near list at the first step
+  int64_t rebuild;
+};
+
+template <typename T>
+void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * nb, src + r * B + b0, sizeof(T) * nb);
+}
+template <typename T>
+void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * nb, sizeof(T) * nb);
+}
+
+// Horner sums of the series the eager path uses (quaternion.py): atan(t)/t in t^2 to t^20,
+// and cos h, sin(h)/h in h^2 to h^12. Only +, *, /, sqrt: every lane rounds the same way.
+template <typename T>
+inline T atan_series(T z) {
+  T out = (T)(1.0 / 21);
+  const double c[10] = {-1.0 / 19, 1.0 / 17, -1.0 / 15, 1.0 / 13, -1.0 / 11,
+                        1.0 / 9, -1.0 / 7, 1.0 / 5, -1.0 / 3, 1.0};
+  for (int n = 0; n < 10; ++n) out = out * z + (T)c[n];
+  return out;
+}
+template <typename T>
+inline T cos_series(T z) {  // z = h^2
+  T out = (T)(1.0 / 479001600);
+  const double c[6] = {-1.0 / 3628800, 1.0 / 40320, -1.0 / 720, 1.0 / 24, -1.0 / 2, 1.0};
+  for (int n = 0; n < 6; ++n) out = out * z + (T)c[n];
+  return out;
+}
+template <typename T>
+inline T sinc_series(T z) {  // z = h^2
+  T out = (T)(1.0 / 6227020800.0);
+  const double c[6] = {-1.0 / 39916800, 1.0 / 362880, -1.0 / 5040, 1.0 / 120, -1.0 / 6, 1.0};
+  for (int n = 0; n < 6; ++n) out = out * z + (T)c[n];
+  return out;
+}
+
+template <typename T>
+struct Q4 { T w, x, y, z; };
+template <typename T>
+struct V3 { T x, y, z; };
+
+template <typename T>
+inline Q4<T> mul(const Q4<T>& a, const Q4<T>& b) {
+  // (aw bw - u.v, aw v + bw u + u x v), u = a's vector part, v = b's
+  return {a.w * b.w - ((a.x * b.x + a.y * b.y) + a.z * b.z),
+          (a.w * b.x + b.w * a.x) + (a.y * b.z - a.z * b.y),
+          (a.w * b.y + b.w * a.y) + (a.z * b.x - a.x * b.z),
+          (a.w * b.z + b.w * a.z) + (a.x * b.y - a.y * b.x)};
+}
+template <typename T>
+inline Q4<T> conj(const Q4<T>& a) { return {a.w, -a.x, -a.y, -a.z}; }
+template <typename T>
+inline V3<T> rotate_inverse(const Q4<T>& q, const V3<T>& v) {  // q* v q: v - w t + u x t
+  const T tx = (T)2 * (q.y * v.z - q.z * v.y);
+  const T ty = (T)2 * (q.z * v.x - q.x * v.z);
+  const T tz = (T)2 * (q.x * v.y - q.y * v.x);
+  return {(v.x - q.w * tx) + (q.y * tz - q.z * ty), (v.y - q.w * ty) + (q.z * tx - q.x * tz),
+          (v.z - q.w * tz) + (q.x * ty - q.y * tx)};
+}
+template <typename T>
+inline V3<T> rotate(const Q4<T>& q, const V3<T>& v) {
+  const T tx = (T)2 * (q.y * v.z - q.z * v.y);
+  const T ty = (T)2 * (q.z * v.x - q.x * v.z);
+  const T tz = (T)2 * (q.x * v.y - q.y * v.x);
+  return {v.x + q.w * tx + (q.y * tz - q.z * ty), v.y + q.w * ty + (q.z * tx - q.x * tz),
+          v.z + q.w * tz + (q.x * ty - q.y * tx)};
+}
+// q P_d, P_d the link axis frame (identity; +90 deg about z; -90 deg about y): the Hamilton
+// product with P_d's zeros dropped, the remaining terms in the product's order.
+template <int DAX, typename T>
+inline Q4<T> link_frame(const Q4<T>& q) {
+  const T H = (T)0.70710678118654752440;
+  if (DAX == 0) return q;
+  if (DAX == 1)
+    return {q.w * H - q.z * H, q.x * H + q.y * H, q.y * H - q.x * H, q.w * H + q.z * H};
+  return {q.w * H + q.y * H, q.x * H + q.z * H, q.y * H - q.w * H, q.z * H - q.x * H};
+}
+
+// The rotation vector of a unit quaternion, as quaternion.to_rotation_vector: two half-angle
+// steps bring tan(phi/8) <= 0.199 into atan's series.
+template <typename T>
+inline V3<T> rotvec(const Q4<T>& q, T tiny) {
+  const T w = std::fabs(q.w);
+  const T s2 = (q.x * q.x + q.y * q.y) + q.z * q.z;
+  const T r = std::sqrt(s2 + w * w);
+  const T t1 = std::sqrt(s2) / (r + w);
+  const T g1 = (T)1 + std::sqrt((T)1 + t1 * t1);
+  const T t2 = t1 / g1;
+  const T g2 = (T)1 + std::sqrt((T)1 + t2 * t2);
+  const T t3 = t2 / g2;
+  const T rw = r + w;
+  const T factor = std::copysign((T)16 * atan_series(t3 * t3) / (((rw > tiny ? rw : tiny) * g1) * g2),
+                                 q.w);
+  return {q.x * factor, q.y * factor, q.z * factor};
+}
+
+template <typename T>
+struct Tile {
+  const Args<T>& a;
+  int64_t b0, nb, C, NL, P;
+  std::vector<T> x, v, q, w, ext, ra, rb;  // state
+  std::vector<uint8_t> stat, present;
+  std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
+  std::vector<T> size, force, moment, contact, link;                  // per step
+  std::vector<T> dt, hc, sinc, cosc, act, turn;
+  std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
+  std::vector<T> ck, cc, nk, nc;
+  std::vector<uint8_t> cv, far_ok;
+  std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
+  std::vector<T> xref;
+  std::vector<int32_t> ref;
+  // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
+  // the others give exactly zero (their slots in `link` stay zero) and are skipped.
+  struct Run { int d; int64_t i, j, k_lo, k_hi; };
+  std::vector<Run> runs;
+
+  Tile(const Args<T>& args, int64_t b0_, int64_t nb_) : a(args), b0(b0_), nb(nb_) {
+    const Dims& d = a.d;
+    C = d.cells(); NL = d.links(); P = d.P;
+    const int64_t B = d.B;
+    auto load = [&](std::vector<T>& dst, const T* src, int64_t rows) {
+      dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, nb);
+    };
+    load(x, a.x, 3 * C); load(v, a.v, 3 * C); load(q, a.q, 4 * C); load(w, a.w, 3 * C);
+    load(ext, a.ext, 3 * NL); load(ra, a.rot_a, 9 * NL); load(rb, a.rot_b, 9 * NL);
+    stat.resize(C * nb); gather(a.stat, stat.data(), C, B, b0, nb);
+    present.resize(C * nb); gather(a.present, present.data(), C, B, b0, nb);
+    load(lE, a.link_E, 3 * NL); load(lsE, a.link_sE, 3 * NL);
+    load(damp, a.damp, C); load(gc, a.gc, C); load(gcr, a.gcr, C); load(fk, a.fk, C);
+    load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
+    load(mov, a.movable, C);
+    size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
+    link.assign(12 * 3 * NL * nb, (T)0); turn.resize(4 * C * nb);
+    for (int dd = 0; dd < 3; ++dd)
+      for (int64_t i = 0; i < d.X; ++i)
+        for (int64_t j = 0; j < d.Y; ++j) {
+          int64_t k_lo = d.Z, k_hi = 0;
+          for (int64_t k = 0; k < d.Z; ++k) {
+            const T* e = lE.data() + (dd * NL + (i * d.Y + j) * d.Z + k) * nb;
+            bool any = false;
+            for (int64_t b = 0; b < nb; ++b) any = any || e[b] > (T)0;
+            if (any) { k_lo = k < k_lo ? k : k_lo; k_hi = k + 1; }
+          }
+          if (k_lo < k_hi) runs.push_back({dd, i, j, k_lo, k_hi});
+        }
+    dt.resize(nb); hc.resize(C * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    if (a.collide && P > 0) {
+      cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, nb);
+      cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, nb);
+      load(ck, a.c_k, P); load(cc, a.c_c, P);
+      cv.resize(P * nb); gather(a.c_valid, cv.data(), P, B, b0, nb);
+      contact.resize(3 * C * nb);
+      near.resize(P * nb); gather(a.near, near.data(), P, B, b0, nb);
+      count.assign(a.near_count + b0, a.near_count + b0 + nb);
+      nf.resize(P * nb); ns.resize(P * nb); nk.resize(P * nb); nc.resize(P * nb);
+      expand_near();
+      far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
+      ref.assign(cf.begin(), cf.begin() + nb);  // each robot's first candidate voxel
+    }
+  }
+
+  void store() {
+    const int64_t B = a.d.B;
+    scatter(x.data(), a.x, 3 * C, B, b0, nb); scatter(v.data(), a.v, 3 * C, B, b0, nb);
+    scatter(q.data(), a.q, 4 * C, B, b0, nb); scatter(w.data(), a.w, 3 * C, B, b0, nb);
+    scatter(stat.data(), a.stat, C, B, b0, nb);
+    scatter(ext.data(), a.ext, 3 * NL, B, b0, nb);
+    scatter(ra.data(), a.rot_a, 9 * NL, B, b0, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, nb);
+    if (!near.empty()) {
+      scatter(near.data(), a.near, P, B, b0, nb);
+      std::memcpy(a.near_count + b0, count.data(), sizeof(int32_t) * nb);
+    }
+  }
+
+  // The near list's entries (cells, k, c) from its candidate slots.
+  void expand_near() {
+    for (int64_t s = 0; s < P; ++s) {
+      const int64_t o = s * nb;
+      for (int64_t b = 0; b < nb; ++b) {
+        const int64_t p = (int64_t)near[o + b] * nb + b;
+        nf[o + b] = cf[p]; ns[o + b] = cs[p]; nk[o + b] = ck[p]; nc[o + b] = cc[p];
+      }
+    }
+  }
+
+  // The candidates whose centres lie within the watch radius, in candidate order: exactly
+  // the eager near list. Scanning every candidate (10^5 per robot at 10^3 voxels) each
+  // rebuild would dominate the step, so each robot keeps a "far" list, the candidates
+  // within watch + 1 L when it was made, and filters only that while no voxel has moved
+  // 0.45 L relative to a reference voxel since: a pair outside the far list is then still
+  // more than watch + 1 L - 2 * 0.45 L away, so it cannot be near. A robot's lists depend
+  // on its own state only.
+  void rebuild_near() {
+    const int64_t CN = C * nb;
+    const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
+    const T watch2 = a.watch2, far2 = a.far2, moved2 = a.moved2;
+    // the largest displacement relative to the reference voxel, per robot
+    std::vector<T> ux(nb), uy(nb), uz(nb), worst(nb, (T)0);
+    for (int64_t b = 0; b < nb; ++b) {
+      const int64_t r = (int64_t)ref[b] * nb + b;
+      ux[b] = X0[r] - xref[r]; uy[b] = X1[r] - xref[CN + r]; uz[b] = X2[r] - xref[2 * CN + r];
+    }
+    for (int64_t c = 0; c < C; ++c) {
+      const int64_t o = c * nb;
+      const uint8_t* pr = present.data() + o;
+#pragma omp simd
+      for (int64_t b = 0; b < nb; ++b) {
+        const T dx = (X0[o + b] - xref[o + b]) - ux[b];
+        const T dy = (X1[o + b] - xref[CN + o + b]) - uy[b];
+        const T dz = (X2[o + b] - xref[2 * CN + o + b]) - uz[b];
+        const T m = pr[b] ? (dx * dx + dy * dy) + dz * dz : (T)0;
+        worst[b] = m > worst[b] ? m : worst[b];
+      }
+    }
+    for (int64_t b = 0; b < nb; ++b) {
+      auto dist2 = [&](int64_t p) {
+        const int64_t ia = (int64_t)cf[p * nb + b] * nb + b, ib = (int64_t)cs[p * nb + b] * nb + b;
+        const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
+        return (dx * dx + dy * dy) + dz * dz;
+      };
+      if (!far_ok[b] || !(worst[b] <= moved2)) {  // (NaN positions rescan too)
+        far[b].clear();
+        for (int64_t p = 0; p < P; ++p)
+          if (cv[p * nb + b] && dist2(p) < far2) far[b].push_back((int32_t)p);
+        for (int64_t c = 0; c < 3 * C; ++c) xref[c * nb + b] = x[c * nb + b];
+        far_ok[b] = 1;
+      }
+      int32_t n = 0;
+      for (const int32_t p : far[b]) {
+        if (!(dist2(p) < watch2)) continue;
+        const int64_t o = (int64_t)n * nb + b, q_ = (int64_t)p * nb + b;
+        near[o] = p; nf[o] = cf[q_]; ns[o] = cs[q_]; nk[o] = ck[q_]; nc[o] = cc[q_];
+        ++n;
+      }
+      count[b] = n;
+    }
+  }
+
+  void contacts() {
+    std::fill(contact.begin(), contact.end(), (T)0);
+    int32_t most = 0;
+    for (int64_t b = 0; b < nb; ++b) most = count[b] > most ? count[b] : most;
+    const int64_t CN = C * nb;
+    const T *X0 = x.data(), *V0 = v.data(), *S = size.data();
+    const T envelope = a.envelope;
+    T* F0 = contact.data();
+    const int32_t* cnt = count.data();
+    for (int64_t s = 0; s < most; ++s) {
+      const int64_t o = s * nb;
+      const int32_t *f = nf.data() + o, *sc = ns.data() + o;
+      const T *kk = nk.data() + o, *cc_ = nc.data() + o;
+#pragma omp simd
+      for (int64_t b = 0; b < nb; ++b) {
+        // Every lane loads (slots past a robot's count hold valid stale cells); only the
+        // robot's own entries store.
+        const int64_t ia = (int64_t)f[b] * nb + b, ib = (int64_t)sc[b] * nb + b;
+        const T dx = X0[ib] - X0[ia], dy = X0[CN + ib] - X0[CN + ia],
+                dz = X0[2 * CN + ib] - X0[2 * CN + ia];
+        const T r = std::sqrt((dx * dx + dy * dy) + dz * dz);
+        const T overlap = envelope * (S[ia] + S[ib]) - r;
+        const T rr = r > (T)1e-30 ? r : (T)1e-30;
+        const T ux = dx / rr, uy = dy / rr, uz = dz / rr;
+        const T approach = ((V0[ia] - V0[ib]) * ux + (V0[CN + ia] - V0[CN + ib]) * uy) +
+                           (V0[2 * CN + ia] - V0[2 * CN + ib]) * uz;
+        const T mag = kk[b] * overlap + cc_[b] * approach;
+        const T fx = ux * mag, fy = uy * mag, fz = uz * mag;
+        const T bx = F0[ib], by = F0[CN + ib], bz = F0[2 * CN + ib];
+        const T ax = F0[ia], ay = F0[CN + ia], az = F0[2 * CN + ia];
+        if (s < cnt[b] && overlap > (T)0) {
+          F0[ib] = bx + fx; F0[CN + ib] = by + fy; F0[2 * CN + ib] = bz + fz;
+          F0[ia] = ax - fx; F0[CN + ia] = ay - fy; F0[2 * CN + ia] = az - fz;
+        }
+      }
+    }
+  }
+
+  // One link axis over one row of Z links for all robots: forces, moments, history.
+  template <int DAX>
+  void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
+    const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
+    const int64_t lo = DAX * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
+    const int64_t a0 = ca * nb, b0_ = ca * nb + cb_off;
+    const T *__restrict X = x.data(), *__restrict Qd = q.data(), *__restrict S = size.data(),
+            *__restrict D = damp.data();
+    const T *__restrict E = lE.data() + lo, *__restrict sE = lsE.data() + lo;
+    T *__restrict he = ext.data() + lo, *__restrict h1 = ra.data() + lo,
+      *__restrict h2 = rb.data() + lo;
+    T* __restrict out = link.data() + lo;  // 12 fields, stride LA
+    const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
+    const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
+            sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
+    const int64_t e0 = k_lo * nb, e1 = k_hi * nb;
+    // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
+    // into arrays and then gives up on the float version.
+#pragma GCC ivdep
+    for (int64_t e = e0; e < e1; ++e) {
+      const int64_t ia = a0 + e, ib = b0_ + e;
+      const Q4<T> qa = link_frame<DAX>(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]});
+      const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
+      const V3<T> dd = rotate_inverse(qa, V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
+                                              X[2 * CN + ib] - X[2 * CN + ia]});
+      const Q4<T> rel = mul(conj(qa), qb);
+      T len2 = (dd.x * dd.x + dd.y * dd.y) + dd.z * dd.z;
+      len2 = len2 > tiny ? len2 : tiny;
+      const T len = std::sqrt(len2);
+      const T cx = dd.x / len, cy = dd.y / len, cz = dd.z / len;
+      const T aw = (T)1 + cx, ay = cz, az = -cy;
+      T n2 = ((aw * aw + (T)0 * (T)0) + ay * ay) + az * az;
+      n2 = n2 > tiny ? n2 : tiny;
+      const T ni = (T)1 / std::sqrt(n2);
+      const Q4<T> al{aw * ni, (T)0 * ni, ay * ni, az * ni};
+      const V3<T> t1 = rotvec(al, tiny);
+      const V3<T> t2 = rotvec(mul(al, rel), tiny);
+      const T rest = halfL * (S[ia] + S[ib]);
+      const T ex = len - rest;
+      const T strain = ex / rest;
+      const T Ee = E[e], se = sE[e];
+      const T b2 = Ee * cb2, b3 = Ee * cb3, a2 = Ee * ca2;
+      const T by = t1.y + t2.y, bz = t1.z + t2.z;  // bend = t1 + t2
+      const T fa_x = Ee * area * strain, fa_y = -b2 * bz, fa_z = b2 * by;
+      V3<T> ma{a2 * (t2.x - t1.x), -b3 * (t1.y + by), -b3 * (t1.z + bz)};
+      V3<T> mb{-ma.x, -b3 * (t2.y + by), -b3 * (t2.z + bz)};
+      // damping on the half-changes since the last step
+      const T de = (T)0.5 * (ex - he[e]);
+      const T r1x = (T)0.5 * (t1.x - h1[e]), r1y = (T)0.5 * (t1.y - h1[LA + e]),
+              r1z = (T)0.5 * (t1.z - h1[2 * LA + e]);
+      const T r2x = (T)0.5 * (t2.x - h2[e]), r2y = (T)0.5 * (t2.y - h2[LA + e]),
+              r2z = (T)0.5 * (t2.z - h2[2 * LA + e]);
+      const T r12y = r1y + r2y, r12z = r1z + r2z;
+      const T qb2 = se * sq_b2, qb3 = se * sq_b3;
+      const T px = se * sq_a1 * de, py = -qb2 * r12z, pz = qb2 * r12y;
+      const T tw = se * sq_a2 * (r2x - r1x);
+      const T Da = D[ia], Db = D[ib];
+      const V3<T> fb{-fa_x - Db * px, -fa_y - Db * py, -fa_z - Db * pz};
+      const V3<T> fa{fa_x + Da * px, fa_y + Da * py, fa_z + Da * pz};
+      const T hA = (T)0.5 * Da, hB = (T)0.5 * Db;
+      ma.x = ma.x - hA * -tw;
+      ma.y = ma.y - hA * (qb3 * (r1y + r12y));
+      ma.z = ma.z - hA * (qb3 * (r1z + r12z));
+      mb.x = mb.x - hB * tw;
+      mb.y = mb.y - hB * (qb3 * (r2y + r12y));
+      mb.z = mb.z - hB * (qb3 * (r2z + r12z));
+      // (A rotation matrix would save work here, but its 1 - 2 (y^2 + z^2) diagonal is not
+      // exactly 0 for the axis frames, and the floor's static friction turns such 1e-16
+      // leaks into visible differences from the eager path.)
+      const Q4<T> world = mul(qa, conj(al));
+      const V3<T> Fa = rotate(world, fa), Ma = rotate(world, ma);
+      const V3<T> Fb = rotate(world, fb), Mb = rotate(world, mb);
+      he[e] = ex;
+      h1[e] = t1.x; h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
+      h2[e] = t2.x; h2[LA + e] = t2.y; h2[2 * LA + e] = t2.z;
+      out[e] = Fa.x; out[LA + e] = Fa.y; out[2 * LA + e] = Fa.z;
+      out[3 * LA + e] = Ma.x; out[4 * LA + e] = Ma.y; out[5 * LA + e] = Ma.z;
+      out[6 * LA + e] = Fb.x; out[7 * LA + e] = Fb.y; out[8 * LA + e] = Fb.z;
+      out[9 * LA + e] = Mb.x; out[10 * LA + e] = Mb.y; out[11 * LA + e] = Mb.z;
+    }
+  }
+
+  // Sum the link ends onto the cells, in the eager order: own ends (x + y + z links), then
+  // the +x, +y, +z neighbours' far ends.
+  void gather_links() {
+    const Dims& d = a.d;
+    const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
+    std::fill(force.begin(), force.end(), (T)0);
+    std::fill(moment.begin(), moment.end(), (T)0);
+    const T* L_ = link.data();
+    for (int64_t i = 0; i <= d.X; ++i)
+      for (int64_t j = 0; j <= d.Y; ++j)
+        for (int64_t k = 0; k <= d.Z; ++k) {
+          const int64_t c = d.cell(i, j, k) * nb;
+          const bool inner = i < d.X && j < d.Y && k < d.Z;
+          const int64_t l = ((i * d.Y + j) * d.Z + k) * nb;
+          const int64_t lx = i > 0 && j < d.Y && k < d.Z ? (((i - 1) * d.Y + j) * d.Z + k) * nb : -1;
+          const int64_t ly = j > 0 && i < d.X && k < d.Z ? ((i * d.Y + j - 1) * d.Z + k) * nb : -1;
+          const int64_t lz = k > 0 && i < d.X && j < d.Y ? ((i * d.Y + j) * d.Z + k - 1) * nb : -1;
+          for (int comp = 0; comp < 6; ++comp) {  // 0-2 force, 3-5 moment
+            T* out = (comp < 3 ? force.data() + comp * CN : moment.data() + (comp - 3) * CN) + c;
+            const T* own = L_ + comp * LA;       // F_a or M_a
+            const T* far = L_ + (comp + 6) * LA;  // F_b or M_b
+            if (inner) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b)
+                out[b] = (T)0 + ((own[l + b] + own[LN + l + b]) + own[2 * LN + l + b]);
+            }
+            if (lx >= 0) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b) out[b] += far[lx + b];
+            }
+            if (ly >= 0) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b) out[b] += far[LN + ly + b];
+            }
+            if (lz >= 0) {
+#pragma omp simd
+              for (int64_t b = 0; b < nb; ++b) out[b] += far[2 * LN + lz + b];
+            }
+          }
+        }
+  }
+
+  // The voxel update, one long loop per stage over every cell of every robot (cells
+  // [C][nb] are contiguous); hc holds each element's robot time step.
+  template <bool COLL, bool FLOOR>
+  void voxels() {
+    const int64_t CN = C * nb;
+    const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
+            halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
+    const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
+    T *__restrict x0 = x.data(), *__restrict x1 = x0 + CN, *__restrict x2 = x1 + CN;
+    T *__restrict v0 = v.data(), *__restrict v1 = v0 + CN, *__restrict v2 = v1 + CN;
+    const T *__restrict f0 = force.data(), *__restrict f1 = f0 + CN, *__restrict f2 = f1 + CN;
+    const T* __restrict k0 = COLL ? contact.data() : f0;
+    const T *__restrict gcv = gc.data(), *__restrict mv = mov.data(), *__restrict sz = size.data(),
+            *__restrict fkv = fk.data(), *__restrict fcv = fc.data(), *__restrict h = hc.data();
+    uint8_t* __restrict st = stat.data();
+    const uint8_t* __restrict pr = present.data();
+#pragma omp simd
+    for (int64_t e = 0; e < CN; ++e) {
+      T fx = f0[e], fy = f1[e], fz = f2[e];
+      if (COLL) { fx = fx + k0[e]; fy = fy + k0[CN + e]; fz = fz + k0[2 * CN + e]; }
+      fx = (fx + gx) - gcv[e] * v0[e];
+      fy = (fy + gy) - gcv[e] * v1[e];
+      fz = (fz + gz) - gcv[e] * v2[e];
+      const T sdt = h[e] * mv[e];
+      T vx = v0[e], vy = v1[e], vz = v2[e];
+      if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
+        const T depth = halfL * sz[e] - x2[e];
+        const bool touching = (depth >= (T)0) & (pr[e] != 0);
+        const T normal = fkv[e] * depth;
+        fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
+        const T lim = mu_s * normal;
+        const bool breaks = fx * fx + fy * fy > lim * lim;
+        const bool was_static = (st[e] != 0) & touching;
+        bool stat_now = was_static & !breaks;
+        const bool sliding = touching & !was_static;
+        const T speed = std::sqrt(vx * vx + vy * vy);
+        const T kin = (sliding & (speed > (T)0))
+                          ? mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
+        const T frx = -kin * vx, fry = -kin * vy;
+        fx = fx + frx; fy = fy + fry;
+        const T ax = sdt / m;
+        vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+        const T work = (frx * vx + fry * vy) * sdt;
+        const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
+        stat_now = touching & (stat_now | stops);
+        vx = stat_now ? (T)0 : vx;
+        vy = stat_now ? (T)0 : vy;
+        st[e] = stat_now;
+      } else {
+        const T ax = sdt / m;
+        vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+      }
+      v0[e] = vx; v1[e] = vy; v2[e] = vz;
+      x0[e] = x0[e] + sdt * vx; x1[e] = x1[e] + sdt * vy; x2[e] = x2[e] + sdt * vz;
+    }
+    // rotation: w += dt movable / I (M - c_rot w); the turn quaternion of w dt
+    T *__restrict w0 = w.data(), *__restrict w1 = w0 + CN, *__restrict w2 = w1 + CN;
+    const T *__restrict m0 = moment.data(), *__restrict m1 = m0 + CN, *__restrict m2 = m1 + CN,
+            *__restrict gr = gcr.data();
+    T *__restrict tw = turn.data(), *__restrict tx = tw + CN, *__restrict ty = tx + CN,
+      *__restrict tz = ty + CN;
+#pragma omp simd
+    for (int64_t e = 0; e < CN; ++e) {
+      const T rate = (h[e] * mv[e]) / inertia;
+      const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
+      const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
+      const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
+      w0[e] = nx; w1[e] = ny; w2[e] = nz;
+      const T rx = nx * h[e], ry = ny * h[e], rz = nz * h[e];
+      const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
+      const T s = (T)0.5 * sinc_series(h2);
+      tw[e] = cos_series(h2); tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
+    }
+    T *__restrict q0 = q.data(), *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
+      *__restrict q3 = q2 + CN;
+#pragma GCC ivdep
+    for (int64_t e = 0; e < CN; ++e) {
+      const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
+      const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
+      const T rw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
+      const T rx = (aw * bx + bw * ax) + (ay * bz - az * by);
+      const T ry = (aw * by + bw * ay) + (az * bx - ax * bz);
+      const T rz = (aw * bz + bw * az) + (ax * by - ay * bx);
+      T n2 = ((rw * rw + rx * rx) + ry * ry) + rz * rz;
+      n2 = n2 > tiny ? n2 : tiny;
+      const T inv = (T)1 / std::sqrt(n2);
+      q0[e] = rw * inv; q1[e] = rx * inv; q2[e] = ry * inv; q3[e] = rz * inv;
+    }
+  }
+
+  void run(int64_t k0, int64_t nsteps) {
+    const Dims& d = a.d;
+    const int64_t CY = d.CY(), CZ = d.CZ();
+    const int64_t stride[3] = {CY * CZ * nb, CZ * nb, nb};
+    for (int64_t s = 0; s < nsteps; ++s) {
+      const int64_t step = k0 + s;
+      for (int64_t b = 0; b < nb; ++b) {
+        const int64_t g = b0 + b;
+        const double t = (double)step * a.dt64[g];
+        const double cyc = a.freq[g] * t;
+        const double ang = 2.0 * M_PI * (cyc - std::floor(cyc));
+        sinc[b] = (T)std::sin(ang);
+        cosc[b] = (T)std::cos(ang);
+        act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
+        dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
+      }
+      for (int64_t c = 0; c < C; ++c) std::memcpy(hc.data() + c * nb, dt.data(), sizeof(T) * nb);
+      for (int64_t c = 0; c < C; ++c) {
+        T* out = size.data() + c * nb;
+        const T *am = amp.data() + c * nb, *sv = sph.data() + c * nb, *cv_ = cph.data() + c * nb;
+#pragma omp simd
+        for (int64_t b = 0; b < nb; ++b)
+          out[b] = (T)1 + am[b] * act[b] * (sv[b] * cosc[b] + cv_[b] * sinc[b]);
+      }
+      for (const Run& r : runs) {
+        const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
+        if (r.d == 0) links_row<0>(l0, ca, stride[0], r.k_lo, r.k_hi);
+        else if (r.d == 1) links_row<1>(l0, ca, stride[1], r.k_lo, r.k_hi);
+        else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
+      }
+      gather_links();
+      if (!contact.empty()) {
+        if ((s == 0 && a.fresh) || step % a.rebuild == 0) rebuild_near();
+        contacts();
+      }
+      const bool coll = !contact.empty();
+      if (a.floor) {
+        if (coll) voxels<true, true>(); else voxels<false, true>();
+      } else {
+        if (coll) voxels<true, false>(); else voxels<false, false>();
+      }
+    }
+  }
+};
+
+template <typename T>
+void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t nsteps,
+           int64_t b0, int64_t nb) {
+  Args<T> a;
+  a.d = Dims{dims[0], dims[1], dims[2], dims[3], dims[4]};
+  int i = 0;
+  a.x = (T*)p[i++]; a.v = (T*)p[i++]; a.q = (T*)p[i++]; a.w = (T*)p[i++];
+  a.stat = (uint8_t*)p[i++];
+  a.ext = (T*)p[i++]; a.rot_a = (T*)p[i++]; a.rot_b = (T*)p[i++];
+  a.near = (int32_t*)p[i++]; a.near_count = (int32_t*)p[i++];
+  a.link_E = (const T*)p[i++]; a.link_sE = (const T*)p[i++];
+  a.damp = (const T*)p[i++]; a.gc = (const T*)p[i++]; a.gcr = (const T*)p[i++];
+  a.fk = (const T*)p[i++]; a.fc = (const T*)p[i++]; a.amp = (const T*)p[i++];
+  a.sph = (const T*)p[i++]; a.cph = (const T*)p[i++]; a.movable = (const T*)p[i++];
+  a.present = (const uint8_t*)p[i++];
+  a.c_first = (const int32_t*)p[i++]; a.c_second = (const int32_t*)p[i++];
+  a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++]; a.c_valid = (const uint8_t*)p[i++];
+  a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
+  a.end_steps = (const int64_t*)p[i++]; a.frozen = (const uint8_t*)p[i++];
+  int j = 0;
+  a.settle = sc[j++];
+  a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
+  a.mu_s = (T)sc[j++]; a.mu_d = (T)sc[j++]; a.m = (T)sc[j++]; a.inertia = (T)sc[j++];
+  a.area = (T)sc[j++]; a.a2 = (T)sc[j++]; a.b2 = (T)sc[j++]; a.b3 = (T)sc[j++];
+  a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
+  a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
+  a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.fresh = sc[j++] != 0.0;
+  a.rebuild = (int64_t)sc[j++];
+  Tile<T> tile(a, b0, nb);
+  tile.run(k0, nsteps);
+  tile.store();
+}
+
+}  // namespace
+
+extern "C" {
+// Advance robots [b0, b0 + nb) of the batch from step k0 by nsteps steps.
+void torchsoft_beam_steps_f32(const int64_t* dims, void** p, const double* scal, int64_t k0,
+                              int64_t nsteps, int64_t b0, int64_t nb) {
+  entry<float>(dims, p, scal, k0, nsteps, b0, nb);
+}
+void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal, int64_t k0,
+                              int64_t nsteps, int64_t b0, int64_t nb) {
+  entry<double>(dims, p, scal, k0, nsteps, b0, nb);
+}
+
+}
+
+// Self-collision candidates of one robot (as collision.candidate_pairs): pairs i < j of
+// surface voxels (flat indices into the unpadded [X][Y][Z] grid) more than `depth` links
+// apart through the body, in (i, j) order, written as padded-cell indices. Returns their
+// number; with first == nullptr only counts.
+extern "C" int64_t torchsoft_beam_candidates(const int64_t* dims, const uint8_t* present,
+                                             int64_t b, int64_t depth, int32_t* first,
+                                             int32_t* second) {
+  const int64_t X = dims[0], Y = dims[1], Z = dims[2], B = dims[3], N = X * Y * Z;
+  auto in = [&](int64_t x, int64_t y, int64_t z) {
+    return x >= 0 && y >= 0 && z >= 0 && x < X && y < Y && z < Z &&
+           present[((x * Y + y) * Z + z) * B + b];
+  };
+  static const int step[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  std::vector<uint8_t> surface(N, 0);
+  for (int64_t x = 0; x < X; ++x)
+    for (int64_t y = 0; y < Y; ++y)
+      for (int64_t z = 0; z < Z; ++z) {
+        if (!in(x, y, z)) continue;
+        bool inner = true;
+        for (const auto& s : step) inner = inner && in(x + s[0], y + s[1], z + s[2]);
+        surface[(x * Y + y) * Z + z] = !inner;
+      }
+  std::vector<int8_t> dist(N, -1);
+  std::vector<int64_t> frontier, next, seen;
+  int64_t count = 0;
+  for (int64_t i = 0; i < N; ++i) {
+    if (!surface[i]) continue;
+    frontier.assign(1, i); seen.assign(1, i); dist[i] = 0;
+    for (int64_t d = 1; d <= depth && !frontier.empty(); ++d) {
+      next.clear();
+      for (const int64_t c : frontier) {
+        const int64_t x = c / (Y * Z), y = (c / Z) % Y, z = c % Z;
+        for (const auto& s : step) {
+          if (!in(x + s[0], y + s[1], z + s[2])) continue;
+          const int64_t n = ((x + s[0]) * Y + y + s[1]) * Z + z + s[2];
+          if (dist[n] >= 0) continue;
+          dist[n] = (int8_t)d; next.push_back(n); seen.push_back(n);
+        }
+      }
+      frontier.swap(next);
+    }
+    for (int64_t j = i + 1; j < N; ++j) {
+      if (!surface[j] || dist[j] >= 0) continue;
+      if (first != nullptr) {
+        auto padded = [&](int64_t c) {
+          return (int32_t)(((c / (Y * Z)) * (Y + 1) + (c / Z) % Y) * (Z + 1) + c % Z);
+        };
+        first[count] = padded(i); second[count] = padded(j);
+      }
+      ++count;
+    }
+    for (const int64_t c : seen) dist[c] = -1;
+  }
+  return count;
+}
