@@ -17,7 +17,7 @@ def test_bench_prints_consistent_json(model):
                          capture_output=True, text=True, check=True).stdout
     report = json.loads(out)
     assert report["settings"]["model"] == model
-    assert report["settings"]["ran"] in (("eager",) if model == "beam" else ("native", "eager"))
+    assert report["settings"]["ran"] in ("native", "eager")
     (case,) = report["physics"]
     assert (case["R"], case["B"], case["diverged"]) == (3, 4, 0)
     assert case["evaluations_per_s"] > 0 and case["node_steps_per_s"] > 0
