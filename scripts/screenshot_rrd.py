@@ -25,6 +25,8 @@ import urllib.parse
 import urllib.request
 from pathlib import Path
 
+from torchsoft.telemetry.viewer import stop_process_group
+
 # The stored blueprint's panels as fractions (left, top, right, bottom) of the viewport
 # area between the top bar and the collapsed time panel (torchsoft/telemetry/layout.py).
 PANELS = {
@@ -93,12 +95,7 @@ def serve(rrd: Path, rerun: str):
         source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
         yield f"http://127.0.0.1:{web}/?url={source}"
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
+        stop_process_group(proc)  # the rerun wrapper and the viewer binary it spawned
 
 
 def screenshot(rrd: Path, out: Path, *, size: tuple[int, int] = (1600, 1000),

@@ -3,6 +3,7 @@
 import shutil
 import socket
 import sys
+import time
 import urllib.request
 from pathlib import Path
 
@@ -55,6 +56,9 @@ def test_web_viewer_binds_localhost_and_outlives_the_streams(tmp_path):
     finally:
         viewer.hold_web_viewer(wait=False)
     assert not server.running and viewer._web is None
+    # Nothing of the viewer outlives it: the rerun wrapper's binary child is stopped too.
+    time.sleep(0.5)
+    assert not listening(grpc) and not listening(web)
 
 
 @pytest.mark.skipif(RERUN is None, reason="needs the rerun CLI")

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import atexit
 import logging
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -66,13 +68,25 @@ class WebViewer:
         return self.process.poll() is None
 
     def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(10)
+        stop_process_group(self.process)
+
+
+def stop_process_group(process: subprocess.Popen) -> None:
+    """Stop a process started with ``start_new_session=True`` and everything it spawned.
+
+    The ``rerun`` command is a Python wrapper around the viewer binary, so terminating the
+    wrapper alone would leave the binary serving (and spinning) with no parent.
+    """
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(process.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            break  # the whole group is gone
+        try:
+            process.wait(10)
+        except subprocess.TimeoutExpired:
+            continue
+        time.sleep(0.2)  # the wrapper is gone; give its children the signal's moment
 
 
 _web: WebViewer | None = None
