@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
+import torch
+
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
@@ -59,6 +61,31 @@ def build_model(robots: Robots, cfg: SimConfig) -> Model:
     return LatticeModel.build(robots, cfg)
 
 
+def evaluation_schedule(cfg: SimConfig, frequency: Tensor, dt: Tensor,
+                        exists: Tensor) -> tuple[Tensor, Tensor]:
+    """Each robot's settle end and evaluation end, in its own steps: ([B], [B]) long.
+
+    The evaluation lasts settle_time + cycles / f; a robot without voxels has no steps.
+    Both models count steps this way, so a robot's duration does not depend on the model
+    beyond its dt.
+    """
+    duration = cfg.settle_time + cfg.cycles / frequency.double()
+    end_steps = torch.ceil(duration / dt.double() - 1e-9).long()
+    settle_steps = torch.round(cfg.settle_time / dt.double()).long()
+    return settle_steps, torch.where(exists, end_steps, 0)
+
+
 def evaluation_steps(robots: Robots, cfg: SimConfig) -> Tensor:
-    """[B] long, the number of steps of each robot's evaluation under ``cfg``."""
-    return build_model(robots.to(cfg.torch_device), cfg).end_steps
+    """[B] long, the number of steps of each robot's evaluation under ``cfg``.
+
+    Only the static body is built (its dt sets the count), not the stepper nor the beam
+    model's self-collision candidates, which the simulation that follows builds anyway.
+    """
+    robots = robots.to(cfg.torch_device)
+    if cfg.model == "beam":
+        from torchsoft.physics.beam.body import build_body
+
+        return build_body(robots, cfg).end_steps
+    from torchsoft.physics.lattice.lattice import build_lattice
+
+    return build_lattice(robots, cfg).end_steps

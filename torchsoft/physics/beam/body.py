@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from torchsoft.physics.config import SimConfig
+from torchsoft.physics.model import evaluation_schedule
 from torchsoft.physics.robots import Robots
 from torchsoft.types import HARD, MUSCLE, Tensor
 
@@ -180,10 +181,7 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
         dt = cfg.dt_fraction * recommended_dt(link_E, cell_E, m, L, cfg.poisson_ratio)
     frequency = robots.frequency.to(dev, dt_)
     exists = present.flatten(0, 2).any(0)
-    duration = cfg.settle_time + cfg.cycles / frequency.double()
-    end_steps = torch.ceil(duration / dt.double() - 1e-9).long()
-    settle_steps = torch.round(cfg.settle_time / dt.double()).long()
-    end_steps = torch.where(exists, end_steps, 0)
+    settle_steps, end_steps = evaluation_schedule(cfg, frequency, dt, exists)
 
     sqrt_mel = torch.sqrt(m * cells_E * L)  # sqrt(m E L), 0 where empty
     sqrt_iel3 = torch.sqrt(inertia * cells_E * L**3)

@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from torchsoft.physics.config import SimConfig
+from torchsoft.physics.model import evaluation_schedule
 from torchsoft.physics.robots import Robots
 from torchsoft.types import HARD, MUSCLE, Tensor
 
@@ -237,10 +238,7 @@ def build_lattice(robots: Robots, cfg: SimConfig) -> Lattice:
         h = stable_dt(cell_k, cell_c, mass, contact_k, global_c + contact_c)
         dt = cfg.dt_fraction * torch.where(torch.isfinite(h), h, 1.0)
     frequency = robots.frequency.to(dev, dt_)
-    duration = cfg.settle_time + cfg.cycles / frequency.double()
-    end_steps = torch.ceil(duration / dt.double() - 1e-9).long()
-    settle_steps = torch.round(cfg.settle_time / dt.double()).long()
-    end_steps = torch.where(exists, end_steps, 0)
+    settle_steps, end_steps = evaluation_schedule(cfg, frequency, dt, exists)
 
     muscle = (material == MUSCLE).to(dt_)
     angle = (2 * math.pi) * robots.phase.to(dev, torch.float64).permute(1, 2, 3, 0).contiguous()
