@@ -30,7 +30,7 @@ multiplier D = 2 zeta_int sqrt(m) / dt,
                    sqrt(b3 L^2/6) (dt1z + 2 dt2z) )
 
 Finally all four vectors are turned back to the world frame by the link frame's
-orientation (qa' conj(q_align)). Where Voxelyze switches between a small-angle frame
+orientation (qa' conj(q_align)), as one rotation matrix. Where Voxelyze switches between a small-angle frame
 (voxel a's) and this chord frame with hysteresis, this model always uses the chord
 frame: the two agree to first order, and one formula has no per-link branch.
 """
@@ -136,7 +136,7 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     q_rel = qt.multiply(qt.conjugate(qa), qb)
 
     length = torch.sqrt(qt.dot(d, d).clamp_min(qt.TINY))
-    q_align = qt.align_to_x(d / length)
+    q_align = qt.align_to_x(d, length)
     # Each end's rotation relative to the chord: [3, 3, X, Y, Z, B] each.
     t1, t2 = qt.to_rotation_vector(torch.stack([q_align, qt.multiply(q_align, q_rel)],
                                                dim=1)).unbind(1)
@@ -167,8 +167,8 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     m_a = m_a - (0.5 * rate_a) * damp_a
     m_b = m_b - (0.5 * rate_b) * damp_b
 
-    # One rotation of the four vectors back to the world: [3, 4, 3, X, Y, Z, B].
-    to_world = qt.multiply(qa, qt.conjugate(q_align)).unsqueeze(1)
-    world = qt.rotate(to_world, torch.stack([f_a, m_a, f_b, m_b], dim=1))
+    # One rotation matrix turns the four vectors back to the world: [3, 4, 3, X, Y, Z, B].
+    to_world = qt.to_matrix(qt.multiply(qa, qt.conjugate(q_align))).unsqueeze(2)
+    world = qt.apply(to_world, torch.stack([f_a, m_a, f_b, m_b], dim=1))
     history = LinkHistory(extension=e, rot_a=t1, rot_b=t2)
     return world[:, 0], world[:, 1], world[:, 2], world[:, 3], history, strain

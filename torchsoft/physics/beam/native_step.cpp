@@ -54,17 +54,36 @@ struct Args {
   int64_t rebuild;
 };
 
+// A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
+// fill the last SIMD vector (they are frozen and never written back), so that every vector
+// loop runs whole vectors with no scalar tail.
 template <typename T>
-void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
-  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * nb, src + r * B + b0, sizeof(T) * nb);
+void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
+            int64_t lanes) {
+  for (int64_t r = 0; r < rows; ++r) {
+    T* row = dst + r * lanes;
+    std::memcpy(row, src + r * B + b0, sizeof(T) * real);
+    for (int64_t b = real; b < lanes; ++b) row[b] = row[0];
+  }
 }
 template <typename T>
-void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t nb) {
-  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * nb, sizeof(T) * nb);
+void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
+             int64_t lanes) {
+  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * lanes, sizeof(T) * real);
 }
+// Robots per SIMD vector: 64-byte vectors (AVX-512).
+template <typename T>
+constexpr int64_t kVector = 64 / sizeof(T);
 
-// Horner sums of the series the eager path uses (quaternion.py): atan(t)/t in t^2 to t^20,
-// and cos h, sin(h)/h in h^2 to h^12. Only +, *, /, sqrt: every lane rounds the same way.
+// Horner sums of the series the eager path uses (quaternion.py): atan(t)/t in t^2 to t^20
+// (float64) or atan's float32 polynomial for t <= tan(pi/8), and cos h, sin(h)/h in h^2 to
+// h^12. Only +, *, /, sqrt: every lane rounds the same way.
+inline float atan_f32(float z) {
+  float out = 8.05374449538e-2f;
+  const float c[4] = {-1.38776856032e-1f, 1.99777106478e-1f, -3.33329491539e-1f, 1.0f};
+  for (int n = 0; n < 4; ++n) out = out * z + c[n];
+  return out;
+}
 template <typename T>
 inline T atan_series(T z) {
   T out = (T)(1.0 / 21);
@@ -103,6 +122,37 @@ inline Q4<T> mul(const Q4<T>& a, const Q4<T>& b) {
 }
 template <typename T>
 inline Q4<T> conj(const Q4<T>& a) { return {a.w, -a.x, -a.y, -a.z}; }
+// mul(a, b) and mul(b, conj(a)) for an `a` with a.x = 0 (the chord alignment): the same
+// sums with the zero terms dropped (equal up to the sign of a zero).
+template <typename T>
+inline Q4<T> mul_x0(const Q4<T>& a, const Q4<T>& b) {
+  return {a.w * b.w - (a.y * b.y + a.z * b.z), a.w * b.x + (a.y * b.z - a.z * b.y),
+          (a.w * b.y + b.w * a.y) + a.z * b.x, (a.w * b.z + b.w * a.z) - a.y * b.x};
+}
+template <typename T>
+inline Q4<T> mul_conj_x0(const Q4<T>& b, const Q4<T>& a) {
+  return {b.w * a.w + (b.y * a.y + b.z * a.z), a.w * b.x + (b.z * a.y - b.y * a.z),
+          (a.w * b.y - b.w * a.y) + b.x * a.z, (a.w * b.z - b.w * a.z) - b.x * a.y};
+}
+// The rotation matrix of a unit quaternion (quaternion.to_matrix), row-major.
+template <typename T>
+struct M3 {
+  T m[9];
+  explicit M3(const Q4<T>& q) {
+    const T x2 = (T)2 * q.x, y2 = (T)2 * q.y, z2 = (T)2 * q.z;
+    const T xx = q.x * x2, yy = q.y * y2, zz = q.z * z2;
+    const T xy = q.x * y2, xz = q.x * z2, yz = q.y * z2;
+    const T wx = q.w * x2, wy = q.w * y2, wz = q.w * z2;
+    m[0] = (T)1 - (yy + zz); m[1] = xy - wz; m[2] = xz + wy;
+    m[3] = xy + wz; m[4] = (T)1 - (xx + zz); m[5] = yz - wx;
+    m[6] = xz - wy; m[7] = yz + wx; m[8] = (T)1 - (xx + yy);
+  }
+};
+template <typename T>
+inline V3<T> apply(const M3<T>& r, const V3<T>& v) {
+  return {(r.m[0] * v.x + r.m[1] * v.y) + r.m[2] * v.z, (r.m[3] * v.x + r.m[4] * v.y) + r.m[5] * v.z,
+          (r.m[6] * v.x + r.m[7] * v.y) + r.m[8] * v.z};
+}
 template <typename T>
 inline V3<T> rotate_inverse(const Q4<T>& q, const V3<T>& v) {  // q* v q: v - w t + u x t
   const T tx = (T)2 * (q.y * v.z - q.z * v.y);
@@ -110,14 +160,6 @@ inline V3<T> rotate_inverse(const Q4<T>& q, const V3<T>& v) {  // q* v q: v - w 
   const T tz = (T)2 * (q.x * v.y - q.y * v.x);
   return {(v.x - q.w * tx) + (q.y * tz - q.z * ty), (v.y - q.w * ty) + (q.z * tx - q.x * tz),
           (v.z - q.w * tz) + (q.x * ty - q.y * tx)};
-}
-template <typename T>
-inline V3<T> rotate(const Q4<T>& q, const V3<T>& v) {
-  const T tx = (T)2 * (q.y * v.z - q.z * v.y);
-  const T ty = (T)2 * (q.z * v.x - q.x * v.z);
-  const T tz = (T)2 * (q.x * v.y - q.y * v.x);
-  return {v.x + q.w * tx + (q.y * tz - q.z * ty), v.y + q.w * ty + (q.z * tx - q.x * tz),
-          v.z + q.w * tz + (q.x * ty - q.y * tx)};
 }
 // q P_d, P_d the link axis frame (identity; +90 deg about z; -90 deg about y): the Hamilton
 // product with P_d's zeros dropped, the remaining terms in the product's order.
@@ -136,6 +178,13 @@ template <typename T>
 inline V3<T> rotvec(const Q4<T>& q, T tiny) {
   const T w = std::fabs(q.w);
   const T s2 = (q.x * q.x + q.y * q.y) + q.z * q.z;
+  if constexpr (sizeof(T) == 4) {  // one step to tan(phi/4) <= tan(pi/8), q taken as unit
+    const T a = (T)1 + w;
+    const T g = (T)1 + std::sqrt((T)1 + s2 / (a * a));
+    const T inv = (T)1 / (a * g);
+    const T factor = std::copysign((T)8 * atan_f32((s2 * inv) * inv) * inv, q.w);
+    return {q.x * factor, q.y * factor, q.z * factor};
+  }
   const T r = std::sqrt(s2 + w * w);
   const T t1 = std::sqrt(s2) / (r + w);
   const T g1 = (T)1 + std::sqrt((T)1 + t1 * t1);
@@ -151,7 +200,7 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
 template <typename T>
 struct Tile {
   const Args<T>& a;
-  int64_t b0, nb, C, NL, P;
+  int64_t b0, real, nb, C, NL, P;  // nb: lanes, `real` robots padded to whole vectors
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
@@ -168,17 +217,18 @@ struct Tile {
   struct Run { int d; int64_t i, j, k_lo, k_hi; };
   std::vector<Run> runs;
 
-  Tile(const Args<T>& args, int64_t b0_, int64_t nb_) : a(args), b0(b0_), nb(nb_) {
+  Tile(const Args<T>& args, int64_t b0_, int64_t real_)
+      : a(args), b0(b0_), real(real_), nb((real_ + kVector<T> - 1) / kVector<T> * kVector<T>) {
     const Dims& d = a.d;
     C = d.cells(); NL = d.links(); P = d.P;
     const int64_t B = d.B;
     auto load = [&](std::vector<T>& dst, const T* src, int64_t rows) {
-      dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, nb);
+      dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, real, nb);
     };
     load(x, a.x, 3 * C); load(v, a.v, 3 * C); load(q, a.q, 4 * C); load(w, a.w, 3 * C);
     load(ext, a.ext, 3 * NL); load(ra, a.rot_a, 9 * NL); load(rb, a.rot_b, 9 * NL);
-    stat.resize(C * nb); gather(a.stat, stat.data(), C, B, b0, nb);
-    present.resize(C * nb); gather(a.present, present.data(), C, B, b0, nb);
+    stat.resize(C * nb); gather(a.stat, stat.data(), C, B, b0, real, nb);
+    present.resize(C * nb); gather(a.present, present.data(), C, B, b0, real, nb);
     load(lE, a.link_E, 3 * NL); load(lsE, a.link_sE, 3 * NL);
     load(damp, a.damp, C); load(gc, a.gc, C); load(gcr, a.gcr, C); load(fk, a.fk, C);
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
@@ -199,13 +249,14 @@ struct Tile {
         }
     dt.resize(nb); hc.resize(C * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     if (a.collide && P > 0) {
-      cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, nb);
-      cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, nb);
+      cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, real, nb);
+      cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, real, nb);
       load(ck, a.c_k, P); load(cc, a.c_c, P);
-      cv.resize(P * nb); gather(a.c_valid, cv.data(), P, B, b0, nb);
+      cv.resize(P * nb); gather(a.c_valid, cv.data(), P, B, b0, real, nb);
       contact.resize(3 * C * nb);
-      near.resize(P * nb); gather(a.near, near.data(), P, B, b0, nb);
-      count.assign(a.near_count + b0, a.near_count + b0 + nb);
+      near.resize(P * nb); gather(a.near, near.data(), P, B, b0, real, nb);
+      count.assign(nb, 0);  // the filler lanes have no contacts
+      std::memcpy(count.data(), a.near_count + b0, sizeof(int32_t) * real);
       nf.resize(P * nb); ns.resize(P * nb); nk.resize(P * nb); nc.resize(P * nb);
       expand_near();
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
@@ -215,14 +266,14 @@ struct Tile {
 
   void store() {
     const int64_t B = a.d.B;
-    scatter(x.data(), a.x, 3 * C, B, b0, nb); scatter(v.data(), a.v, 3 * C, B, b0, nb);
-    scatter(q.data(), a.q, 4 * C, B, b0, nb); scatter(w.data(), a.w, 3 * C, B, b0, nb);
-    scatter(stat.data(), a.stat, C, B, b0, nb);
-    scatter(ext.data(), a.ext, 3 * NL, B, b0, nb);
-    scatter(ra.data(), a.rot_a, 9 * NL, B, b0, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, nb);
+    scatter(x.data(), a.x, 3 * C, B, b0, real, nb); scatter(v.data(), a.v, 3 * C, B, b0, real, nb);
+    scatter(q.data(), a.q, 4 * C, B, b0, real, nb); scatter(w.data(), a.w, 3 * C, B, b0, real, nb);
+    scatter(stat.data(), a.stat, C, B, b0, real, nb);
+    scatter(ext.data(), a.ext, 3 * NL, B, b0, real, nb);
+    scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
     if (!near.empty()) {
-      scatter(near.data(), a.near, P, B, b0, nb);
-      std::memcpy(a.near_count + b0, count.data(), sizeof(int32_t) * nb);
+      scatter(near.data(), a.near, P, B, b0, real, nb);
+      std::memcpy(a.near_count + b0, count.data(), sizeof(int32_t) * real);
     }
   }
 
@@ -266,7 +317,7 @@ struct Tile {
         worst[b] = m > worst[b] ? m : worst[b];
       }
     }
-    for (int64_t b = 0; b < nb; ++b) {
+    for (int64_t b = 0; b < real; ++b) {
       auto dist2 = [&](int64_t p) {
         const int64_t ia = (int64_t)cf[p * nb + b] * nb + b, ib = (int64_t)cs[p * nb + b] * nb + b;
         const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
@@ -357,14 +408,13 @@ struct Tile {
       T len2 = (dd.x * dd.x + dd.y * dd.y) + dd.z * dd.z;
       len2 = len2 > tiny ? len2 : tiny;
       const T len = std::sqrt(len2);
-      const T cx = dd.x / len, cy = dd.y / len, cz = dd.z / len;
-      const T aw = (T)1 + cx, ay = cz, az = -cy;
+      const T aw = len + dd.x, ay = dd.z, az = -dd.y;  // quaternion.align_to_x
       T n2 = ((aw * aw + (T)0 * (T)0) + ay * ay) + az * az;
       n2 = n2 > tiny ? n2 : tiny;
       const T ni = (T)1 / std::sqrt(n2);
-      const Q4<T> al{aw * ni, (T)0 * ni, ay * ni, az * ni};
+      const Q4<T> al{aw * ni, (T)0, ay * ni, az * ni};
       const V3<T> t1 = rotvec(al, tiny);
-      const V3<T> t2 = rotvec(mul(al, rel), tiny);
+      const V3<T> t2 = rotvec(mul_x0(al, rel), tiny);
       const T rest = halfL * (S[ia] + S[ib]);
       const T ex = len - rest;
       const T strain = ex / rest;
@@ -394,12 +444,9 @@ struct Tile {
       mb.x = mb.x - hB * tw;
       mb.y = mb.y - hB * (qb3 * (r2y + r12y));
       mb.z = mb.z - hB * (qb3 * (r2z + r12z));
-      // (A rotation matrix would save work here, but its 1 - 2 (y^2 + z^2) diagonal is not
-      // exactly 0 for the axis frames, and the floor's static friction turns such 1e-16
-      // leaks into visible differences from the eager path.)
-      const Q4<T> world = mul(qa, conj(al));
-      const V3<T> Fa = rotate(world, fa), Ma = rotate(world, ma);
-      const V3<T> Fb = rotate(world, fb), Mb = rotate(world, mb);
+      const M3<T> world(mul_conj_x0(qa, al));
+      const V3<T> Fa = apply(world, fa), Ma = apply(world, ma);
+      const V3<T> Fb = apply(world, fb), Mb = apply(world, mb);
       he[e] = ex;
       h1[e] = t1.x; h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
       h2[e] = t2.x; h2[LA + e] = t2.y; h2[2 * LA + e] = t2.z;
@@ -549,6 +596,7 @@ struct Tile {
     for (int64_t s = 0; s < nsteps; ++s) {
       const int64_t step = k0 + s;
       for (int64_t b = 0; b < nb; ++b) {
+        if (b >= real) { sinc[b] = cosc[b] = act[b] = dt[b] = (T)0; continue; }
         const int64_t g = b0 + b;
         const double t = (double)step * a.dt64[g];
         const double cyc = a.freq[g] * t;

@@ -63,6 +63,8 @@ def normalize(q: Tensor) -> Tensor:
 
 # Odd series of atan: atan(t) = t * sum_n (-1)^n t^(2n) / (2n + 1), to n = 10.
 _ATAN = tuple((-1) ** n / (2 * n + 1) for n in range(11))
+# atan(t) / t in z = t^2 for t <= tan(pi/8), to float32 accuracy (Cephes' atanf polynomial).
+_ATAN_F32 = (1.0, -3.33329491539e-1, 1.99777106478e-1, -1.38776856032e-1, 8.05374449538e-2)
 # Series of cos(h) and sin(h)/h in h^2, to h^12.
 _COS = tuple((-1) ** n / math.factorial(2 * n) for n in range(7))
 _SINC = tuple((-1) ** n / math.factorial(2 * n + 1) for n in range(7))
@@ -81,14 +83,26 @@ def to_rotation_vector(q: Tensor) -> Tensor:
 
     q and -q are the same rotation; the sign of w picks the short way round. The half
     angle phi = atan2(|u|, |w|) is found with only +, *, / and sqrt (so every element,
-    wherever it lies in a vectorised loop, rounds the same way): two half-angle steps
-    tan(a/2) = tan a / (1 + sqrt(1 + tan^2 a)) bring tan(phi/4) = |u| / ((r + |w|) g1),
-    r = |q|, down to t = tan(phi/8) <= 0.199, where 11 terms of atan's series are exact
-    to float64. The factor 2 phi / |u| is formed without dividing by |u|.
+    wherever it lies in a vectorised loop, rounds the same way), by half-angle steps
+    tan(a/2) = tan a / (1 + sqrt(1 + tan^2 a)) down to a range where a short series of
+    atan is exact to the dtype, and the factor 2 phi / |u| is formed without dividing
+    by |u|:
+
+    - float32: tan(phi/2) = |u| / (1 + |w|) (q taken as unit), one step to
+      t = tan(phi/4) <= tan(pi/8), and atan's float32 polynomial there (relative error
+      3e-7): one square root and two divisions.
+    - float64: tan(phi/2) = |u| / (|q| + |w|), two steps to t = tan(phi/8) <= 0.199,
+      and 11 terms of atan's series.
     """
     u = q[1:]
     w = q[0].abs()
     s2 = dot(u, u)
+    if q.dtype == torch.float32:
+        a = 1 + w
+        g = 1 + torch.sqrt(1 + s2 / (a * a))
+        inv = 1 / (a * g)  # tan(phi / 4) / |u|
+        factor = 8 * _series(s2 * inv * inv, _ATAN_F32) * inv
+        return u * torch.copysign(factor, q[0])
     r = torch.sqrt(s2 + w * w)
     t1 = torch.sqrt(s2) / (r + w)  # tan(phi / 2)
     g1 = 1 + torch.sqrt(1 + t1 * t1)
@@ -97,6 +111,24 @@ def to_rotation_vector(q: Tensor) -> Tensor:
     t3 = t2 / g2  # tan(phi / 8)
     factor = 16 * _series(t3 * t3, _ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
     return u * torch.copysign(factor, q[0])
+
+
+def to_matrix(q: Tensor) -> Tensor:
+    """The rotation matrix [3, 3, ...] (row, column) of a unit quaternion [4, ...]."""
+    w, x, y, z = q
+    x2, y2, z2 = 2 * x, 2 * y, 2 * z
+    xx, yy, zz = x * x2, y * y2, z * z2
+    xy, xz, yz = x * y2, x * z2, y * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    return torch.stack([torch.stack([1 - (yy + zz), xy - wz, xz + wy]),
+                        torch.stack([xy + wz, 1 - (xx + zz), yz - wx]),
+                        torch.stack([xz - wy, yz + wx, 1 - (xx + yy)])])
+
+
+def apply(matrix: Tensor, v: Tensor) -> Tensor:
+    """matrix v for a [3, 3, ...] matrix and [3, ...] vectors (broadcasting)."""
+    return torch.stack([(matrix[r, 0] * v[0] + matrix[r, 1] * v[1]) + matrix[r, 2] * v[2]
+                        for r in range(3)])
 
 
 def from_rotation_vector(v: Tensor) -> Tensor:
@@ -109,9 +141,9 @@ def from_rotation_vector(v: Tensor) -> Tensor:
     return torch.cat([_series(h2, _COS).unsqueeze(0), v * (0.5 * _series(h2, _SINC))])
 
 
-def align_to_x(c: Tensor) -> Tensor:
-    """The shortest rotation taking the unit vector c onto +x: normalized (1 + c.x, c x x).
-
-    This half-way form needs no division by a small angle; it is singular only for c = -x.
+def align_to_x(d: Tensor, length: Tensor) -> Tensor:
+    """The shortest rotation taking the direction of d (of the given length) onto +x:
+    normalized (|d| + d.x, d x x), the half-way form, which needs no division by a small
+    angle and no unit vector first; it is singular only for d along -x.
     """
-    return normalize(torch.stack([1 + c[0], torch.zeros_like(c[0]), c[2], -c[1]]))
+    return normalize(torch.stack([length + d[0], torch.zeros_like(d[0]), d[2], -d[1]]))
