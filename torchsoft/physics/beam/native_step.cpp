@@ -204,7 +204,7 @@ struct Tile {
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
-  std::vector<T> size, force, moment, contact, link;                  // per step
+  std::vector<T> size, force, moment, contact, row;                   // per step
   std::vector<T> dt, hc, sinc, cosc, act, turn;
   std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
   std::vector<T> ck, cc, nk, nc;
@@ -234,7 +234,7 @@ struct Tile {
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
     load(mov, a.movable, C);
     size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
-    link.assign(12 * 3 * NL * nb, (T)0); turn.resize(4 * C * nb);
+    row.assign(12 * d.Z * nb, (T)0); turn.resize(4 * C * nb);
     for (int dd = 0; dd < 3; ++dd)
       for (int64_t i = 0; i < d.X; ++i)
         for (int64_t j = 0; j < d.Y; ++j) {
@@ -379,7 +379,8 @@ struct Tile {
     }
   }
 
-  // One link axis over one row of Z links for all robots: forces, moments, history.
+  // One link axis over one row of Z links for all robots: forces, moments, history; then
+  // each link's two ends added onto its voxels.
   template <int DAX>
   void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
     const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
@@ -390,7 +391,8 @@ struct Tile {
     const T *__restrict E = lE.data() + lo, *__restrict sE = lsE.data() + lo;
     T *__restrict he = ext.data() + lo, *__restrict h1 = ra.data() + lo,
       *__restrict h2 = rb.data() + lo;
-    T* __restrict out = link.data() + lo;  // 12 fields, stride LA
+    T* __restrict out = row.data();  // the row's 12 end vectors, [12][Z][nb]
+    const int64_t RS = a.d.Z * nb;
     const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
     const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
             sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
@@ -450,53 +452,29 @@ struct Tile {
       he[e] = ex;
       h1[e] = t1.x; h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
       h2[e] = t2.x; h2[LA + e] = t2.y; h2[2 * LA + e] = t2.z;
-      out[e] = Fa.x; out[LA + e] = Fa.y; out[2 * LA + e] = Fa.z;
-      out[3 * LA + e] = Ma.x; out[4 * LA + e] = Ma.y; out[5 * LA + e] = Ma.z;
-      out[6 * LA + e] = Fb.x; out[7 * LA + e] = Fb.y; out[8 * LA + e] = Fb.z;
-      out[9 * LA + e] = Mb.x; out[10 * LA + e] = Mb.y; out[11 * LA + e] = Mb.z;
+      const int64_t o = e - e0;
+      out[o] = Fa.x; out[RS + o] = Fa.y; out[2 * RS + o] = Fa.z;
+      out[3 * RS + o] = Ma.x; out[4 * RS + o] = Ma.y; out[5 * RS + o] = Ma.z;
+      out[6 * RS + o] = Fb.x; out[7 * RS + o] = Fb.y; out[8 * RS + o] = Fb.z;
+      out[9 * RS + o] = Mb.x; out[10 * RS + o] = Mb.y; out[11 * RS + o] = Mb.z;
     }
-  }
-
-  // Sum the link ends onto the cells, in the eager order: own ends (x + y + z links), then
-  // the +x, +y, +z neighbours' far ends.
-  void gather_links() {
-    const Dims& d = a.d;
-    const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
-    std::fill(force.begin(), force.end(), (T)0);
-    std::fill(moment.begin(), moment.end(), (T)0);
-    const T* L_ = link.data();
-    for (int64_t i = 0; i <= d.X; ++i)
-      for (int64_t j = 0; j <= d.Y; ++j)
-        for (int64_t k = 0; k <= d.Z; ++k) {
-          const int64_t c = d.cell(i, j, k) * nb;
-          const bool inner = i < d.X && j < d.Y && k < d.Z;
-          const int64_t l = ((i * d.Y + j) * d.Z + k) * nb;
-          const int64_t lx = i > 0 && j < d.Y && k < d.Z ? (((i - 1) * d.Y + j) * d.Z + k) * nb : -1;
-          const int64_t ly = j > 0 && i < d.X && k < d.Z ? ((i * d.Y + j - 1) * d.Z + k) * nb : -1;
-          const int64_t lz = k > 0 && i < d.X && j < d.Y ? ((i * d.Y + j) * d.Z + k - 1) * nb : -1;
-          for (int comp = 0; comp < 6; ++comp) {  // 0-2 force, 3-5 moment
-            T* out = (comp < 3 ? force.data() + comp * CN : moment.data() + (comp - 3) * CN) + c;
-            const T* own = L_ + comp * LA;       // F_a or M_a
-            const T* far = L_ + (comp + 6) * LA;  // F_b or M_b
-            if (inner) {
+    // The ends onto the voxels in the eager order (step.gather_links): link axes x, y, z in
+    // turn, rows in grid order, each voxel getting its -axis link's b-end before its own
+    // link's a-end (along a z row, link k - 1 comes before link k).
+    T *__restrict F = force.data(), *__restrict M = moment.data();
+    for (int64_t k = k_lo; k < k_hi; ++k) {
+      const int64_t o = (k - k_lo) * nb, ea = a0 + k * nb, eb = b0_ + k * nb;
+      for (int comp = 0; comp < 3; ++comp) {
+        T *__restrict Fc = F + comp * CN, *__restrict Mc = M + comp * CN;
+        const T *fa = out + comp * RS + o, *ma = out + (3 + comp) * RS + o,
+                *fb = out + (6 + comp) * RS + o, *mb = out + (9 + comp) * RS + o;
 #pragma omp simd
-              for (int64_t b = 0; b < nb; ++b)
-                out[b] = (T)0 + ((own[l + b] + own[LN + l + b]) + own[2 * LN + l + b]);
-            }
-            if (lx >= 0) {
-#pragma omp simd
-              for (int64_t b = 0; b < nb; ++b) out[b] += far[lx + b];
-            }
-            if (ly >= 0) {
-#pragma omp simd
-              for (int64_t b = 0; b < nb; ++b) out[b] += far[LN + ly + b];
-            }
-            if (lz >= 0) {
-#pragma omp simd
-              for (int64_t b = 0; b < nb; ++b) out[b] += far[2 * LN + lz + b];
-            }
-          }
+        for (int64_t b = 0; b < nb; ++b) {
+          Fc[ea + b] += fa[b]; Mc[ea + b] += ma[b];
+          Fc[eb + b] += fb[b]; Mc[eb + b] += mb[b];
         }
+      }
+    }
   }
 
   // The voxel update, one long loop per stage over every cell of every robot (cells
@@ -614,13 +592,14 @@ struct Tile {
         for (int64_t b = 0; b < nb; ++b)
           out[b] = (T)1 + am[b] * act[b] * (sv[b] * cosc[b] + cv_[b] * sinc[b]);
       }
+      std::fill(force.begin(), force.end(), (T)0);
+      std::fill(moment.begin(), moment.end(), (T)0);
       for (const Run& r : runs) {
         const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
         if (r.d == 0) links_row<0>(l0, ca, stride[0], r.k_lo, r.k_hi);
         else if (r.d == 1) links_row<1>(l0, ca, stride[1], r.k_lo, r.k_hi);
         else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
       }
-      gather_links();
       if (!contact.empty()) {
         if ((s == 0 && a.fresh) || step % a.rebuild == 0) rebuild_near();
         contacts();

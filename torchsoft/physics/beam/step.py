@@ -76,8 +76,9 @@ def actuation_scale(body: BeamBody, sin_cycle: Tensor, cos_cycle: Tensor,
 
 def gather_links(body: BeamBody, f_a: Tensor, m_a: Tensor, f_b: Tensor,
                  m_b: Tensor) -> tuple[Tensor, Tensor]:
-    """Sum link forces and moments ([3, 3, X, Y, Z, B]) onto the voxels: each voxel gets its
-    own links' a-ends (x, y, z in that order), then the b-ends of its -x, -y, -z links.
+    """Sum link forces and moments ([3, 3, X, Y, Z, B]) onto the voxels, link axes x, y, z
+    in turn: each voxel gets the b-end of its -axis link, then the a-end of its own link.
+    (The native kernel adds each row of links as it goes, in this order.)
 
     Returns:
         force, moment: [3, X+1, Y+1, Z+1, B].
@@ -86,11 +87,11 @@ def gather_links(body: BeamBody, f_a: Tensor, m_a: Tensor, f_b: Tensor,
     both = torch.zeros((2, *body.rest_x.shape), dtype=f_a.dtype, device=f_a.device)
     on_a = torch.stack([f_a, m_a])  # [2, 3, 3, X, Y, Z, B]
     on_b = torch.stack([f_b, m_b])
-    own(both, body.grid).add_(on_a[:, :, 0] + on_a[:, :, 1] + on_a[:, :, 2])
     for axis, index in enumerate(((slice(1, X + 1), slice(0, Y), slice(0, Z)),
                                   (slice(0, X), slice(1, Y + 1), slice(0, Z)),
                                   (slice(0, X), slice(0, Y), slice(1, Z + 1)))):
         both[(slice(None), slice(None)) + index] += on_b[:, :, axis]
+        own(both, body.grid).add_(on_a[:, :, axis])
     return both[0], both[1]
 
 
