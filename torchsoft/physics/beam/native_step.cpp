@@ -216,6 +216,9 @@ struct Tile {
   // the others give exactly zero (their slots in `link` stay zero) and are skipped.
   struct Run { int d; int64_t i, j, k_lo, k_hi; };
   std::vector<Run> runs;
+  // The element ranges [begin, end) of the grid's cells, one per (i, j) row: the padding
+  // cells at the high end of each axis never move and are skipped by the voxel update.
+  std::vector<std::pair<int64_t, int64_t>> cell_rows;
 
   Tile(const Args<T>& args, int64_t b0_, int64_t real_)
       : a(args), b0(b0_), real(real_), nb((real_ + kVector<T> - 1) / kVector<T> * kVector<T>) {
@@ -247,7 +250,10 @@ struct Tile {
           }
           if (k_lo < k_hi) runs.push_back({dd, i, j, k_lo, k_hi});
         }
-    dt.resize(nb); hc.resize(C * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    for (int64_t i = 0; i < d.X; ++i)
+      for (int64_t j = 0; j < d.Y; ++j)
+        cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
+    dt.resize(nb); hc.assign(C * nb, (T)0); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     if (a.collide && P > 0) {
       cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, real, nb);
       cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, real, nb);
@@ -493,8 +499,9 @@ struct Tile {
             *__restrict fkv = fk.data(), *__restrict fcv = fc.data(), *__restrict h = hc.data();
     uint8_t* __restrict st = stat.data();
     const uint8_t* __restrict pr = present.data();
+    for (const auto& [e_lo, e_hi] : cell_rows)
 #pragma omp simd
-    for (int64_t e = 0; e < CN; ++e) {
+    for (int64_t e = e_lo; e < e_hi; ++e) {
       T fx = f0[e], fy = f1[e], fz = f2[e];
       if (COLL) { fx = fx + k0[e]; fy = fy + k0[CN + e]; fz = fz + k0[2 * CN + e]; }
       fx = (fx + gx) - gcv[e] * v0[e];
@@ -538,8 +545,9 @@ struct Tile {
             *__restrict gr = gcr.data();
     T *__restrict tw = turn.data(), *__restrict tx = tw + CN, *__restrict ty = tx + CN,
       *__restrict tz = ty + CN;
+    for (const auto& [e_lo, e_hi] : cell_rows)
 #pragma omp simd
-    for (int64_t e = 0; e < CN; ++e) {
+    for (int64_t e = e_lo; e < e_hi; ++e) {
       const T rate = (h[e] * mv[e]) / inertia;
       const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
       const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
@@ -552,8 +560,9 @@ struct Tile {
     }
     T *__restrict q0 = q.data(), *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
       *__restrict q3 = q2 + CN;
+    for (const auto& [e_lo, e_hi] : cell_rows)
 #pragma GCC ivdep
-    for (int64_t e = 0; e < CN; ++e) {
+    for (int64_t e = e_lo; e < e_hi; ++e) {
       const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
       const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
       const T rw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
@@ -584,7 +593,8 @@ struct Tile {
         act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
         dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
       }
-      for (int64_t c = 0; c < C; ++c) std::memcpy(hc.data() + c * nb, dt.data(), sizeof(T) * nb);
+      if (step == k0 || std::memcmp(dt.data(), hc.data(), sizeof(T) * nb) != 0)
+        for (int64_t c = 0; c < C; ++c) std::memcpy(hc.data() + c * nb, dt.data(), sizeof(T) * nb);
       for (int64_t c = 0; c < C; ++c) {
         T* out = size.data() + c * nb;
         const T *am = amp.data() + c * nb, *sv = sph.data() + c * nb, *cv_ = cph.data() + c * nb;
