@@ -105,36 +105,58 @@ def test_a_robot_is_bit_identical_alone_and_in_a_large_batch():
                                together.voxel_centers[b:b + 1].nan_to_num())
 
 
-def test_the_near_lists_are_the_eager_ones_while_a_body_folds():
-    # A hairpin (as in test_beam_collision) folds onto itself: pairs come near, and the
-    # kernel's far lists go stale and are rebuilt on the way.
+def hairpins() -> ts.Robots:
+    """Two hairpins (as in test_beam_collision) that fold onto themselves under gravity."""
     material = torch.zeros(2, 7, 1, 3, dtype=torch.long)
     material[:, :, 0, 0] = 1
     material[:, :, 0, 2] = 1
     material[:, 0, 0, 1] = 1
-    bots = ts.Robots(material=material, phase=torch.zeros(material.shape, dtype=torch.float64),
+    return ts.Robots(material=material, phase=torch.zeros(material.shape, dtype=torch.float64),
                      frequency=torch.tensor([2.0, 3.0], dtype=torch.float64))
-    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.4, cycles=0.0,
-                       backend="native")
+
+
+def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypatch):
+    bots = hairpins()
+    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.4, cycles=0.0)
+    builds = []
+    near_list = collision.near_list
+
+    def counted(*args):
+        builds.append(1)
+        return near_list(*args)
+
+    monkeypatch.setattr(collision, "near_list", counted)
+
+    def run(backend: str) -> torch.Tensor:
+        model = BeamModel.build(bots, cfg.replace(backend=backend))
+        state = model.rest_state()
+        frozen = torch.zeros(2, dtype=torch.bool)
+        for k in range(0, 900, 50):
+            state = model.advance(state, frozen, k, 50)
+        return state.x
+
+    lazy = {b: run(b) for b in ("eager", "native")}
+    lazy_builds = len(builds)
+    # a margin of -1: every robot rebuilds its list at every step
+    monkeypatch.setattr(collision, "near_margin",
+                        lambda body, cfg: torch.full((body.batch_size,), -1.0,
+                                                     dtype=body.rest_x.dtype))
+    every = {b: run(b) for b in ("eager", "native")}
+    assert 1 < lazy_builds < 900 // 10 and len(builds) - lazy_builds == 900
+    assert torch.equal(lazy["eager"], every["eager"])  # the same contacts, bit for bit
+    assert torch.equal(lazy["native"], every["native"])
+    torch.testing.assert_close(lazy["native"], lazy["eager"], rtol=0, atol=1e-10 * L)
+    # the fold brought candidate pairs into contact
     model = BeamModel.build(bots, cfg)
-    state = model.rest_state()
-    frozen = torch.zeros(2, dtype=torch.bool)
-    sizes = []
-    for k in range(0, 900, 10):  # each call's list was built from the state it started at
-        before = state.x.clone()
-        state = model.advance(state, frozen, k, 10)
-        eager = collision.near_list(model.pairs, before, cfg)
-        count = model._native._count
-        assert torch.equal(count, eager.valid.sum(0).int())
-        slots = model._native._near[:eager.first.shape[0]].long()
-        kernel_first = torch.gather(model.pairs.first, 0, slots)
-        kernel_second = torch.gather(model.pairs.second, 0, slots)
-        assert torch.equal(torch.where(eager.valid, kernel_first, -1),
-                           torch.where(eager.valid, eager.first, -1))
-        assert torch.equal(torch.where(eager.valid, kernel_second, -1),
-                           torch.where(eager.valid, eager.second, -1))
-        sizes.append(int(count.max()))
-    assert max(sizes) > sizes[0]  # more pairs came within the watch radius as it folded
+    pairs = model.pairs
+    flat = lazy["native"].flatten(1, 3)  # [3, cells, B]
+
+    def ends(index: torch.Tensor) -> torch.Tensor:
+        return torch.gather(flat, 1, index.unsqueeze(0).expand(3, *index.shape))
+
+    gap = (ends(pairs.second) - ends(pairs.first)).norm(dim=0)  # [P, B]
+    touching = pairs.valid & (gap < 2 * collision.ENVELOPE * L)
+    assert bool(touching.any(0).all())
 
 
 def test_auto_falls_back_to_eager_with_a_warning_when_the_kernel_does_not_build(monkeypatch):

@@ -78,7 +78,6 @@ class SimConfig:
     floor_damping: float = 0.8
     poisson_ratio: float = 0.35
     self_collision: bool = True
-    collision_rebuild: int = 10
     dt_fraction: float = 0.9
     dt: float | None = None
     settle_time: float = 0.5
@@ -134,7 +133,7 @@ class SimConfig:
             raise ValueError(f"poisson_ratio: must be in [0, 0.5), got {self.poisson_ratio!r}")
         if not isinstance(self.self_collision, bool):
             raise ValueError(f"self_collision: must be True or False, got {self.self_collision!r}")
-        for name in ("check_every", "chunk_size", "collision_rebuild"):
+        for name in ("check_every", "chunk_size"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name}: must be an int >= 1, got {value!r}")

@@ -13,13 +13,17 @@ one collision damping ratio for both).
 
 Which pairs. Voxels joined by a path of at most 5 links never collide (Voxelyze's
 "nearby" list: twice the watch radius 2 * 0.75 + 1 = 2.5 voxels), nor do interior
-voxels. These candidate pairs are fixed per robot at build time. Every
-``collision_rebuild`` steps the candidates within 2.5 L of each other (Voxelyze's watch
-radius) are gathered into a near list, and only those are checked in each step. Contact
-starts at 1.25 L, so a missed contact needs two voxels to close 1.25 L within one
-rebuild interval: 3 m/s relative speed at the default 10 steps of 4.08e-4 s. Voxelyze
-rebuilds instead when any voxel has moved 0.5 L; the fixed schedule keeps the per-step
-work free of data-dependent control flow.
+voxels. These candidate pairs are fixed per robot at build time.
+
+Contacts are exact: at every step, every candidate pair that overlaps pushes. Only the
+pairs of a near list are checked in a step: the candidates that were within the watch
+radius W = 2.5 L (Voxelyze's) when it was built. Two voxels touch only within
+D = 2 * 0.625 L * s_max (s_max: the robot's largest actuation factor), so while no voxel
+has moved (W - D) / 2 since the list was built (relative to a reference voxel of the
+robot: a common translation moves no pair closer), every pair that can touch is on it
+(`near_margin`, with 2% to spare), and the list is rebuilt, per robot, only when one has
+(Voxelyze also rebuilds on movement, when a voxel has moved 0.5 L). The forces do not
+depend on when a list was rebuilt: a rebuild every step gives bit-identical results.
 
 Batch invariance: a robot's pairs are listed in a canonical order (by its own cell
 indices) and padded after its own entries; a padding or non-touching pair adds exactly
@@ -33,7 +37,7 @@ import dataclasses
 import torch
 import torch.nn.functional as F
 
-from torchsoft.physics.beam.body import pad_high
+from torchsoft.physics.beam.body import BeamBody, pad_high
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 from torchsoft.types import HARD, Tensor
@@ -181,6 +185,32 @@ def _ends(field: Tensor, pairs: CollisionPairs) -> tuple[Tensor, Tensor]:
     a = torch.gather(flat, 1, pairs.first.unsqueeze(0).expand(C, K, B))
     b = torch.gather(flat, 1, pairs.second.unsqueeze(0).expand(C, K, B))
     return a, b
+
+
+def near_margin(body: BeamBody, cfg: SimConfig) -> Tensor:
+    """[B] squared distance (m^2) a robot's voxels may move from where its near list was
+    built before a pair off the list could touch: (0.98 (W - D) / 2)^2 with the watch
+    radius W and D twice the largest contact radius the robot's actuation reaches
+    (-1 where D >= W, so that such a robot rebuilds every step)."""
+    L = cfg.voxel_size
+    swing = body.actuation.abs() * (body.sin_phase.abs() + body.cos_phase.abs())
+    s_max = 1 + swing.flatten(0, 2).amax(0)  # [B]
+    gap = WATCH_RADIUS * L - 2 * ENVELOPE * L * s_max
+    return torch.where(gap > 0, (0.49 * gap) ** 2, -1.0)
+
+
+def moved_off(pairs: CollisionPairs, near_x: Tensor, x: Tensor, present: Tensor,
+              margin2: Tensor) -> Tensor:
+    """[B] whether any of a robot's voxels has moved farther than its margin since near_x,
+    relative to the robot's reference voxel (its first candidate's): a common translation
+    moves no pair closer."""
+    if pairs.first.shape[0] == 0:  # no candidates: nothing to miss
+        return torch.zeros(x.shape[-1], dtype=torch.bool, device=x.device)
+    d = (x - near_x).flatten(1, 3)  # [3, N1, B]
+    ref = pairs.first[:1].unsqueeze(0).expand(3, 1, -1)
+    d = d - torch.gather(d, 1, ref)
+    moved = torch.where(present.flatten(0, 2), (d * d).sum(0), 0.0).amax(0)
+    return moved > margin2
 
 
 def near_list(pairs: CollisionPairs, x: Tensor, cfg: SimConfig) -> NearList:

@@ -60,6 +60,8 @@ class BeamModel:
         self.backend = backend
         self._step = make_step(body, cfg)
         self._near: collision.NearList | None = None
+        self._near_x: Tensor | None = None  # the voxel centres the near list was built at
+        self._margin2 = None if pairs is None else collision.near_margin(body, cfg)
         self._native: native.NativeStepper | None = None
 
     @staticmethod
@@ -116,8 +118,10 @@ class BeamModel:
             actuating = (t >= cfg.settle_time - 1e-12).to(body.dt.dtype)
             contact = None
             if self.pairs is not None:
-                if self._near is None or k % cfg.collision_rebuild == 0:
+                if self._near is None or bool(collision.moved_off(
+                        self.pairs, self._near_x, state.x, body.present, self._margin2).any()):
                     self._near = collision.near_list(self.pairs, state.x, cfg)
+                    self._near_x = state.x.clone()
                 near = self._near
 
                 def contact(x, v, size, near=near):

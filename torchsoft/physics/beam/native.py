@@ -3,8 +3,8 @@
 
 The kernel advances the whole BeamState in place, self-collision included: each robot's
 near list lives here between calls (as candidate slots, [P, B] int32, and a count per
-robot) and is rebuilt inside the kernel every ``collision_rebuild`` steps, on the same
-schedule as the eager path.
+robot, and the voxel centres it was built at) and is rebuilt inside the kernel for a robot
+whose voxels have moved past collision.near_margin, as the eager path does.
 """
 
 from __future__ import annotations
@@ -94,6 +94,9 @@ class NativeStepper:
             cand = [empty, empty, empty.to(dtype), empty.to(dtype), empty.to(torch.uint8)]
         self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
         self._count = torch.zeros(B, dtype=torch.int32)
+        self._near_x = torch.zeros_like(body.rest_x)  # [3, X+1, Y+1, Z+1, B]
+        self._margin2 = (collision.near_margin(body, cfg).contiguous() if collide
+                         else torch.zeros(B, dtype=dtype))
         self._fresh = True  # the first call builds the near list at its first step
         self._keep = [t.contiguous() for t in (
             body.link_E, body.link_sqrt_E, body.damping_rate, body.global_c, body.global_c_rot,
@@ -107,10 +110,9 @@ class NativeStepper:
         self._scal = [cfg.settle_time, L, *cfg.gravity, cfg.static_friction,
                       cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
-                      (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 1.0) * L) ** 2,
-                      (0.45 * L) ** 2, collision.ENVELOPE * L,
+                      (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 2.0) * L) ** 2,
+                      (0.95 * L) ** 2, collision.ENVELOPE * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0]
-        self._rebuild = cfg.collision_rebuild
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
@@ -124,10 +126,11 @@ class NativeStepper:
         if n <= 0:
             return out
         frozen_u8 = frozen.to(torch.uint8).contiguous()
-        tensors = [*s, static, *hist, self._near, self._count, *self._keep, frozen_u8]
+        tensors = [*s, static, *hist, self._near, self._count, self._near_x, *self._keep,
+                   frozen_u8, self._margin2]
         ptrs = (ctypes.c_void_p * len(tensors))(*[t.data_ptr() for t in tensors])
-        scal = (ctypes.c_double * (len(self._scal) + 2))(
-            *self._scal, 1.0 if self._fresh else 0.0, float(self._rebuild))
+        scal = (ctypes.c_double * (len(self._scal) + 1))(*self._scal,
+                                                         1.0 if self._fresh else 0.0)
         self._fresh = False
 
         def call(b0: int, nb: int, steps: int) -> None:

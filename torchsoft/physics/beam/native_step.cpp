@@ -6,7 +6,9 @@
 // in cache, and copies the state back. In that layout a row of links along z, for all the
 // tile's robots, is one contiguous run: each link axis is one long vector loop per (x, y)
 // row, SIMD across robots, with no gathers. Self-collision keeps a per-robot near list
-// [slot][robot] (rebuilt every `rebuild` steps, as the eager path does), processed slot by
+// [slot][robot] (rebuilt for a robot once its voxels have moved so far that a pair off the
+// list could touch, collision.py; the positions it was built at persist between calls),
+// processed slot by
 // slot with a vector gather across robots: each lane touches only its own robot's cells.
 //
 // Every robot runs the same IEEE arithmetic in the same order whatever tile or SIMD lane it
@@ -36,6 +38,7 @@ struct Args {
   uint8_t* stat;           // [C][B]
   T *ext, *rot_a, *rot_b;  // [3][NL][B], [3][3][NL][B], [3][3][NL][B]
   int32_t *near, *near_count;  // [P][B] candidate slots of each robot's near list, [B]
+  T* near_x;                   // [3][C][B] the voxel centres each near list was built at
   // fields
   const T *link_E, *link_sE;                                          // [3][NL][B]
   const T *damp, *gc, *gcr, *fk, *fc, *amp, *sph, *cph, *movable;     // [C][B]
@@ -46,12 +49,12 @@ struct Args {
   const double *dt64, *freq;  // [B]
   const int64_t* end_steps;   // [B]
   const uint8_t* frozen;      // [B]
+  const T* margin2;           // [B] collision.near_margin
   double settle;
   T L, gx, gy, gz, mu_s, mu_d, m, inertia;
   T area, a2, b2, b3, sq_a1, sq_a2, sq_b2, sq_b3;
   T watch2, far2, moved2, envelope;
-  bool floor, collide, fresh;  // fresh: build the near list at the first step
-  int64_t rebuild;
+  bool floor, collide, fresh;  // fresh: build the near lists at the first step
 };
 
 // A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
@@ -210,7 +213,8 @@ struct Tile {
   std::vector<T> ck, cc, nk, nc;
   std::vector<uint8_t> cv, far_ok;
   std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
-  std::vector<T> xref;
+  std::vector<T> xref, xnear, margin2, worst;
+  std::vector<uint8_t> need;
   std::vector<int32_t> ref;
   // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
   // the others give exactly zero (their slots in `link` stay zero) and are skipped.
@@ -266,6 +270,8 @@ struct Tile {
       nf.resize(P * nb); ns.resize(P * nb); nk.resize(P * nb); nc.resize(P * nb);
       expand_near();
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
+      load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
+      worst.assign(nb, (T)0); need.assign(nb, 0);
       ref.assign(cf.begin(), cf.begin() + nb);  // each robot's first candidate voxel
     }
   }
@@ -279,6 +285,7 @@ struct Tile {
     scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
     if (!near.empty()) {
       scatter(near.data(), a.near, P, B, b0, real, nb);
+      scatter(xnear.data(), a.near_x, 3 * C, B, b0, real, nb);
       std::memcpy(a.near_count + b0, count.data(), sizeof(int32_t) * real);
     }
   }
@@ -294,36 +301,58 @@ struct Tile {
     }
   }
 
-  // The candidates whose centres lie within the watch radius, in candidate order: exactly
-  // the eager near list. Scanning every candidate (10^5 per robot at 10^3 voxels) each
-  // rebuild would dominate the step, so each robot keeps a "far" list, the candidates
-  // within watch + 1 L when it was made, and filters only that while no voxel has moved
-  // 0.45 L relative to a reference voxel since: a pair outside the far list is then still
-  // more than watch + 1 L - 2 * 0.45 L away, so it cannot be near. A robot's lists depend
-  // on its own state only.
+  // The largest squared displacement of each robot's voxels since `ref_x`, relative to
+  // its reference voxel (a common translation moves no pair closer), into `worst`.
+  void displacement(const T* ref_x) {
+    const int64_t CN = C * nb;
+    const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
+    const T *R0 = ref_x, *R1 = R0 + CN, *R2 = R1 + CN;
+    std::vector<T> ux(nb), uy(nb), uz(nb);
+    for (int64_t b = 0; b < nb; ++b) {
+      const int64_t r = (int64_t)ref[b] * nb + b;
+      ux[b] = X0[r] - R0[r]; uy[b] = X1[r] - R1[r]; uz[b] = X2[r] - R2[r];
+    }
+    std::fill(worst.begin(), worst.end(), (T)0);
+    for (const auto& [e_lo, e_hi] : cell_rows)
+      for (int64_t o = e_lo; o < e_hi; o += nb) {
+        const uint8_t* pr = present.data() + o;
+#pragma omp simd
+        for (int64_t b = 0; b < nb; ++b) {
+          const T dx = (X0[o + b] - R0[o + b]) - ux[b];
+          const T dy = (X1[o + b] - R1[o + b]) - uy[b];
+          const T dz = (X2[o + b] - R2[o + b]) - uz[b];
+          const T m = pr[b] ? (dx * dx + dy * dy) + dz * dz : (T)0;
+          worst[b] = m > worst[b] ? m : worst[b];
+        }
+      }
+  }
+
+  // Which robots' near lists must be rebuilt (all at a fresh start): those whose voxels
+  // have moved more than their margin since the list was built. Returns whether any.
+  bool stale_near(bool all) {
+    displacement(xnear.data());
+    bool any = false;
+    for (int64_t b = 0; b < real; ++b) {
+      need[b] = all || worst[b] > margin2[b];
+      any = any || need[b];
+    }
+    return any;
+  }
+
+  // The near lists of the robots that `need` one: the candidates whose centres lie within
+  // the watch radius, in candidate order (collision.near_list). Scanning every candidate
+  // (10^5 per robot at 10^3 voxels) would dominate, so each robot keeps a "far" list, the
+  // candidates within watch + 2 L when it was made, and filters only that while no voxel
+  // has moved 0.95 L relative to the reference voxel since: a pair off the far list is then
+  // still more than watch + 2 L - 2 * 0.95 L away, so it cannot be near. A robot's lists
+  // depend on its own state only.
   void rebuild_near() {
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
     const T watch2 = a.watch2, far2 = a.far2, moved2 = a.moved2;
-    // the largest displacement relative to the reference voxel, per robot
-    std::vector<T> ux(nb), uy(nb), uz(nb), worst(nb, (T)0);
-    for (int64_t b = 0; b < nb; ++b) {
-      const int64_t r = (int64_t)ref[b] * nb + b;
-      ux[b] = X0[r] - xref[r]; uy[b] = X1[r] - xref[CN + r]; uz[b] = X2[r] - xref[2 * CN + r];
-    }
-    for (int64_t c = 0; c < C; ++c) {
-      const int64_t o = c * nb;
-      const uint8_t* pr = present.data() + o;
-#pragma omp simd
-      for (int64_t b = 0; b < nb; ++b) {
-        const T dx = (X0[o + b] - xref[o + b]) - ux[b];
-        const T dy = (X1[o + b] - xref[CN + o + b]) - uy[b];
-        const T dz = (X2[o + b] - xref[2 * CN + o + b]) - uz[b];
-        const T m = pr[b] ? (dx * dx + dy * dy) + dz * dz : (T)0;
-        worst[b] = m > worst[b] ? m : worst[b];
-      }
-    }
+    displacement(xref.data());
     for (int64_t b = 0; b < real; ++b) {
+      if (!need[b]) continue;
       auto dist2 = [&](int64_t p) {
         const int64_t ia = (int64_t)cf[p * nb + b] * nb + b, ib = (int64_t)cs[p * nb + b] * nb + b;
         const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
@@ -344,6 +373,7 @@ struct Tile {
         ++n;
       }
       count[b] = n;
+      for (int64_t c = 0; c < 3 * C; ++c) xnear[c * nb + b] = x[c * nb + b];
     }
   }
 
@@ -611,7 +641,7 @@ struct Tile {
         else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
       }
       if (!contact.empty()) {
-        if ((s == 0 && a.fresh) || step % a.rebuild == 0) rebuild_near();
+        if (stale_near(s == 0 && a.fresh)) rebuild_near();
         contacts();
       }
       const bool coll = !contact.empty();
@@ -633,7 +663,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.x = (T*)p[i++]; a.v = (T*)p[i++]; a.q = (T*)p[i++]; a.w = (T*)p[i++];
   a.stat = (uint8_t*)p[i++];
   a.ext = (T*)p[i++]; a.rot_a = (T*)p[i++]; a.rot_b = (T*)p[i++];
-  a.near = (int32_t*)p[i++]; a.near_count = (int32_t*)p[i++];
+  a.near = (int32_t*)p[i++]; a.near_count = (int32_t*)p[i++]; a.near_x = (T*)p[i++];
   a.link_E = (const T*)p[i++]; a.link_sE = (const T*)p[i++];
   a.damp = (const T*)p[i++]; a.gc = (const T*)p[i++]; a.gcr = (const T*)p[i++];
   a.fk = (const T*)p[i++]; a.fc = (const T*)p[i++]; a.amp = (const T*)p[i++];
@@ -643,6 +673,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++]; a.c_valid = (const uint8_t*)p[i++];
   a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
   a.end_steps = (const int64_t*)p[i++]; a.frozen = (const uint8_t*)p[i++];
+  a.margin2 = (const T*)p[i++];
   int j = 0;
   a.settle = sc[j++];
   a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
@@ -651,7 +682,6 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
   a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
   a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.fresh = sc[j++] != 0.0;
-  a.rebuild = (int64_t)sc[j++];
   Tile<T> tile(a, b0, nb);
   tile.run(k0, nsteps);
   tile.store();
