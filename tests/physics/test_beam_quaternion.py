@@ -13,7 +13,8 @@ def unit_quaternions(n: int, seed: int) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     q = torch.randn(4, n, generator=g, dtype=torch.float64)
     small = torch.cat([torch.ones(1, n), 1e-4 * torch.randn(3, n, generator=g)]).double()
-    half = torch.cat([1e-4 * torch.randn(1, n, generator=g), torch.randn(3, n, generator=g)]).double()
+    half = torch.cat([1e-4 * torch.randn(1, n, generator=g),
+                      torch.randn(3, n, generator=g)]).double()  # turns of nearly pi
     q = torch.cat([q, small, -small, half], 1)
     return q / q.norm(dim=0)
 

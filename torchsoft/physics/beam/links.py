@@ -30,9 +30,10 @@ multiplier D = 2 zeta_int sqrt(m) / dt,
                    sqrt(b3 L^2/6) (dt1z + 2 dt2z) )
 
 Finally all four vectors are turned back to the world frame by the link frame's
-orientation (qa' conj(q_align)), as one rotation matrix. Where Voxelyze switches between a small-angle frame
-(voxel a's) and this chord frame with hysteresis, this model always uses the chord
-frame: the two agree to first order, and one formula has no per-link branch.
+orientation (qa' conj(q_align)), as one rotation matrix. Where Voxelyze switches
+between a small-angle frame (voxel a's) and this chord frame with hysteresis, this model
+always uses the chord frame: the two agree to first order, and one formula has no
+per-link branch.
 """
 
 from __future__ import annotations
