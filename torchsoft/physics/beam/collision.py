@@ -18,11 +18,12 @@ voxels. These candidate pairs are fixed per robot at build time.
 Contacts are exact: at every step, every candidate pair that overlaps pushes. Only the
 pairs of a near list are checked in a step: the candidates that were within the watch
 radius W = 2.5 L (Voxelyze's) when it was built. Two voxels touch only within
-D = 2 * 0.625 L * s_max (s_max: the robot's largest actuation factor), so while no voxel
-has moved (W - D) / 2 since the list was built (relative to a reference voxel of the
-robot: a common translation moves no pair closer), every pair that can touch is on it
-(`near_margin`, with 2% to spare), and the list is rebuilt, per robot, only when one has
-(Voxelyze also rebuilds on movement, when a voxel has moved 0.5 L). The forces do not
+D = 2 * 0.625 L * s_max (s_max: the robot's largest actuation factor). A pair's distance
+changes by at most the diagonal of the box that bounds the robot's voxel displacements
+since the list was built (a common translation does not count), so while that diagonal
+is below W - D every pair that can touch is on the list (`near_margin`, with 2% to
+spare), and the list is rebuilt, per robot, only when it is not (Voxelyze also rebuilds
+on movement, when a voxel has moved 0.5 L). The forces do not
 depend on when a list was rebuilt: a rebuild every step gives bit-identical results.
 
 Batch invariance: a robot's pairs are listed in a canonical order (by its own cell
@@ -188,29 +189,28 @@ def _ends(field: Tensor, pairs: CollisionPairs) -> tuple[Tensor, Tensor]:
 
 
 def near_margin(body: BeamBody, cfg: SimConfig) -> Tensor:
-    """[B] squared distance (m^2) a robot's voxels may move from where its near list was
-    built before a pair off the list could touch: (0.98 (W - D) / 2)^2 with the watch
-    radius W and D twice the largest contact radius the robot's actuation reaches
+    """[B] how far (m^2, squared) a robot's voxels may have moved since its near list was
+    built before a pair off the list could touch: (0.98 (W - D))^2 for the diagonal of the
+    box that bounds their displacements (a pair's distance changes by at most that), W
+    the watch radius and D twice the largest contact radius the robot's actuation reaches
     (-1 where D >= W, so that such a robot rebuilds every step)."""
     L = cfg.voxel_size
     swing = body.actuation.abs() * (body.sin_phase.abs() + body.cos_phase.abs())
     s_max = 1 + swing.flatten(0, 2).amax(0)  # [B]
     gap = WATCH_RADIUS * L - 2 * ENVELOPE * L * s_max
-    return torch.where(gap > 0, (0.49 * gap) ** 2, -1.0)
+    return torch.where(gap > 0, (0.98 * gap) ** 2, -1.0)
 
 
-def moved_off(pairs: CollisionPairs, near_x: Tensor, x: Tensor, present: Tensor,
-              margin2: Tensor) -> Tensor:
-    """[B] whether any of a robot's voxels has moved farther than its margin since near_x,
-    relative to the robot's reference voxel (its first candidate's): a common translation
-    moves no pair closer."""
-    if pairs.first.shape[0] == 0:  # no candidates: nothing to miss
-        return torch.zeros(x.shape[-1], dtype=torch.bool, device=x.device)
+def moved_off(near_x: Tensor, x: Tensor, present: Tensor, margin2: Tensor) -> Tensor:
+    """[B] whether the box that bounds a robot's voxel displacements since near_x has a
+    squared diagonal past margin2 (a common translation moves no pair closer, and does
+    not count)."""
     d = (x - near_x).flatten(1, 3)  # [3, N1, B]
-    ref = pairs.first[:1].unsqueeze(0).expand(3, 1, -1)
-    d = d - torch.gather(d, 1, ref)
-    moved = torch.where(present.flatten(0, 2), (d * d).sum(0), 0.0).amax(0)
-    return moved > margin2
+    inside = present.flatten(0, 2)
+    hi = torch.where(inside, d, -torch.inf).amax(1)
+    lo = torch.where(inside, d, torch.inf).amin(1)
+    span = (hi - lo).clamp_min(0.0)  # [3, B] (0 for a robot without voxels)
+    return (span * span).sum(0) > margin2
 
 
 def near_list(pairs: CollisionPairs, x: Tensor, cfg: SimConfig) -> NearList:

@@ -119,7 +119,7 @@ class BeamModel:
             contact = None
             if self.pairs is not None:
                 if self._near is None or bool(collision.moved_off(
-                        self.pairs, self._near_x, state.x, body.present, self._margin2).any()):
+                        self._near_x, state.x, body.present, self._margin2).any()):
                     self._near = collision.near_list(self.pairs, state.x, cfg)
                     self._near_x = state.x.clone()
                 near = self._near

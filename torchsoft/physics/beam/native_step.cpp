@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <vector>
 
 namespace {
@@ -207,13 +208,14 @@ struct Tile {
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
-  std::vector<T> size, force, moment, contact, row;                   // per step
-  std::vector<T> dt, hc, sinc, cosc, act, turn;
+  std::vector<T> size, force, moment, row;  // per step
+  std::vector<T> dt, dt_row, box_row, sinc, cosc, act;  // dt_row: dt repeated along a row
   std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
   std::vector<T> ck, cc, nk, nc;
   std::vector<uint8_t> cv, far_ok;
   std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
-  std::vector<T> xref, xnear, margin2, worst;
+  std::vector<T> xref, xnear, margin2, worst, box;  // box: [lo|hi][3][nb]
+  bool collide = false;
   std::vector<uint8_t> need;
   std::vector<int32_t> ref;
   // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
@@ -241,7 +243,7 @@ struct Tile {
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
     load(mov, a.movable, C);
     size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
-    row.assign(12 * d.Z * nb, (T)0); turn.resize(4 * C * nb);
+    row.assign(12 * d.Z * nb, (T)0);
     for (int dd = 0; dd < 3; ++dd)
       for (int64_t i = 0; i < d.X; ++i)
         for (int64_t j = 0; j < d.Y; ++j) {
@@ -257,13 +259,13 @@ struct Tile {
     for (int64_t i = 0; i < d.X; ++i)
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
-    dt.resize(nb); hc.assign(C * nb, (T)0); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    dt.resize(nb); dt_row.resize(d.Z * nb); box_row.resize(6 * d.Z * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     if (a.collide && P > 0) {
       cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, real, nb);
       cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, real, nb);
       load(ck, a.c_k, P); load(cc, a.c_c, P);
       cv.resize(P * nb); gather(a.c_valid, cv.data(), P, B, b0, real, nb);
-      contact.resize(3 * C * nb);
+      collide = true;
       near.resize(P * nb); gather(a.near, near.data(), P, B, b0, real, nb);
       count.assign(nb, 0);  // the filler lanes have no contacts
       std::memcpy(count.data(), a.near_count + b0, sizeof(int32_t) * real);
@@ -271,7 +273,7 @@ struct Tile {
       expand_near();
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
-      worst.assign(nb, (T)0); need.assign(nb, 0);
+      worst.assign(nb, (T)0); need.assign(nb, 0); box.assign(6 * nb, (T)0);
       ref.assign(cf.begin(), cf.begin() + nb);  // each robot's first candidate voxel
     }
   }
@@ -327,13 +329,42 @@ struct Tile {
       }
   }
 
-  // Which robots' near lists must be rebuilt (all at a fresh start): those whose voxels
-  // have moved more than their margin since the list was built. Returns whether any.
-  bool stale_near(bool all) {
-    displacement(xnear.data());
+  // The box that bounds each robot's voxel displacements since its near list was built,
+  // from the current positions (voxels() tracks it as it moves them).
+  void bound_box() {
+    const int64_t CN = C * nb;
+    const T *X0 = x.data(), *N0 = xnear.data();
+    T *lo = box.data(), *hi = lo + 3 * nb;
+    std::fill(box.begin(), box.begin() + 3 * nb, std::numeric_limits<T>::infinity());
+    std::fill(box.begin() + 3 * nb, box.end(), -std::numeric_limits<T>::infinity());
+    for (const auto& [e_lo, e_hi] : cell_rows)
+      for (int64_t o = e_lo; o < e_hi; o += nb)
+        for (int comp = 0; comp < 3; ++comp) {
+          const T *X_ = X0 + comp * CN + o, *N_ = N0 + comp * CN + o;
+          const uint8_t* pr = present.data() + o;
+          T *l = lo + comp * nb, *h = hi + comp * nb;
+#pragma omp simd
+          for (int64_t b = 0; b < nb; ++b) {
+            const T d = X_[b] - N_[b];
+            l[b] = (pr[b] != 0) & (d < l[b]) ? d : l[b];
+            h[b] = (pr[b] != 0) & (d > h[b]) ? d : h[b];
+          }
+        }
+  }
+
+  // Which robots' near lists must be rebuilt (all at a fresh start): those whose voxel
+  // displacements since the list was built span a box with a diagonal past the margin
+  // (collision.moved_off). Returns whether any.
+  bool stale_near(bool first_step, bool all) {
+    if (first_step) bound_box();
     bool any = false;
     for (int64_t b = 0; b < real; ++b) {
-      need[b] = all || worst[b] > margin2[b];
+      T span2 = (T)0;
+      for (int comp = 0; comp < 3; ++comp) {
+        const T w_ = box[(3 + comp) * nb + b] - box[comp * nb + b];
+        span2 = span2 + (w_ > (T)0 ? w_ * w_ : (T)0);
+      }
+      need[b] = all || span2 > margin2[b];
       any = any || need[b];
     }
     return any;
@@ -377,14 +408,14 @@ struct Tile {
     }
   }
 
+  // Self-collision forces, added onto the voxels' link forces.
   void contacts() {
-    std::fill(contact.begin(), contact.end(), (T)0);
     int32_t most = 0;
     for (int64_t b = 0; b < nb; ++b) most = count[b] > most ? count[b] : most;
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *V0 = v.data(), *S = size.data();
     const T envelope = a.envelope;
-    T* F0 = contact.data();
+    T* F0 = force.data();
     const int32_t* cnt = count.data();
     for (int64_t s = 0; s < most; ++s) {
       const int64_t o = s * nb;
@@ -513,96 +544,128 @@ struct Tile {
     }
   }
 
-  // The voxel update, one long loop per stage over every cell of every robot (cells
-  // [C][nb] are contiguous); hc holds each element's robot time step.
+  // The voxel update, one vector loop across the tile's robots per cell of the grid (the
+  // padding cells never move); with self-collision it also tracks the box that bounds each
+  // robot's voxel displacements since its near list was built (stale_near).
   template <bool COLL, bool FLOOR>
   void voxels() {
     const int64_t CN = C * nb;
     const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
             halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
     const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
-    T *__restrict x0 = x.data(), *__restrict x1 = x0 + CN, *__restrict x2 = x1 + CN;
-    T *__restrict v0 = v.data(), *__restrict v1 = v0 + CN, *__restrict v2 = v1 + CN;
-    const T *__restrict f0 = force.data(), *__restrict f1 = f0 + CN, *__restrict f2 = f1 + CN;
-    const T* __restrict k0 = COLL ? contact.data() : f0;
-    const T *__restrict gcv = gc.data(), *__restrict mv = mov.data(), *__restrict sz = size.data(),
-            *__restrict fkv = fk.data(), *__restrict fcv = fc.data(), *__restrict h = hc.data();
-    uint8_t* __restrict st = stat.data();
-    const uint8_t* __restrict pr = present.data();
-    for (const auto& [e_lo, e_hi] : cell_rows)
+    const T* __restrict hr = dt_row.data();
+    // Along a row, element r = k nb + b: hr[r] is robot b's step, lo/hi[c][r] the box
+    // bounds of the row's voxels at lane b (reduced over k after the loop).
+    const int64_t RL = a.d.Z * nb;
+    T* __restrict lo = box_row.data();
+    T* __restrict hi = lo + 3 * RL;
+    if (COLL) {
+      std::fill(box_row.begin(), box_row.begin() + 3 * RL, std::numeric_limits<T>::infinity());
+      std::fill(box_row.begin() + 3 * RL, box_row.end(), -std::numeric_limits<T>::infinity());
+    }
+    for (const auto& [e_lo, e_hi] : cell_rows) {
+      T *__restrict x0 = x.data() + e_lo, *__restrict x1 = x0 + CN, *__restrict x2 = x1 + CN;
+      T *__restrict v0 = v.data() + e_lo, *__restrict v1 = v0 + CN, *__restrict v2 = v1 + CN;
+      const T *__restrict f0 = force.data() + e_lo, *__restrict f1 = f0 + CN,
+              *__restrict f2 = f1 + CN;
+      const T *__restrict gcv = gc.data() + e_lo, *__restrict mv = mov.data() + e_lo,
+              *__restrict sz = size.data() + e_lo, *__restrict fkv = fk.data() + e_lo,
+              *__restrict fcv = fc.data() + e_lo;
+      const T* __restrict n0 = COLL ? xnear.data() + e_lo : x0;
+      uint8_t* __restrict st = stat.data() + e_lo;
+      const uint8_t* __restrict pr = present.data() + e_lo;
 #pragma omp simd
-    for (int64_t e = e_lo; e < e_hi; ++e) {
-      T fx = f0[e], fy = f1[e], fz = f2[e];
-      if (COLL) { fx = fx + k0[e]; fy = fy + k0[CN + e]; fz = fz + k0[2 * CN + e]; }
-      fx = (fx + gx) - gcv[e] * v0[e];
-      fy = (fy + gy) - gcv[e] * v1[e];
-      fz = (fz + gz) - gcv[e] * v2[e];
-      const T sdt = h[e] * mv[e];
-      T vx = v0[e], vy = v1[e], vz = v2[e];
-      if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
-        const T depth = halfL * sz[e] - x2[e];
-        const bool touching = (depth >= (T)0) & (pr[e] != 0);
-        const T normal = fkv[e] * depth;
-        fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
-        const T lim = mu_s * normal;
-        const bool breaks = fx * fx + fy * fy > lim * lim;
-        const bool was_static = (st[e] != 0) & touching;
-        bool stat_now = was_static & !breaks;
-        const bool sliding = touching & !was_static;
-        const T speed = std::sqrt(vx * vx + vy * vy);
-        const T kin = (sliding & (speed > (T)0))
-                          ? mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
-        const T frx = -kin * vx, fry = -kin * vy;
-        fx = fx + frx; fy = fy + fry;
-        const T ax = sdt / m;
-        vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
-        const T work = (frx * vx + fry * vy) * sdt;
-        const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
-        stat_now = touching & (stat_now | stops);
-        vx = stat_now ? (T)0 : vx;
-        vy = stat_now ? (T)0 : vy;
-        st[e] = stat_now;
-      } else {
-        const T ax = sdt / m;
-        vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+      for (int64_t e = 0; e < RL; ++e) {
+          T fx = f0[e], fy = f1[e], fz = f2[e];
+          fx = (fx + gx) - gcv[e] * v0[e];
+          fy = (fy + gy) - gcv[e] * v1[e];
+          fz = (fz + gz) - gcv[e] * v2[e];
+          const T sdt = hr[e] * mv[e];
+          T vx = v0[e], vy = v1[e], vz = v2[e];
+          if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
+            const T depth = halfL * sz[e] - x2[e];
+            const bool touching = (depth >= (T)0) & (pr[e] != 0);
+            const T normal = fkv[e] * depth;
+            fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
+            const T lim = mu_s * normal;
+            const bool breaks = fx * fx + fy * fy > lim * lim;
+            const bool was_static = (st[e] != 0) & touching;
+            bool stat_now = was_static & !breaks;
+            const bool sliding = touching & !was_static;
+            const T speed = std::sqrt(vx * vx + vy * vy);
+            const T kin = (sliding & (speed > (T)0))
+                              ? mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
+            const T frx = -kin * vx, fry = -kin * vy;
+            fx = fx + frx; fy = fy + fry;
+            const T ax = sdt / m;
+            vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+            const T work = (frx * vx + fry * vy) * sdt;
+            const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
+            stat_now = touching & (stat_now | stops);
+            vx = stat_now ? (T)0 : vx;
+            vy = stat_now ? (T)0 : vy;
+            st[e] = stat_now;
+          } else {
+            const T ax = sdt / m;
+            vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
+          }
+          v0[e] = vx; v1[e] = vy; v2[e] = vz;
+          const T px = x0[e] + sdt * vx, py = x1[e] + sdt * vy, pz = x2[e] + sdt * vz;
+          x0[e] = px; x1[e] = py; x2[e] = pz;
+          if (COLL) {
+            const bool in = pr[e] != 0;
+            const T dx = px - n0[e], dy = py - n0[CN + e], dz = pz - n0[2 * CN + e];
+            lo[e] = in & (dx < lo[e]) ? dx : lo[e];
+            lo[RL + e] = in & (dy < lo[RL + e]) ? dy : lo[RL + e];
+            lo[2 * RL + e] = in & (dz < lo[2 * RL + e]) ? dz : lo[2 * RL + e];
+            hi[e] = in & (dx > hi[e]) ? dx : hi[e];
+            hi[RL + e] = in & (dy > hi[RL + e]) ? dy : hi[RL + e];
+            hi[2 * RL + e] = in & (dz > hi[2 * RL + e]) ? dz : hi[2 * RL + e];
+          }
       }
-      v0[e] = vx; v1[e] = vy; v2[e] = vz;
-      x0[e] = x0[e] + sdt * vx; x1[e] = x1[e] + sdt * vy; x2[e] = x2[e] + sdt * vz;
     }
-    // rotation: w += dt movable / I (M - c_rot w); the turn quaternion of w dt
-    T *__restrict w0 = w.data(), *__restrict w1 = w0 + CN, *__restrict w2 = w1 + CN;
-    const T *__restrict m0 = moment.data(), *__restrict m1 = m0 + CN, *__restrict m2 = m1 + CN,
-            *__restrict gr = gcr.data();
-    T *__restrict tw = turn.data(), *__restrict tx = tw + CN, *__restrict ty = tx + CN,
-      *__restrict tz = ty + CN;
-    for (const auto& [e_lo, e_hi] : cell_rows)
-#pragma omp simd
-    for (int64_t e = e_lo; e < e_hi; ++e) {
-      const T rate = (h[e] * mv[e]) / inertia;
-      const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
-      const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
-      const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
-      w0[e] = nx; w1[e] = ny; w2[e] = nz;
-      const T rx = nx * h[e], ry = ny * h[e], rz = nz * h[e];
-      const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
-      const T s = (T)0.5 * sinc_series(h2);
-      tw[e] = cos_series(h2); tx[e] = rx * s; ty[e] = ry * s; tz[e] = rz * s;
+    if (COLL) {
+      T *__restrict blo = box.data(), *__restrict bhi = blo + 3 * nb;
+      for (int comp = 0; comp < 3; ++comp)
+        for (int64_t b = 0; b < nb; ++b) {
+          T l_ = lo[comp * RL + b], h_ = hi[comp * RL + b];
+          for (int64_t k = 1; k < a.d.Z; ++k) {
+            const T lk = lo[comp * RL + k * nb + b], hk = hi[comp * RL + k * nb + b];
+            l_ = lk < l_ ? lk : l_;
+            h_ = hk > h_ ? hk : h_;
+          }
+          blo[comp * nb + b] = l_; bhi[comp * nb + b] = h_;
+        }
     }
-    T *__restrict q0 = q.data(), *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
-      *__restrict q3 = q2 + CN;
-    for (const auto& [e_lo, e_hi] : cell_rows)
+    // rotation: w += dt movable / I (M - c_rot w); q <- normalize(quat(w dt) q)
+    for (const auto& [e_lo, e_hi] : cell_rows) {
+      T *__restrict w0 = w.data() + e_lo, *__restrict w1 = w0 + CN, *__restrict w2 = w1 + CN;
+      const T *__restrict m0 = moment.data() + e_lo, *__restrict m1 = m0 + CN,
+              *__restrict m2 = m1 + CN, *__restrict gr = gcr.data() + e_lo,
+              *__restrict mv = mov.data() + e_lo;
+      T *__restrict q0 = q.data() + e_lo, *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
+        *__restrict q3 = q2 + CN;
 #pragma GCC ivdep
-    for (int64_t e = e_lo; e < e_hi; ++e) {
-      const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
-      const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
-      const T rw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
-      const T rx = (aw * bx + bw * ax) + (ay * bz - az * by);
-      const T ry = (aw * by + bw * ay) + (az * bx - ax * bz);
-      const T rz = (aw * bz + bw * az) + (ax * by - ay * bx);
-      T n2 = ((rw * rw + rx * rx) + ry * ry) + rz * rz;
-      n2 = n2 > tiny ? n2 : tiny;
-      const T inv = (T)1 / std::sqrt(n2);
-      q0[e] = rw * inv; q1[e] = rx * inv; q2[e] = ry * inv; q3[e] = rz * inv;
+      for (int64_t e = 0; e < RL; ++e) {
+          const T rate = (hr[e] * mv[e]) / inertia;
+          const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
+          const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
+          const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
+          w0[e] = nx; w1[e] = ny; w2[e] = nz;
+          const T rx = nx * hr[e], ry = ny * hr[e], rz = nz * hr[e];
+          const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
+          const T sh = (T)0.5 * sinc_series(h2);
+          const T aw = cos_series(h2), ax = rx * sh, ay = ry * sh, az = rz * sh;
+          const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
+          const T qw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
+          const T qx = (aw * bx + bw * ax) + (ay * bz - az * by);
+          const T qy = (aw * by + bw * ay) + (az * bx - ax * bz);
+          const T qz = (aw * bz + bw * az) + (ax * by - ay * bx);
+          T n2 = ((qw * qw + qx * qx) + qy * qy) + qz * qz;
+          n2 = n2 > tiny ? n2 : tiny;
+          const T inv = (T)1 / std::sqrt(n2);
+          q0[e] = qw * inv; q1[e] = qx * inv; q2[e] = qy * inv; q3[e] = qz * inv;
+      }
     }
   }
 
@@ -623,8 +686,7 @@ struct Tile {
         act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
         dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
       }
-      if (step == k0 || std::memcmp(dt.data(), hc.data(), sizeof(T) * nb) != 0)
-        for (int64_t c = 0; c < C; ++c) std::memcpy(hc.data() + c * nb, dt.data(), sizeof(T) * nb);
+      for (int64_t k = 0; k < a.d.Z; ++k) std::memcpy(dt_row.data() + k * nb, dt.data(), sizeof(T) * nb);
       for (int64_t c = 0; c < C; ++c) {
         T* out = size.data() + c * nb;
         const T *am = amp.data() + c * nb, *sv = sph.data() + c * nb, *cv_ = cph.data() + c * nb;
@@ -640,11 +702,11 @@ struct Tile {
         else if (r.d == 1) links_row<1>(l0, ca, stride[1], r.k_lo, r.k_hi);
         else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
       }
-      if (!contact.empty()) {
-        if (stale_near(s == 0 && a.fresh)) rebuild_near();
+      if (collide) {
+        if (stale_near(s == 0, s == 0 && a.fresh)) rebuild_near();
         contacts();
       }
-      const bool coll = !contact.empty();
+      const bool coll = collide;
       if (a.floor) {
         if (coll) voxels<true, true>(); else voxels<false, true>();
       } else {
