@@ -88,10 +88,13 @@ class NativeStepper:
             P = pairs.first.shape[0]
             cand = [pairs.first.int(), pairs.second.int(), pairs.stiffness.to(dtype),
                     pairs.damping.to(dtype), pairs.valid.to(torch.uint8)]
+            # robot-major copies for the near-list rebuilds (valid entries come first)
+            by_robot = [pairs.first.T.int(), pairs.second.T.int(), pairs.valid.sum(0).int()]
         else:
             P = 0
             empty = torch.zeros((0, B), dtype=torch.int32)
             cand = [empty, empty, empty.to(dtype), empty.to(dtype), empty.to(torch.uint8)]
+            by_robot = [empty.T, empty.T, torch.zeros(B, dtype=torch.int32)]
         self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
         self._count = torch.zeros(B, dtype=torch.int32)
         self._near_x = torch.zeros_like(body.rest_x)  # [3, X+1, Y+1, Z+1, B]
@@ -103,6 +106,7 @@ class NativeStepper:
             body.floor_k, body.floor_c, body.actuation, body.sin_phase, body.cos_phase,
             body.movable, body.present.to(torch.uint8), *cand,
             body.dt.double(), body.frequency.double(), body.end_steps.long())]
+        self._by_robot = [t.contiguous() for t in by_robot]
         self._dims = (ctypes.c_int64 * 5)(X, Y, Z, B, P)
         L = cfg.voxel_size
         m = cfg.density * L**3
@@ -127,7 +131,7 @@ class NativeStepper:
             return out
         frozen_u8 = frozen.to(torch.uint8).contiguous()
         tensors = [*s, static, *hist, self._near, self._count, self._near_x, *self._keep,
-                   frozen_u8, self._margin2]
+                   frozen_u8, self._margin2, *self._by_robot]
         ptrs = (ctypes.c_void_p * len(tensors))(*[t.data_ptr() for t in tensors])
         scal = (ctypes.c_double * (len(self._scal) + 1))(*self._scal,
                                                          1.0 if self._fresh else 0.0)

@@ -47,6 +47,7 @@ struct Args {
   const int32_t *c_first, *c_second;                                  // [P][B]
   const T *c_k, *c_c;                                                 // [P][B]
   const uint8_t* c_valid;                                             // [P][B]
+  const int32_t *cand_first, *cand_second, *cand_count;  // robot-major [B][P], [B]
   const double *dt64, *freq;  // [B]
   const int64_t* end_steps;   // [B]
   const uint8_t* frozen;      // [B]
@@ -215,6 +216,9 @@ struct Tile {
   std::vector<uint8_t> cv, far_ok;
   std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
   std::vector<T> xref, xnear, margin2, worst, box;  // box: [lo|hi][3][nb]
+  std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
+  static constexpr int64_t kChunk = 4096;
+  std::vector<uint8_t> flag = std::vector<uint8_t>(kChunk);
   bool collide = false;
   std::vector<uint8_t> need;
   std::vector<int32_t> ref;
@@ -274,6 +278,7 @@ struct Tile {
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
       worst.assign(nb, (T)0); need.assign(nb, 0); box.assign(6 * nb, (T)0);
+      px.resize(C); py.resize(C); pz.resize(C);
       ref.assign(cf.begin(), cf.begin() + nb);  // each robot's first candidate voxel
     }
   }
@@ -384,15 +389,27 @@ struct Tile {
     displacement(xref.data());
     for (int64_t b = 0; b < real; ++b) {
       if (!need[b]) continue;
+      // this robot's voxel centres, compact, and its candidates, robot-major
+      for (int64_t c = 0; c < C; ++c) {
+        px[c] = X0[c * nb + b]; py[c] = X1[c * nb + b]; pz[c] = X2[c * nb + b];
+      }
+      const int32_t *first = a.cand_first + (b0 + b) * P, *second = a.cand_second + (b0 + b) * P;
+      const T *__restrict px_ = px.data(), *__restrict py_ = py.data(), *__restrict pz_ = pz.data();
       auto dist2 = [&](int64_t p) {
-        const int64_t ia = (int64_t)cf[p * nb + b] * nb + b, ib = (int64_t)cs[p * nb + b] * nb + b;
-        const T dx = X0[ib] - X0[ia], dy = X1[ib] - X1[ia], dz = X2[ib] - X2[ia];
+        const int32_t i = first[p], j = second[p];
+        const T dx = px_[j] - px_[i], dy = py_[j] - py_[i], dz = pz_[j] - pz_[i];
         return (dx * dx + dy * dy) + dz * dz;
       };
       if (!far_ok[b] || !(worst[b] <= moved2)) {  // (NaN positions rescan too)
         far[b].clear();
-        for (int64_t p = 0; p < P; ++p)
-          if (cv[p * nb + b] && dist2(p) < far2) far[b].push_back((int32_t)p);
+        const int64_t valid = a.cand_count[b0 + b];
+        for (int64_t p0 = 0; p0 < valid; p0 += kChunk) {  // flags in a vector loop, then gather
+          const int64_t n_ = valid - p0 < kChunk ? valid - p0 : kChunk;
+#pragma omp simd
+          for (int64_t p = 0; p < n_; ++p) flag[p] = dist2(p0 + p) < far2;
+          for (int64_t p = 0; p < n_; ++p)
+            if (flag[p]) far[b].push_back((int32_t)(p0 + p));
+        }
         for (int64_t c = 0; c < 3 * C; ++c) xref[c * nb + b] = x[c * nb + b];
         far_ok[b] = 1;
       }
@@ -736,6 +753,8 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
   a.end_steps = (const int64_t*)p[i++]; a.frozen = (const uint8_t*)p[i++];
   a.margin2 = (const T*)p[i++];
+  a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
+  a.cand_count = (const int32_t*)p[i++];
   int j = 0;
   a.settle = sc[j++];
   a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
