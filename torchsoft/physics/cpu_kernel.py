@@ -129,6 +129,23 @@ class Tiles:
             list(_pool(workers).map(one, tiles))
 
 
+def spans(count: int) -> list[tuple[int, int]]:
+    """[lo, hi) ranges that split ``count`` items evenly over ``torch.get_num_threads()``."""
+    parts = max(1, min(torch.get_num_threads(), count))
+    size = -(-count // parts) if count else 1
+    return [(lo, min(lo + size, count)) for lo in range(0, count, size)]
+
+
+def parallel(call: Callable[[int, int], None], ranges: list[tuple[int, int]]) -> None:
+    """``call(lo, hi)`` for every range, on the kernels' thread pool (calls into a ctypes
+    library release the GIL, so the ranges run at once)."""
+    if len(ranges) <= 1:
+        for lo, hi in ranges:
+            call(lo, hi)
+        return
+    list(_pool(len(ranges)).map(lambda r: call(*r), ranges))
+
+
 @functools.lru_cache(maxsize=4)
 def _pool(workers: int) -> ThreadPoolExecutor:
     """A long-lived pool per thread count (threads idle between calls)."""

@@ -160,7 +160,10 @@ class BeamModel:
         for t in (state.x, state.v, state.q, state.w):
             finite &= torch.isfinite(t).flatten(0, -2).all(0)
         safe_x = torch.where(finite, state.x, self.body.rest_x)
-        diverged = diverged | ~finite | (self.max_strain(safe_x) > self.cfg.max_strain)
+        bad = ~finite | (self.max_strain(safe_x) > self.cfg.max_strain)
+        if not bool((bad & ~diverged).any()):  # nothing new: the frozen ones are at rest
+            return state, diverged
+        diverged = diverged | bad
         rest = self.rest_state()
 
         def reset(now, initial):

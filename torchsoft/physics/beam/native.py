@@ -38,8 +38,9 @@ def library() -> ctypes.CDLL | None:
         fn.restype = None
     fn = lib.torchsoft_beam_candidates
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
-                   ctypes.c_void_p, ctypes.c_void_p]
-    fn.restype = ctypes.c_int64
+                   ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
+                   ctypes.c_void_p]
+    fn.restype = None
     return lib
 
 
@@ -58,13 +59,16 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
     dims = (ctypes.c_int64 * 4)(X, Y, Z, B)
     fn = lib.torchsoft_beam_candidates
     depth = collision.LINK_DEPTH
-    counts = [fn(dims, present.data_ptr(), b, depth, None, None) for b in range(B)]
-    P = max(counts, default=0)
+    counts = torch.zeros(B, dtype=torch.int64)
+    spans = cpu_kernel.spans(B)  # robots split over the threads (ctypes drops the GIL)
+    cpu_kernel.parallel(lambda lo, hi: fn(dims, present.data_ptr(), lo, hi, depth, 0,
+                                          counts.data_ptr(), None, None), spans)
+    P = int(counts.max()) if B else 0
     first = torch.zeros((B, P), dtype=torch.int32)
     second = torch.zeros((B, P), dtype=torch.int32)
-    for b in range(B):
-        fn(dims, present.data_ptr(), b, depth, first[b].data_ptr(), second[b].data_ptr())
-    valid = torch.arange(P).view(1, P) < torch.tensor(counts, dtype=torch.long).view(B, 1)
+    cpu_kernel.parallel(lambda lo, hi: fn(dims, present.data_ptr(), lo, hi, depth, P, None,
+                                          first.data_ptr(), second.data_ptr()), spans)
+    valid = torch.arange(P).view(1, P) < counts.view(B, 1)
     dev = cfg.torch_device
     return collision.pair_terms(robots, cfg, first.T.long().contiguous().to(dev),
                                 second.T.long().contiguous().to(dev), valid.T.contiguous().to(dev))

@@ -787,9 +787,8 @@ void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal,
 // surface voxels (flat indices into the unpadded [X][Y][Z] grid) more than `depth` links
 // apart through the body, in (i, j) order, written as padded-cell indices. Returns their
 // number; with first == nullptr only counts.
-extern "C" int64_t torchsoft_beam_candidates(const int64_t* dims, const uint8_t* present,
-                                             int64_t b, int64_t depth, int32_t* first,
-                                             int32_t* second) {
+static int64_t candidates(const int64_t* dims, const uint8_t* present, int64_t b,
+                          int64_t depth, int32_t* first, int32_t* second) {
   const int64_t X = dims[0], Y = dims[1], Z = dims[2], B = dims[3], N = X * Y * Z;
   auto in = [&](int64_t x, int64_t y, int64_t z) {
     return x >= 0 && y >= 0 && z >= 0 && x < X && y < Y && z < Z &&
@@ -837,4 +836,16 @@ extern "C" int64_t torchsoft_beam_candidates(const int64_t* dims, const uint8_t*
     for (const int64_t c : seen) dist[c] = -1;
   }
   return count;
+}
+
+// candidates() for robots [b_lo, b_hi): given `counts`, their counts into counts[b]; else
+// their pairs into rows b of first and second ([B][P], robot-major).
+extern "C" void torchsoft_beam_candidates(const int64_t* dims, const uint8_t* present,
+                                          int64_t b_lo, int64_t b_hi, int64_t depth,
+                                          int64_t P, int64_t* counts, int32_t* first,
+                                          int32_t* second) {
+  for (int64_t b = b_lo; b < b_hi; ++b) {
+    if (counts != nullptr) counts[b] = candidates(dims, present, b, depth, nullptr, nullptr);
+    else if (P > 0) candidates(dims, present, b, depth, first + b * P, second + b * P);
+  }
 }
