@@ -73,8 +73,12 @@ def test_native_equals_eager_in_float64(world):
 def test_native_follows_eager_in_float32():
     bots = random_robots(4, (3, 3, 3), seed=12, fill=0.8)
     cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.6)
-    for eager, fused in run_both(bots, cfg, [50, 250]):
+    for call, (eager, fused) in enumerate(run_both(bots, cfg, [5, 45, 250])):
         assert fused.x.dtype == torch.float32
+        if call == 0:  # the same float32 operations: equal bit for bit at first
+            for f in FIELDS:
+                assert torch.equal(getattr(eager, f), getattr(fused, f)), f
+            assert float(fused.w.abs().max()) > 0  # with rotations to turn into vectors
         # contact switches (stick/slip) amplify rounding: agreement to 1% of a voxel
         torch.testing.assert_close(fused.x, eager.x, rtol=0, atol=1e-2 * L)
 
