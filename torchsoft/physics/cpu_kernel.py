@@ -2,9 +2,9 @@
 
 Each kernel (lattice/native_step.cpp, beam/native_step.cpp) is compiled on first use (a
 few seconds) with the system C++ compiler into a per-machine cache (``$TORCHSOFT_CACHE``
-or ``~/.cache/torchsoft``) keyed by the source, the flags and the CPU. The kernels need no
-PyTorch headers. ctypes releases the GIL during a call, so tiles of robots run in
-parallel on ``torch.get_num_threads()`` Python threads.
+or ``~/.cache/torchsoft``) keyed by the source and its local headers (robot_clock.h), the
+flags and the CPU. The kernels need no PyTorch headers. ctypes releases the GIL during
+a call, so tiles of robots run in parallel on ``torch.get_num_threads()`` Python threads.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import functools
 import hashlib
 import os
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -47,6 +48,17 @@ def _cpu_id() -> str:
     return platform.machine() + "|".join(flags)
 
 
+_LOCAL_INCLUDE = re.compile(rb'^\s*#include\s+"([^"]+)"', re.MULTILINE)
+
+
+def _source_bytes(source: Path) -> bytes:
+    """The source with the local headers it includes (``#include "..."``, recursively),
+    so that editing a header rebuilds every kernel that uses it."""
+    text = source.read_bytes()
+    headers = [source.parent / name.decode() for name in _LOCAL_INCLUDE.findall(text)]
+    return text + b"".join(_source_bytes(h) for h in headers)
+
+
 @functools.lru_cache(maxsize=8)
 def build(source: Path) -> ctypes.CDLL | None:
     """The compiled ``source``, or None when no C++ compiler is there or the build fails."""
@@ -54,7 +66,8 @@ def build(source: Path) -> ctypes.CDLL | None:
     if compiler is None:
         return None
     key = hashlib.sha256(
-        source.read_bytes() + " ".join(FLAGS).encode() + compiler.encode() + _cpu_id().encode()
+        _source_bytes(source) + " ".join(FLAGS).encode() + compiler.encode()
+        + _cpu_id().encode()
     ).hexdigest()[:16]
     target = _cache_dir() / f"{source.parent.name}-{source.stem}-{key}.so"
     try:

@@ -14,6 +14,7 @@
 // Every robot runs the same IEEE arithmetic in the same order whatever tile or SIMD lane it
 // lands in (no fast-math, no FMA contraction; atan, sin and cos are polynomials evaluated
 // the same way in every lane), so its result does not depend on the rest of the batch.
+#include "../robot_clock.h"
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -695,13 +696,8 @@ struct Tile {
       for (int64_t b = 0; b < nb; ++b) {
         if (b >= real) { sinc[b] = cosc[b] = act[b] = dt[b] = (T)0; continue; }
         const int64_t g = b0 + b;
-        const double t = (double)step * a.dt64[g];
-        const double cyc = a.freq[g] * t;
-        const double ang = 2.0 * M_PI * (cyc - std::floor(cyc));
-        sinc[b] = (T)std::sin(ang);
-        cosc[b] = (T)std::cos(ang);
-        act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
-        dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
+        robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sinc[b],
+                    cosc[b], act[b], dt[b]);
       }
       for (int64_t k = 0; k < a.d.Z; ++k) std::memcpy(dt_row.data() + k * nb, dt.data(), sizeof(T) * nb);
       for (int64_t c = 0; c < C; ++c) {

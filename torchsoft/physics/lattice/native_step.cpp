@@ -10,6 +10,7 @@
 // robot runs the same IEEE arithmetic in the same order whatever tile or SIMD lane it
 // lands in (no fast-math, no FMA contraction), so its result does not depend on the
 // rest of the batch.
+#include "../robot_clock.h"
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -152,13 +153,8 @@ void run_tile(const Args<T>& a, int64_t b0, int64_t nb, int64_t k0, int64_t nste
     const int64_t step = k0 + s;
     for (int64_t b = 0; b < nb; ++b) {
       const int64_t g = b0 + b;
-      const double t = (double)step * a.dt64[g];
-      const double cyc = a.freq[g] * t;
-      const double ang = 2.0 * M_PI * (cyc - std::floor(cyc));
-      sinc[b] = (T)std::sin(ang);
-      cosc[b] = (T)std::cos(ang);
-      act[b] = t >= a.settle - 1e-12 ? (T)1 : (T)0;
-      dt[b] = (step < a.end_steps[g] && !a.frozen[g]) ? (T)a.dt64[g] : (T)0;
+      robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sinc[b],
+                  cosc[b], act[b], dt[b]);
     }
     for (int64_t c = 0; c < C; ++c) {  // k_v * s_v: the k-weighted rest-length numerator
       T* out = ks.data() + c * nb;

@@ -1,0 +1,53 @@
+"""The fused kernels' shared machinery: the build cache and the thread helpers."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import threading
+
+import pytest
+import torch
+
+from torchsoft.physics import cpu_kernel
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="needs a C++ compiler")
+def test_editing_an_included_header_rebuilds_the_kernel(tmp_path, monkeypatch):
+    monkeypatch.setenv("TORCHSOFT_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "value.h").write_text("inline int value() { return 1; }\n")
+    source = tmp_path / "kernel.cpp"
+    source.write_text('#include "value.h"\nextern "C" int answer() { return value(); }\n')
+
+    def answer() -> int:
+        cpu_kernel.build.cache_clear()
+        lib = cpu_kernel.build(source)
+        assert lib is not None
+        lib.answer.restype = ctypes.c_int
+        return lib.answer()
+
+    assert answer() == 1
+    (tmp_path / "value.h").write_text("inline int value() { return 2; }\n")
+    assert answer() == 2  # a stale cached build would still say 1
+    cpu_kernel.build.cache_clear()
+
+
+def test_spans_cover_every_item_once_over_the_threads(monkeypatch):
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 3)
+    for count in (0, 1, 2, 7, 750):
+        spans = cpu_kernel.spans(count)
+        covered = [i for lo, hi in spans for i in range(lo, hi)]
+        assert covered == list(range(count))
+        assert len(spans) == min(3, count)
+
+
+def test_parallel_runs_each_range_on_the_pool():
+    seen, names = [], set()
+
+    def call(lo, hi):
+        seen.append((lo, hi))
+        names.add(threading.current_thread().name)
+
+    cpu_kernel.parallel(call, [(0, 3), (3, 5)])
+    assert sorted(seen) == [(0, 3), (3, 5)]
+    assert all(n.startswith("torchsoft-native") for n in names)
