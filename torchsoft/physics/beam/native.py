@@ -90,14 +90,13 @@ class NativeStepper:
         collide = pairs is not None and pairs.first.shape[0] > 0
         if collide:
             P = pairs.first.shape[0]
-            cand = [pairs.first.int(), pairs.second.int(), pairs.stiffness.to(dtype),
-                    pairs.damping.to(dtype), pairs.valid.to(torch.uint8)]
+            cand = [pairs.stiffness.to(dtype), pairs.damping.to(dtype)]
             # robot-major copies for the near-list rebuilds (valid entries come first)
             by_robot = [pairs.first.T.int(), pairs.second.T.int(), pairs.valid.sum(0).int()]
         else:
             P = 0
             empty = torch.zeros((0, B), dtype=torch.int32)
-            cand = [empty, empty, empty.to(dtype), empty.to(dtype), empty.to(torch.uint8)]
+            cand = [empty.to(dtype), empty.to(dtype)]
             by_robot = [empty.T, empty.T, torch.zeros(B, dtype=torch.int32)]
         self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
         self._count = torch.zeros(B, dtype=torch.int32)

@@ -45,9 +45,7 @@ struct Args {
   const T *link_E, *link_sE;                                          // [3][NL][B]
   const T *damp, *gc, *gcr, *fk, *fc, *amp, *sph, *cph, *movable;     // [C][B]
   const uint8_t* present;                                             // [C][B]
-  const int32_t *c_first, *c_second;                                  // [P][B]
   const T *c_k, *c_c;                                                 // [P][B]
-  const uint8_t* c_valid;                                             // [P][B]
   const int32_t *cand_first, *cand_second, *cand_count;  // robot-major [B][P], [B]
   const double *dt64, *freq;  // [B]
   const int64_t* end_steps;   // [B]
@@ -212,9 +210,9 @@ struct Tile {
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
   std::vector<T> size, force, moment, row;  // per step
   std::vector<T> dt, dt_row, box_row, sinc, cosc, act;  // dt_row: dt repeated along a row
-  std::vector<int32_t> cf, cs, nf, ns, count, near;  // collision
-  std::vector<T> ck, cc, nk, nc;
-  std::vector<uint8_t> cv, far_ok;
+  std::vector<int32_t> nf, ns, count, near;  // collision: the near list's cells
+  std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
+  std::vector<uint8_t> far_ok;
   std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
   std::vector<T> xref, xnear, margin2, worst, box;  // box: [lo|hi][3][nb]
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
@@ -266,21 +264,19 @@ struct Tile {
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
     dt.resize(nb); dt_row.resize(d.Z * nb); box_row.resize(6 * d.Z * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     if (a.collide && P > 0) {
-      cf.resize(P * nb); gather(a.c_first, cf.data(), P, B, b0, real, nb);
-      cs.resize(P * nb); gather(a.c_second, cs.data(), P, B, b0, real, nb);
-      load(ck, a.c_k, P); load(cc, a.c_c, P);
-      cv.resize(P * nb); gather(a.c_valid, cv.data(), P, B, b0, real, nb);
       collide = true;
       near.resize(P * nb); gather(a.near, near.data(), P, B, b0, real, nb);
       count.assign(nb, 0);  // the filler lanes have no contacts
       std::memcpy(count.data(), a.near_count + b0, sizeof(int32_t) * real);
-      nf.resize(P * nb); ns.resize(P * nb); nk.resize(P * nb); nc.resize(P * nb);
+      // (slots past a robot's count keep cell 0: valid to load, never stored)
+      nf.assign(P * nb, 0); ns.assign(P * nb, 0); nk.assign(P * nb, (T)0); nc.assign(P * nb, (T)0);
       expand_near();
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
       worst.assign(nb, (T)0); need.assign(nb, 0); box.assign(6 * nb, (T)0);
       px.resize(C); py.resize(C); pz.resize(C);
-      ref.assign(cf.begin(), cf.begin() + nb);  // each robot's first candidate voxel
+      ref.assign(nb, 0);  // each robot's first candidate voxel
+      for (int64_t b = 0; b < real; ++b) ref[b] = a.cand_first[(b0 + b) * P];
     }
   }
 
@@ -300,13 +296,14 @@ struct Tile {
 
   // The near list's entries (cells, k, c) from its candidate slots.
   void expand_near() {
-    for (int64_t s = 0; s < P; ++s) {
-      const int64_t o = s * nb;
-      for (int64_t b = 0; b < nb; ++b) {
-        const int64_t p = (int64_t)near[o + b] * nb + b;
-        nf[o + b] = cf[p]; ns[o + b] = cs[p]; nk[o + b] = ck[p]; nc[o + b] = cc[p];
-      }
-    }
+    for (int64_t b = 0; b < real; ++b)
+      for (int64_t s = 0; s < count[b]; ++s) set_near(b, s, near[s * nb + b]);
+  }
+  // Slot s of robot b's near list is candidate p.
+  void set_near(int64_t b, int64_t s, int32_t p) {
+    const int64_t o = s * nb + b, g = b0 + b, q_ = (int64_t)p * a.d.B + g;
+    near[o] = p; nf[o] = a.cand_first[g * P + p]; ns[o] = a.cand_second[g * P + p];
+    nk[o] = a.c_k[q_]; nc[o] = a.c_c[q_];
   }
 
   // The largest squared displacement of each robot's voxels since `ref_x`, relative to
@@ -417,8 +414,7 @@ struct Tile {
       int32_t n = 0;
       for (const int32_t p : far[b]) {
         if (!(dist2(p) < watch2)) continue;
-        const int64_t o = (int64_t)n * nb + b, q_ = (int64_t)p * nb + b;
-        near[o] = p; nf[o] = cf[q_]; ns[o] = cs[q_]; nk[o] = ck[q_]; nc[o] = cc[q_];
+        set_near(b, n, p);
         ++n;
       }
       count[b] = n;
@@ -744,8 +740,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.fk = (const T*)p[i++]; a.fc = (const T*)p[i++]; a.amp = (const T*)p[i++];
   a.sph = (const T*)p[i++]; a.cph = (const T*)p[i++]; a.movable = (const T*)p[i++];
   a.present = (const uint8_t*)p[i++];
-  a.c_first = (const int32_t*)p[i++]; a.c_second = (const int32_t*)p[i++];
-  a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++]; a.c_valid = (const uint8_t*)p[i++];
+  a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++];
   a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
   a.end_steps = (const int64_t*)p[i++]; a.frozen = (const uint8_t*)p[i++];
   a.margin2 = (const T*)p[i++];
