@@ -83,3 +83,30 @@ def test_compact_lists_each_robots_true_entries_in_order():
     slot, valid = collision.compact(mask)
     assert valid.sum(0).tolist() == [3, 0, 3]
     assert slot[:, 0].tolist() == [0, 2, 3] and slot[:, 2].tolist() == [0, 1, 3]
+
+
+def test_the_near_list_margin_follows_the_actuation_and_its_box_ignores_translation():
+    from torchsoft.physics.beam.body import build_body
+
+    cfg = ts.SimConfig(model="beam", dtype="float64")
+    muscled = 2 * hairpin()  # MUSCLE everywhere
+    phase = torch.full(muscled.shape, 0.125, dtype=torch.float64)[None]  # sin = cos = 0.707
+
+    def margin2(amplitude: float) -> float:
+        body = build_body(robots(muscled, phase=phase), cfg.replace(amplitude=amplitude))
+        return float(collision.near_margin(body, cfg)[0])
+
+    W, envelope = collision.WATCH_RADIUS * L, collision.ENVELOPE * L
+    for a in (0.0, 0.14, 0.3):  # the swing reaches s = 1 + a (|sin| + |cos|) = 1 + a sqrt 2
+        expected = (0.98 * (W - 2 * envelope * (1 + a * 2**0.5))) ** 2
+        assert abs(margin2(a) - expected) < 1e-9 * expected
+    assert margin2(0.99) == -1.0  # contact reach beyond the watch radius: rebuild every step
+    # the box of displacements: a common translation never counts, a stretch does
+    body = build_body(robots(muscled, phase=phase), cfg)
+    x0 = body.rest_x
+    limit = torch.tensor([margin2(0.14)], dtype=x0.dtype)
+    shift = torch.tensor([3.0, -2.0, 0.5], dtype=x0.dtype).view(3, 1, 1, 1, 1) * L
+    assert not bool(collision.moved_off(x0, x0 + shift, body.present, limit)[0])
+    stretched = x0.clone()
+    stretched[0] = x0[0] * 1.2  # the 7-voxel arms lengthen by 1.2 L
+    assert bool(collision.moved_off(x0, stretched, body.present, limit)[0])
