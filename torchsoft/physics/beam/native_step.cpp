@@ -79,35 +79,24 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
 template <typename T>
 constexpr int64_t kVector = 64 / sizeof(T);
 
-// Horner sums of the series the eager path uses (quaternion.py): atan(t)/t in t^2 to t^20
-// (float64) or atan's float32 polynomial for t <= tan(pi/8), and cos h, sin(h)/h in h^2 to
-// h^12. Only +, *, /, sqrt: every lane rounds the same way.
-inline float atan_f32(float z) {
-  float out = 8.05374449538e-2f;
-  const float c[4] = {-1.38776856032e-1f, 1.99777106478e-1f, -3.33329491539e-1f, 1.0f};
-  for (int n = 0; n < 4; ++n) out = out * z + c[n];
-  return out;
-}
-template <typename T>
-inline T atan_series(T z) {
-  T out = (T)(1.0 / 21);
-  const double c[10] = {-1.0 / 19, 1.0 / 17, -1.0 / 15, 1.0 / 13, -1.0 / 11,
-                        1.0 / 9, -1.0 / 7, 1.0 / 5, -1.0 / 3, 1.0};
-  for (int n = 0; n < 10; ++n) out = out * z + (T)c[n];
-  return out;
-}
-template <typename T>
-inline T cos_series(T z) {  // z = h^2
-  T out = (T)(1.0 / 479001600);
-  const double c[6] = {-1.0 / 3628800, 1.0 / 40320, -1.0 / 720, 1.0 / 24, -1.0 / 2, 1.0};
-  for (int n = 0; n < 6; ++n) out = out * z + (T)c[n];
-  return out;
-}
-template <typename T>
-inline T sinc_series(T z) {  // z = h^2
-  T out = (T)(1.0 / 6227020800.0);
-  const double c[6] = {-1.0 / 39916800, 1.0 / 362880, -1.0 / 5040, 1.0 / 120, -1.0 / 6, 1.0};
-  for (int n = 0; n < 6; ++n) out = out * z + (T)c[n];
+// The series the eager path uses (quaternion.py), coefficients of z^0, z^1, ... as Python
+// floats (doubles), each cast to T as torch casts a scalar: atan(t)/t in z = t^2 to t^20
+// (float64) or atan's float32 polynomial for t <= tan(pi/8), and cos h, sin(h)/h in
+// z = h^2 to h^12. Only + and *: every lane rounds the same way.
+constexpr double kAtan[11] = {1.0, -1.0 / 3, 1.0 / 5, -1.0 / 7, 1.0 / 9, -1.0 / 11,
+                              1.0 / 13, -1.0 / 15, 1.0 / 17, -1.0 / 19, 1.0 / 21};
+constexpr double kAtanF32[5] = {1.0, -3.33329491539e-1, 1.99777106478e-1, -1.38776856032e-1,
+                                8.05374449538e-2};
+constexpr double kCos[7] = {1.0, -1.0 / 2, 1.0 / 24, -1.0 / 720, 1.0 / 40320,
+                            -1.0 / 3628800, 1.0 / 479001600};
+constexpr double kSinc[7] = {1.0, -1.0 / 6, 1.0 / 120, -1.0 / 5040, 1.0 / 362880,
+                             -1.0 / 39916800, 1.0 / 6227020800.0};
+
+// sum_n c[n] z^n by Horner's rule, as quaternion._series.
+template <typename T, int N>
+inline T series(T z, const double (&c)[N]) {
+  T out = (T)c[N - 1];
+  for (int n = N - 2; n >= 0; --n) out = out * z + (T)c[n];
   return out;
 }
 
@@ -186,7 +175,7 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
     const T a = (T)1 + w;
     const T g = (T)1 + std::sqrt((T)1 + s2 / (a * a));
     const T inv = (T)1 / (a * g);
-    const T factor = std::copysign((T)8 * atan_f32((s2 * inv) * inv) * inv, q.w);
+    const T factor = std::copysign((T)8 * series((s2 * inv) * inv, kAtanF32) * inv, q.w);
     return {q.x * factor, q.y * factor, q.z * factor};
   }
   const T r = std::sqrt(s2 + w * w);
@@ -196,7 +185,7 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
   const T g2 = (T)1 + std::sqrt((T)1 + t2 * t2);
   const T t3 = t2 / g2;
   const T rw = r + w;
-  const T factor = std::copysign((T)16 * atan_series(t3 * t3) / (((rw > tiny ? rw : tiny) * g1) * g2),
+  const T factor = std::copysign((T)16 * series(t3 * t3, kAtan) / (((rw > tiny ? rw : tiny) * g1) * g2),
                                  q.w);
   return {q.x * factor, q.y * factor, q.z * factor};
 }
@@ -668,8 +657,8 @@ struct Tile {
           w0[e] = nx; w1[e] = ny; w2[e] = nz;
           const T rx = nx * hr[e], ry = ny * hr[e], rz = nz * hr[e];
           const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
-          const T sh = (T)0.5 * sinc_series(h2);
-          const T aw = cos_series(h2), ax = rx * sh, ay = ry * sh, az = rz * sh;
+          const T sh = (T)0.5 * series(h2, kSinc);
+          const T aw = series(h2, kCos), ax = rx * sh, ay = ry * sh, az = rz * sh;
           const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
           const T qw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
           const T qx = (aw * bx + bw * ax) + (ay * bz - az * by);
