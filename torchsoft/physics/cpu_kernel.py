@@ -89,6 +89,19 @@ def build(source: Path) -> ctypes.CDLL | None:
     return ctypes.CDLL(str(target))
 
 
+def load_steps(source: Path, prefix: str) -> ctypes.CDLL | None:
+    """``build(source)`` with its step entry points ``{prefix}_f32`` and ``{prefix}_f64``
+    bound to STEP_ARGS, or None when it does not build."""
+    lib = build(source)
+    if lib is None:
+        return None
+    for dtype in ("f32", "f64"):
+        fn = getattr(lib, f"{prefix}_{dtype}")
+        fn.argtypes = STEP_ARGS
+        fn.restype = None
+    return lib
+
+
 class Tiles:
     """Balanced tiles of at most ``tile`` robots over ``torch.get_num_threads()`` threads.
 

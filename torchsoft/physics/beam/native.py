@@ -29,13 +29,9 @@ SOURCE = Path(__file__).with_name("native_step.cpp")
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL | None:
     """The compiled kernel, or None when no C++ compiler is available or it fails to build."""
-    lib = cpu_kernel.build(SOURCE)
+    lib = cpu_kernel.load_steps(SOURCE, "torchsoft_beam_steps")
     if lib is None:
         return None
-    for name in ("torchsoft_beam_steps_f32", "torchsoft_beam_steps_f64"):
-        fn = getattr(lib, name)
-        fn.argtypes = cpu_kernel.STEP_ARGS
-        fn.restype = None
     fn = lib.torchsoft_beam_candidates
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
                    ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,

@@ -19,14 +19,7 @@ SOURCE = Path(__file__).with_name("native_step.cpp")
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL | None:
     """The compiled kernel, or None when no C++ compiler is available."""
-    lib = cpu_kernel.build(SOURCE)
-    if lib is None:
-        return None
-    for name in ("torchsoft_steps_f32", "torchsoft_steps_f64"):
-        fn = getattr(lib, name)
-        fn.argtypes = cpu_kernel.STEP_ARGS
-        fn.restype = None
-    return lib
+    return cpu_kernel.load_steps(SOURCE, "torchsoft_steps")
 
 
 def available() -> bool:
