@@ -28,9 +28,9 @@ import torch
 import torch.nn.functional as F
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.model import evaluation_schedule
+from torchsoft.physics.model import actuation_fields, evaluation_schedule
 from torchsoft.physics.robots import Robots
-from torchsoft.types import HARD, MUSCLE, Tensor
+from torchsoft.types import HARD, Tensor
 
 
 def pad_high(field: Tensor) -> Tensor:
@@ -200,8 +200,7 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
         lowest = torch.where(present, kz, Z).flatten(0, 2).amin(0)
         rest_x[2] -= torch.where(exists, lowest, 0).to(dt_) * L
 
-    muscle = pad_high((material == MUSCLE).to(dt_))
-    angle = (2 * math.pi) * pad_high(robots.phase.to(dev, torch.float64).permute(1, 2, 3, 0))
+    actuation, sin_phase, cos_phase = (pad_high(f) for f in actuation_fields(robots, cfg))
     return BeamBody(
         rest_x=rest_x,
         present=cells_present,
@@ -213,9 +212,9 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
         global_c_rot=cfg.global_damping * 2.0 * sqrt_iel3,
         floor_k=floor_k,
         floor_c=floor_c,
-        actuation=cfg.amplitude * muscle,
-        sin_phase=torch.sin(angle).to(dt_) * muscle,
-        cos_phase=torch.cos(angle).to(dt_) * muscle,
+        actuation=actuation,
+        sin_phase=sin_phase,
+        cos_phase=cos_phase,
         dt=dt,
         frequency=frequency,
         settle_steps=settle_steps,

@@ -25,9 +25,9 @@ import torch
 import torch.nn.functional as F
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.model import evaluation_schedule
+from torchsoft.physics.model import actuation_fields, evaluation_schedule
 from torchsoft.physics.robots import Robots
-from torchsoft.types import HARD, MUSCLE, Tensor
+from torchsoft.types import HARD, Tensor
 
 SPRING_FACTOR = 38.0 / 288.0
 SPRINGS_PER_CORNER = 7  # 3 edges, 3 face diagonals, 1 body diagonal meet at a voxel corner
@@ -240,8 +240,7 @@ def build_lattice(robots: Robots, cfg: SimConfig) -> Lattice:
     frequency = robots.frequency.to(dev, dt_)
     settle_steps, end_steps = evaluation_schedule(cfg, frequency, dt, exists)
 
-    muscle = (material == MUSCLE).to(dt_)
-    angle = (2 * math.pi) * robots.phase.to(dev, torch.float64).permute(1, 2, 3, 0).contiguous()
+    actuation, sin_phase, cos_phase = actuation_fields(robots, cfg)
     return Lattice(
         rest_x=rest_x,
         mass=mass,
@@ -249,9 +248,9 @@ def build_lattice(robots: Robots, cfg: SimConfig) -> Lattice:
         movable=movable,
         cell_k=cell_k,
         cell_c=cell_c,
-        actuation=cfg.amplitude * muscle,
-        sin_phase=torch.sin(angle).to(dt_) * muscle,
-        cos_phase=torch.cos(angle).to(dt_) * muscle,
+        actuation=actuation,
+        sin_phase=sin_phase,
+        cos_phase=cos_phase,
         contact_k=contact_k,
         contact_c=contact_c,
         global_c=global_c,
