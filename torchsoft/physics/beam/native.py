@@ -114,7 +114,7 @@ class NativeStepper:
                       cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
                       (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 2.0) * L) ** 2,
-                      (0.95 * L) ** 2, collision.ENVELOPE * L,
+                      (1.96 * L) ** 2, collision.ENVELOPE * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 

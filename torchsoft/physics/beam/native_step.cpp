@@ -203,13 +203,12 @@ struct Tile {
   std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
   std::vector<uint8_t> far_ok;
   std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
-  std::vector<T> xref, xnear, margin2, worst, box;  // box: [lo|hi][3][nb]
+  std::vector<T> xref, xnear, margin2, box, far_box;  // boxes: [lo|hi][3][nb], bound_box
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
   static constexpr int64_t kChunk = 4096;
   std::vector<uint8_t> flag = std::vector<uint8_t>(kChunk);
   bool collide = false;
   std::vector<uint8_t> need;
-  std::vector<int32_t> ref;
   // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
   // the others give exactly zero (their slots in `link` stay zero) and are skipped.
   struct Run { int d; int64_t i, j, k_lo, k_hi; };
@@ -262,10 +261,8 @@ struct Tile {
       expand_near();
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
-      worst.assign(nb, (T)0); need.assign(nb, 0); box.assign(6 * nb, (T)0);
+      need.assign(nb, 0); box.assign(6 * nb, (T)0); far_box.assign(6 * nb, (T)0);
       px.resize(C); py.resize(C); pz.resize(C);
-      ref.assign(nb, 0);  // each robot's first candidate voxel
-      for (int64_t b = 0; b < real; ++b) ref[b] = a.cand_first[(b0 + b) * P];
     }
   }
 
@@ -295,44 +292,20 @@ struct Tile {
     nk[o] = a.c_k[q_]; nc[o] = a.c_c[q_];
   }
 
-  // The largest squared displacement of each robot's voxels since `ref_x`, relative to
-  // its reference voxel (a common translation moves no pair closer), into `worst`.
-  void displacement(const T* ref_x) {
+  // The box that bounds each robot's voxel displacements since `ref_x` ([lo|hi][3][nb]
+  // into `out`), from the current positions. A pair's distance has changed by at most its
+  // diagonal (a common translation does not widen it). voxels() tracks the near list's box
+  // as it moves the voxels; this builds it at a call's first step, and the far list's.
+  void bound_box(const T* ref_x, T* out) {
     const int64_t CN = C * nb;
-    const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
-    const T *R0 = ref_x, *R1 = R0 + CN, *R2 = R1 + CN;
-    std::vector<T> ux(nb), uy(nb), uz(nb);
-    for (int64_t b = 0; b < nb; ++b) {
-      const int64_t r = (int64_t)ref[b] * nb + b;
-      ux[b] = X0[r] - R0[r]; uy[b] = X1[r] - R1[r]; uz[b] = X2[r] - R2[r];
-    }
-    std::fill(worst.begin(), worst.end(), (T)0);
-    for (const auto& [e_lo, e_hi] : cell_rows)
-      for (int64_t o = e_lo; o < e_hi; o += nb) {
-        const uint8_t* pr = present.data() + o;
-#pragma omp simd
-        for (int64_t b = 0; b < nb; ++b) {
-          const T dx = (X0[o + b] - R0[o + b]) - ux[b];
-          const T dy = (X1[o + b] - R1[o + b]) - uy[b];
-          const T dz = (X2[o + b] - R2[o + b]) - uz[b];
-          const T m = pr[b] ? (dx * dx + dy * dy) + dz * dz : (T)0;
-          worst[b] = m > worst[b] ? m : worst[b];
-        }
-      }
-  }
-
-  // The box that bounds each robot's voxel displacements since its near list was built,
-  // from the current positions (voxels() tracks it as it moves them).
-  void bound_box() {
-    const int64_t CN = C * nb;
-    const T *X0 = x.data(), *N0 = xnear.data();
-    T *lo = box.data(), *hi = lo + 3 * nb;
-    std::fill(box.begin(), box.begin() + 3 * nb, std::numeric_limits<T>::infinity());
-    std::fill(box.begin() + 3 * nb, box.end(), -std::numeric_limits<T>::infinity());
+    const T* X0 = x.data();
+    T *lo = out, *hi = lo + 3 * nb;
+    std::fill(lo, lo + 3 * nb, std::numeric_limits<T>::infinity());
+    std::fill(hi, hi + 3 * nb, -std::numeric_limits<T>::infinity());
     for (const auto& [e_lo, e_hi] : cell_rows)
       for (int64_t o = e_lo; o < e_hi; o += nb)
         for (int comp = 0; comp < 3; ++comp) {
-          const T *X_ = X0 + comp * CN + o, *N_ = N0 + comp * CN + o;
+          const T *X_ = X0 + comp * CN + o, *N_ = ref_x + comp * CN + o;
           const uint8_t* pr = present.data() + o;
           T *l = lo + comp * nb, *h = hi + comp * nb;
 #pragma omp simd
@@ -343,20 +316,24 @@ struct Tile {
           }
         }
   }
+  // The squared diagonal of robot b's box.
+  T diagonal2(const T* bx, int64_t b) const {
+    T span2 = (T)0;
+    for (int comp = 0; comp < 3; ++comp) {
+      const T w_ = bx[(3 + comp) * nb + b] - bx[comp * nb + b];
+      span2 = span2 + (w_ > (T)0 ? w_ * w_ : (T)0);
+    }
+    return span2;
+  }
 
   // Which robots' near lists must be rebuilt (all at a fresh start): those whose voxel
   // displacements since the list was built span a box with a diagonal past the margin
   // (collision.moved_off). Returns whether any.
   bool stale_near(bool first_step, bool all) {
-    if (first_step) bound_box();
+    if (first_step) bound_box(xnear.data(), box.data());
     bool any = false;
     for (int64_t b = 0; b < real; ++b) {
-      T span2 = (T)0;
-      for (int comp = 0; comp < 3; ++comp) {
-        const T w_ = box[(3 + comp) * nb + b] - box[comp * nb + b];
-        span2 = span2 + (w_ > (T)0 ? w_ * w_ : (T)0);
-      }
-      need[b] = all || span2 > margin2[b];
+      need[b] = all || diagonal2(box.data(), b) > margin2[b];
       any = any || need[b];
     }
     return any;
@@ -365,15 +342,15 @@ struct Tile {
   // The near lists of the robots that `need` one: the candidates whose centres lie within
   // the watch radius, in candidate order (collision.near_list). Scanning every candidate
   // (10^5 per robot at 10^3 voxels) would dominate, so each robot keeps a "far" list, the
-  // candidates within watch + 2 L when it was made, and filters only that while no voxel
-  // has moved 0.95 L relative to the reference voxel since: a pair off the far list is then
-  // still more than watch + 2 L - 2 * 0.95 L away, so it cannot be near. A robot's lists
-  // depend on its own state only.
+  // candidates within watch + 2 L when it was made, and filters only that while the box of
+  // its voxel displacements since has a diagonal below 1.96 L: a pair off the far list is
+  // then still more than watch + 0.04 L away, so it cannot be near. A robot's lists depend
+  // on its own state only.
   void rebuild_near() {
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
     const T watch2 = a.watch2, far2 = a.far2, moved2 = a.moved2;
-    displacement(xref.data());
+    bound_box(xref.data(), far_box.data());
     for (int64_t b = 0; b < real; ++b) {
       if (!need[b]) continue;
       // this robot's voxel centres, compact, and its candidates, robot-major
@@ -387,7 +364,7 @@ struct Tile {
         const T dx = px_[j] - px_[i], dy = py_[j] - py_[i], dz = pz_[j] - pz_[i];
         return (dx * dx + dy * dy) + dz * dz;
       };
-      if (!far_ok[b] || !(worst[b] <= moved2)) {  // (NaN positions rescan too)
+      if (!far_ok[b] || !(diagonal2(far_box.data(), b) <= moved2)) {
         far[b].clear();
         const int64_t valid = a.cand_count[b0 + b];
         for (int64_t p0 = 0; p0 < valid; p0 += kChunk) {  // flags in a vector loop, then gather
