@@ -41,13 +41,13 @@ def test_spans_cover_every_item_once_over_the_threads(monkeypatch):
         assert len(spans) == min(3, count)
 
 
-def test_parallel_runs_each_range_on_the_pool():
+def test_parallel_runs_each_item_on_the_pool():
     seen, names = [], set()
 
     def call(lo, hi):
         seen.append((lo, hi))
         names.add(threading.current_thread().name)
 
-    cpu_kernel.parallel(call, [(0, 3), (3, 5)])
+    cpu_kernel.parallel(call, [(0, 3), (3, 5)], threads=2)
     assert sorted(seen) == [(0, 3), (3, 5)]
     assert all(n.startswith("torchsoft-native") for n in names)

@@ -140,19 +140,12 @@ class Tiles:
 
     def run(self, call: Callable[[int, int, int], None], k0: int, n: int) -> None:
         """``call(b0, nb, steps)`` for every tile with steps left, on the thread pool."""
-        def one(tile: tuple[int, int, int]) -> None:
-            b0, nb, last = tile
+        def one(b0: int, nb: int, last: int) -> None:
             steps = min(n, last - k0)
             if steps > 0:
                 call(b0, nb, steps)
 
-        tiles = self.at(k0)
-        workers = min(self.threads, len(tiles))
-        if workers <= 1:
-            for tile in tiles:
-                one(tile)
-        else:
-            list(_pool(workers).map(one, tiles))
+        parallel(one, self.at(k0), self.threads)
 
 
 def spans(count: int) -> list[tuple[int, int]]:
@@ -162,14 +155,17 @@ def spans(count: int) -> list[tuple[int, int]]:
     return [(lo, min(lo + size, count)) for lo in range(0, count, size)]
 
 
-def parallel(call: Callable[[int, int], None], ranges: list[tuple[int, int]]) -> None:
-    """``call(lo, hi)`` for every range, on the kernels' thread pool (calls into a ctypes
-    library release the GIL, so the ranges run at once)."""
-    if len(ranges) <= 1:
-        for lo, hi in ranges:
-            call(lo, hi)
+def parallel(call: Callable[..., None], items: list[tuple], threads: int | None = None
+             ) -> None:
+    """``call(*item)`` for every item, on the kernels' thread pool with at most ``threads``
+    (default ``torch.get_num_threads()``) at once: calls into a ctypes library release the
+    GIL, so they run in parallel."""
+    workers = min(threads or torch.get_num_threads(), len(items))
+    if workers <= 1:
+        for item in items:
+            call(*item)
         return
-    list(_pool(len(ranges)).map(lambda r: call(*r), ranges))
+    list(_pool(workers).map(lambda item: call(*item), items))
 
 
 @functools.lru_cache(maxsize=4)
