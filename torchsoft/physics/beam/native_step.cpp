@@ -197,7 +197,7 @@ struct Tile {
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
-  std::vector<T> size, force, moment, row;  // per step
+  std::vector<T> size, force, moment, stage;  // per step; per link row
   std::vector<T> dt, dt_row, box_row, sinc, cosc, act;  // dt_row: dt repeated along a row
   std::vector<int32_t> nf, ns, count, near;  // collision: the near list's cells
   std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
@@ -234,7 +234,7 @@ struct Tile {
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
     load(mov, a.movable, C);
     size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
-    row.assign(12 * d.Z * nb, (T)0);
+    stage.assign(18 * d.Z * nb, (T)0);
     for (int dd = 0; dd < 3; ++dd)
       for (int64_t i = 0; i < d.X; ++i)
         for (int64_t j = 0; j < d.Y; ++j) {
@@ -427,7 +427,11 @@ struct Tile {
   }
 
   // One link axis over one row of Z links for all robots: forces, moments, history; then
-  // each link's two ends added onto its voxels.
+  // each link's two ends added onto its voxels. The row goes through three short vector
+  // loops (frame and chord; the two rotation vectors; forces) that pass their results
+  // through `stage`: written as one loop, a link's long chain of dependent sqrt, div and
+  // polynomial steps leaves the cores idle (it is latency-bound, not throughput-bound),
+  // while the iterations of a short loop overlap. The arithmetic is the same either way.
   template <int DAX>
   void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
     const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
@@ -438,17 +442,23 @@ struct Tile {
     const T *__restrict E = lE.data() + lo, *__restrict sE = lsE.data() + lo;
     T *__restrict he = ext.data() + lo, *__restrict h1 = ra.data() + lo,
       *__restrict h2 = rb.data() + lo;
-    T* __restrict out = row.data();  // the row's 12 end vectors, [12][Z][nb]
-    const int64_t RS = a.d.Z * nb;
+    const int64_t RS = a.d.Z * nb;  // one field of `stage`, [field][Z][nb]
+    T *__restrict al_ = stage.data(), *__restrict p2_ = al_ + 3 * RS,
+      *__restrict wq_ = p2_ + 4 * RS, *__restrict len_ = wq_ + 4 * RS,
+      *__restrict t1_ = len_ + RS, *__restrict t2_ = t1_ + 3 * RS;
+    T *__restrict F = force.data(), *__restrict M = moment.data();
     const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
     const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
             sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
-    const int64_t e0 = k_lo * nb, e1 = k_hi * nb;
+    const int64_t e0 = k_lo * nb, n = (k_hi - k_lo) * nb;
     // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
     // into arrays and then gives up on the float version.
+    // 1. the chord in the a-end's link frame, its alignment with +x, and the frames:
+    //    al aligns the chord, p2 = al (qa* qb) is the b-end's rotation, wq = qa al* the
+    //    link frame's rotation back to the world
 #pragma GCC ivdep
-    for (int64_t e = e0; e < e1; ++e) {
-      const int64_t ia = a0 + e, ib = b0_ + e;
+    for (int64_t o = 0; o < n; ++o) {
+      const int64_t ia = a0 + e0 + o, ib = b0_ + e0 + o;
       const Q4<T> qa = link_frame<DAX>(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]});
       const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
       const V3<T> dd = rotate_inverse(qa, V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
@@ -462,8 +472,27 @@ struct Tile {
       n2 = n2 > tiny ? n2 : tiny;
       const T ni = (T)1 / std::sqrt(n2);
       const Q4<T> al{aw * ni, (T)0, ay * ni, az * ni};
-      const V3<T> t1 = rotvec(al, tiny);
-      const V3<T> t2 = rotvec(mul_x0(al, rel), tiny);
+      const Q4<T> p2 = mul_x0(al, rel), wq = mul_conj_x0(qa, al);
+      al_[o] = al.w; al_[RS + o] = al.y; al_[2 * RS + o] = al.z;
+      p2_[o] = p2.w; p2_[RS + o] = p2.x; p2_[2 * RS + o] = p2.y; p2_[3 * RS + o] = p2.z;
+      wq_[o] = wq.w; wq_[RS + o] = wq.x; wq_[2 * RS + o] = wq.y; wq_[3 * RS + o] = wq.z;
+      len_[o] = len;
+    }
+    // 2. the ends' rotation vectors t1 (of al) and t2 (of p2)
+#pragma GCC ivdep
+    for (int64_t o = 0; o < n; ++o) {
+      const V3<T> t1 = rotvec(Q4<T>{al_[o], (T)0, al_[RS + o], al_[2 * RS + o]}, tiny);
+      const V3<T> t2 = rotvec(Q4<T>{p2_[o], p2_[RS + o], p2_[2 * RS + o], p2_[3 * RS + o]}, tiny);
+      t1_[o] = t1.x; t1_[RS + o] = t1.y; t1_[2 * RS + o] = t1.z;
+      t2_[o] = t2.x; t2_[RS + o] = t2.y; t2_[2 * RS + o] = t2.z;
+    }
+    // 3. the beam's forces and moments with damping, rotated back to the world
+#pragma GCC ivdep
+    for (int64_t o = 0; o < n; ++o) {
+      const int64_t e = e0 + o, ia = a0 + e, ib = b0_ + e;
+      const V3<T> t1{t1_[o], t1_[RS + o], t1_[2 * RS + o]};
+      const V3<T> t2{t2_[o], t2_[RS + o], t2_[2 * RS + o]};
+      const T len = len_[o];
       const T rest = halfL * (S[ia] + S[ib]);
       const T ex = len - rest;
       const T strain = ex / rest;
@@ -493,34 +522,21 @@ struct Tile {
       mb.x = mb.x - hB * tw;
       mb.y = mb.y - hB * (qb3 * (r2y + r12y));
       mb.z = mb.z - hB * (qb3 * (r2z + r12z));
-      const M3<T> world(mul_conj_x0(qa, al));
+      const M3<T> world(Q4<T>{wq_[o], wq_[RS + o], wq_[2 * RS + o], wq_[3 * RS + o]});
       const V3<T> Fa = apply(world, fa), Ma = apply(world, ma);
       const V3<T> Fb = apply(world, fb), Mb = apply(world, mb);
       he[e] = ex;
       h1[e] = t1.x; h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
       h2[e] = t2.x; h2[LA + e] = t2.y; h2[2 * LA + e] = t2.z;
-      const int64_t o = e - e0;
-      out[o] = Fa.x; out[RS + o] = Fa.y; out[2 * RS + o] = Fa.z;
-      out[3 * RS + o] = Ma.x; out[4 * RS + o] = Ma.y; out[5 * RS + o] = Ma.z;
-      out[6 * RS + o] = Fb.x; out[7 * RS + o] = Fb.y; out[8 * RS + o] = Fb.z;
-      out[9 * RS + o] = Mb.x; out[10 * RS + o] = Mb.y; out[11 * RS + o] = Mb.z;
-    }
-    // The ends onto the voxels in the eager order (step.gather_links): link axes x, y, z in
-    // turn, rows in grid order, each voxel getting its -axis link's b-end before its own
-    // link's a-end (along a z row, link k - 1 comes before link k).
-    T *__restrict F = force.data(), *__restrict M = moment.data();
-    for (int64_t k = k_lo; k < k_hi; ++k) {
-      const int64_t o = (k - k_lo) * nb, ea = a0 + k * nb, eb = b0_ + k * nb;
-      for (int comp = 0; comp < 3; ++comp) {
-        T *__restrict Fc = F + comp * CN, *__restrict Mc = M + comp * CN;
-        const T *fa = out + comp * RS + o, *ma = out + (3 + comp) * RS + o,
-                *fb = out + (6 + comp) * RS + o, *mb = out + (9 + comp) * RS + o;
-#pragma omp simd
-        for (int64_t b = 0; b < nb; ++b) {
-          Fc[ea + b] += fa[b]; Mc[ea + b] += ma[b];
-          Fc[eb + b] += fb[b]; Mc[eb + b] += mb[b];
-        }
-      }
+      // The ends onto the voxels in the eager order (step.gather_links): link axes x, y,
+      // z in turn, rows in grid order, each voxel getting its -axis link's b-end before its
+      // own link's a-end. Along a z row the b-end of link k is the a-end of link k + 1, one
+      // whole SIMD vector later (nb is a multiple of the vector): the vector loop keeps
+      // that order.
+      F[ia] += Fa.x; F[CN + ia] += Fa.y; F[2 * CN + ia] += Fa.z;
+      M[ia] += Ma.x; M[CN + ia] += Ma.y; M[2 * CN + ia] += Ma.z;
+      F[ib] += Fb.x; F[CN + ib] += Fb.y; F[2 * CN + ib] += Fb.z;
+      M[ib] += Mb.x; M[CN + ib] += Mb.y; M[2 * CN + ib] += Mb.z;
     }
   }
 
