@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import threading
+import time
 
 import pytest
 import torch
@@ -51,3 +52,19 @@ def test_parallel_runs_each_item_on_the_pool():
     cpu_kernel.parallel(call, [(0, 3), (3, 5)], threads=2)
     assert sorted(seen) == [(0, 3), (3, 5)]
     assert all(n.startswith("torchsoft-native") for n in names)
+
+
+def test_parallel_waits_for_running_calls_before_raising():
+    # Ctrl-C (or a failing call) must not return to the caller while a kernel still
+    # writes into its tensors: the caller would free them under the kernel.
+    done = threading.Event()
+
+    def call(kind):
+        if kind == "fail":
+            raise KeyboardInterrupt
+        time.sleep(0.3)
+        done.set()
+
+    with pytest.raises(KeyboardInterrupt):
+        cpu_kernel.parallel(call, [("fail",), ("slow",)], threads=2)
+    assert done.is_set()

@@ -20,7 +20,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 import torch
@@ -159,13 +159,25 @@ def parallel(call: Callable[..., None], items: list[tuple], threads: int | None 
              ) -> None:
     """``call(*item)`` for every item, on the kernels' thread pool with at most ``threads``
     (default ``torch.get_num_threads()``) at once: calls into a ctypes library release the
-    GIL, so they run in parallel."""
+    GIL, so they run in parallel.
+
+    If waiting is interrupted (Ctrl-C raises KeyboardInterrupt here), the calls already
+    running are waited for before the exception goes on: they write into the caller's
+    tensors, which must not be freed under them."""
     workers = min(threads or torch.get_num_threads(), len(items))
     if workers <= 1:
         for item in items:
             call(*item)
         return
-    list(_pool(workers).map(lambda item: call(*item), items))
+    futures = [_pool(workers).submit(call, *item) for item in items]
+    try:
+        for future in futures:
+            future.result()
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        wait(futures)
+        raise
 
 
 @functools.lru_cache(maxsize=4)
