@@ -135,6 +135,23 @@ def test_an_unstable_robot_is_marked_diverged_and_the_others_are_untouched():
     assert torch.equal(res.fitness[[0, 2]], alone.fitness)
 
 
+def test_contain_flags_a_non_finite_entry_in_any_state_tensor_and_resets_only_those():
+    bots = random_robots(5, (3, 3, 2), seed=3, fill=0.9)
+    model = BeamModel.build(bots, ts.SimConfig(model="beam"))
+    state = model.advance(model.rest_state(), torch.zeros(5, dtype=torch.bool), 0, 20)
+    x, v, q, w = (t.clone() for t in (state.x, state.v, state.q, state.w))
+    v[1, 0, 1, 0, 1] = torch.inf  # one entry per robot: robots 1, 2, 4 (not 0 or 3)
+    q[2, 1, 0, 1, 2] = torch.nan
+    w[0, 0, 0, 0, 4] = -torch.inf
+    bad = dataclasses.replace(state, v=v, q=q, w=w)
+    out, diverged = model.contain(bad, torch.zeros(5, dtype=torch.bool))
+    assert diverged.tolist() == [False, True, True, False, True]
+    rest = model.rest_state()
+    assert torch.equal(out.x[..., [1, 2, 4]], rest.x[..., [1, 2, 4]])
+    assert torch.equal(out.x[..., [0, 3]], x[..., [0, 3]])
+    assert torch.isfinite(out.v).all() and torch.isfinite(out.q).all()
+
+
 def test_clamped_voxels_stay_put_and_hard_robots_get_a_shorter_step():
     material = block(3, 1, 2)
     fixed = torch.zeros_like(material, dtype=torch.bool)

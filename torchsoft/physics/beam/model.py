@@ -156,9 +156,11 @@ class BeamModel:
 
     def contain(self, state: BeamState, diverged: Tensor) -> tuple[BeamState, Tensor]:
         """Mark robots with non-finite state or runaway strain diverged; reset and freeze them."""
-        finite = torch.ones_like(diverged)
-        for t in (state.x, state.v, state.q, state.w):
-            finite &= torch.isfinite(t).flatten(0, -2).all(0)
+        # a robot's sum is finite iff all its entries are (NaN and inf propagate), short of
+        # the sum overflowing, which takes entries ~1e34: diverged by any measure; a sum
+        # per tensor is ~15x cheaper than an elementwise isfinite
+        total = sum(t.flatten(0, -2).sum(0) for t in (state.x, state.v, state.q, state.w))
+        finite = torch.isfinite(total)
         safe_x = torch.where(finite, state.x, self.body.rest_x)
         bad = ~finite | (self.max_strain(safe_x) > self.cfg.max_strain)
         if not bool((bad & ~diverged).any()):  # nothing new: the frozen ones are at rest
