@@ -198,7 +198,8 @@ struct Tile {
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
   std::vector<T> size, force, moment, stage;  // per step; per link row
-  std::vector<T> dt, dt_row, box_row, sinc, cosc, act;  // dt_row: dt repeated along a row
+  std::vector<T> dt, sinc, cosc, act, box_row;
+  std::vector<T> clock_row;  // dt, act, sinc, cosc each repeated along a row, [4][Z][nb]
   std::vector<int32_t> nf, ns, count, near;  // collision: the near list's cells
   std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
   std::vector<uint8_t> far_ok;
@@ -233,7 +234,7 @@ struct Tile {
     load(damp, a.damp, C); load(gc, a.gc, C); load(gcr, a.gcr, C); load(fk, a.fk, C);
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
     load(mov, a.movable, C);
-    size.resize(C * nb); force.resize(3 * C * nb); moment.resize(3 * C * nb);
+    size.assign(C * nb, (T)1); force.resize(3 * C * nb); moment.resize(3 * C * nb);
     stage.assign(18 * d.Z * nb, (T)0);
     for (int dd = 0; dd < 3; ++dd)
       for (int64_t i = 0; i < d.X; ++i)
@@ -250,7 +251,8 @@ struct Tile {
     for (int64_t i = 0; i < d.X; ++i)
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
-    dt.resize(nb); dt_row.resize(d.Z * nb); box_row.resize(6 * d.Z * nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    dt.resize(nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
+    clock_row.resize(4 * d.Z * nb); box_row.resize(6 * d.Z * nb);
     if (a.collide && P > 0) {
       collide = true;
       near.resize(P * nb); gather(a.near, near.data(), P, B, b0, real, nb);
@@ -549,7 +551,7 @@ struct Tile {
     const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
             halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
     const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
-    const T* __restrict hr = dt_row.data();
+    const T* __restrict hr = clock_row.data();
     // Along a row, element r = k nb + b: hr[r] is robot b's step, lo/hi[c][r] the box
     // bounds of the row's voxels at lane b (reduced over k after the loop).
     const int64_t RL = a.d.Z * nb;
@@ -641,6 +643,10 @@ struct Tile {
               *__restrict mv = mov.data() + e_lo;
       T *__restrict q0 = q.data() + e_lo, *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
         *__restrict q3 = q2 + CN;
+      // two vector loops, as the link rows (links_row): the turn's quaternion, then the
+      // product and its normalisation
+      T *__restrict tw = stage.data(), *__restrict tx = tw + RL, *__restrict ty = tx + RL,
+        *__restrict tz = ty + RL;
 #pragma GCC ivdep
       for (int64_t e = 0; e < RL; ++e) {
           const T rate = (hr[e] * mv[e]) / inertia;
@@ -651,7 +657,11 @@ struct Tile {
           const T rx = nx * hr[e], ry = ny * hr[e], rz = nz * hr[e];
           const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
           const T sh = (T)0.5 * series(h2, kSinc);
-          const T aw = series(h2, kCos), ax = rx * sh, ay = ry * sh, az = rz * sh;
+          tw[e] = series(h2, kCos); tx[e] = rx * sh; ty[e] = ry * sh; tz[e] = rz * sh;
+      }
+#pragma GCC ivdep
+      for (int64_t e = 0; e < RL; ++e) {
+          const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
           const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
           const T qw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
           const T qx = (aw * bx + bw * ax) + (ay * bz - az * by);
@@ -677,13 +687,23 @@ struct Tile {
         robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sinc[b],
                     cosc[b], act[b], dt[b]);
       }
-      for (int64_t k = 0; k < a.d.Z; ++k) std::memcpy(dt_row.data() + k * nb, dt.data(), sizeof(T) * nb);
-      for (int64_t c = 0; c < C; ++c) {
-        T* out = size.data() + c * nb;
-        const T *am = amp.data() + c * nb, *sv = sph.data() + c * nb, *cv_ = cph.data() + c * nb;
+      const int64_t RL = d.Z * nb;
+      T* clk = clock_row.data();
+      for (int64_t k = 0; k < d.Z; ++k) {
+        std::memcpy(clk + k * nb, dt.data(), sizeof(T) * nb);
+        std::memcpy(clk + RL + k * nb, act.data(), sizeof(T) * nb);
+        std::memcpy(clk + 2 * RL + k * nb, sinc.data(), sizeof(T) * nb);
+        std::memcpy(clk + 3 * RL + k * nb, cosc.data(), sizeof(T) * nb);
+      }
+      // the voxels' rest sizes (the padding cells keep 1 and are never read)
+      for (const auto& [e_lo, e_hi] : cell_rows) {
+        T* __restrict out = size.data() + e_lo;
+        const T *__restrict am = amp.data() + e_lo, *__restrict sv = sph.data() + e_lo,
+                *__restrict cv_ = cph.data() + e_lo, *__restrict ac = clk + RL,
+                *__restrict sn = clk + 2 * RL, *__restrict cs = clk + 3 * RL;
 #pragma omp simd
-        for (int64_t b = 0; b < nb; ++b)
-          out[b] = (T)1 + am[b] * act[b] * (sv[b] * cosc[b] + cv_[b] * sinc[b]);
+        for (int64_t r = 0; r < RL; ++r)
+          out[r] = (T)1 + am[r] * ac[r] * (sv[r] * cs[r] + cv_[r] * sn[r]);
       }
       std::fill(force.begin(), force.end(), (T)0);
       std::fill(moment.begin(), moment.end(), (T)0);
