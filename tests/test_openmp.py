@@ -30,7 +30,7 @@ def test_the_users_own_choice_wins():
 
 
 @pytest.mark.parametrize("script", ["evolve.py", "simulate.py", "replay.py", "analyze.py",
-                                    "bench.py", "bench_genome.py"])
+                                    "bench.py", "bench_genome.py", "profile_beam.py"])
 def test_scripts_import_torchsoft_before_torch(script):
     """Each script's imports, in order, up to the first that loads torch."""
     code = f"""

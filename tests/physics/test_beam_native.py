@@ -184,3 +184,23 @@ def test_the_kernel_finds_the_same_candidate_pairs_as_the_tensor_search():
     assert int(reference.valid.sum()) > 0
     for f in dataclasses.fields(reference):
         assert torch.equal(getattr(ours, f.name), getattr(reference, f.name)), f.name
+
+
+def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch):
+    bots = random_robots(3, (4, 4, 3), seed=5, fill=0.9)
+    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.5)
+    plain = ts.simulate(bots, cfg)
+    monkeypatch.setenv(native.PROFILE_ENV, "1")
+    native.library.cache_clear()
+    try:
+        native.stage_seconds()  # reset the timers
+        timed = ts.simulate(bots, cfg)
+        stages = native.stage_seconds()
+    finally:
+        monkeypatch.delenv(native.PROFILE_ENV)
+        native.library.cache_clear()
+    assert torch.equal(timed.fitness, plain.fitness)
+    assert list(stages) == list(native.STAGES)
+    assert all(t > 0 for t in stages.values()), stages  # self-collision stages included
+    assert stages["links"] == max(stages.values())
+    assert native.stage_seconds() is None  # the plain build has no timers

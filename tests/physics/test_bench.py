@@ -1,4 +1,5 @@
-"""scripts/bench.py prints the figures the README and the issues quote, as JSON."""
+"""scripts/bench.py and scripts/profile_beam.py print the figures the README and the docs quote,
+as JSON."""
 
 import json
 import subprocess
@@ -23,3 +24,15 @@ def test_bench_prints_consistent_json(model):
     assert case["evaluations_per_s"] > 0 and case["node_steps_per_s"] > 0
     # A full evaluation lasts the settle plus 20 cycles at 5-10 Hz: 2.5-4.5 s of steps.
     assert 2.5 <= case["steps_per_evaluation"] * case["dt_s"] <= 4.5 + 1e-3
+
+
+def test_profile_beam_prints_every_stage_and_shares_of_the_wall_time():
+    script = SCRIPT.with_name("profile_beam.py")
+    out = subprocess.run([sys.executable, str(script), "--cases", "4x4", "--threads", "1",
+                          "--cycles", "1"], capture_output=True, text=True, check=True).stdout
+    (case,) = json.loads(out)["cases"]
+    assert (case["R"], case["B"]) == (4, 4) and case["robot_steps"] > 0
+    share = case["stage_share"]
+    assert set(share) == {"clock", "links", "near_lists", "contacts", "voxels", "outside"}
+    assert sum(share.values()) == pytest.approx(1.0, abs=0.02)  # one thread: stages + rest
+    assert share["links"] > 0 and case["stage_ns_per_robot_step"]["links"] > 0

@@ -60,13 +60,15 @@ def _source_bytes(source: Path) -> bytes:
 
 
 @functools.lru_cache(maxsize=8)
-def build(source: Path) -> ctypes.CDLL | None:
-    """The compiled ``source``, or None when no C++ compiler is there or the build fails."""
+def build(source: Path, defines: tuple[str, ...] = ()) -> ctypes.CDLL | None:
+    """The compiled ``source`` (with ``-D`` for each of ``defines``), or None when no C++
+    compiler is there or the build fails."""
     compiler = shutil.which(os.environ.get("CXX", "g++")) or shutil.which("c++")
     if compiler is None:
         return None
+    flags = [*FLAGS, *(f"-D{d}" for d in defines)]
     key = hashlib.sha256(
-        _source_bytes(source) + " ".join(FLAGS).encode() + compiler.encode()
+        _source_bytes(source) + " ".join(flags).encode() + compiler.encode()
         + _cpu_id().encode()
     ).hexdigest()[:16]
     target = _cache_dir() / f"{source.parent.name}-{source.stem}-{key}.so"
@@ -79,7 +81,7 @@ def build(source: Path) -> ctypes.CDLL | None:
         fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so")
         os.close(fd)
         try:
-            subprocess.run([compiler, *FLAGS, str(source), "-o", tmp], check=True,
+            subprocess.run([compiler, *flags, str(source), "-o", tmp], check=True,
                            capture_output=True, text=True)
             os.replace(tmp, target)  # atomic: concurrent builders race harmlessly
         except (subprocess.CalledProcessError, OSError):
@@ -89,10 +91,11 @@ def build(source: Path) -> ctypes.CDLL | None:
     return ctypes.CDLL(str(target))
 
 
-def load_steps(source: Path, prefix: str) -> ctypes.CDLL | None:
-    """``build(source)`` with its step entry points ``{prefix}_f32`` and ``{prefix}_f64``
-    bound to STEP_ARGS, or None when it does not build."""
-    lib = build(source)
+def load_steps(source: Path, prefix: str, defines: tuple[str, ...] = ()
+               ) -> ctypes.CDLL | None:
+    """``build(source, defines)`` with its step entry points ``{prefix}_f32`` and
+    ``{prefix}_f64`` bound to STEP_ARGS, or None when it does not build."""
+    lib = build(source, defines)
     if lib is None:
         return None
     for dtype in ("f32", "f64"):

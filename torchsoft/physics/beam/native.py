@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import os
 from pathlib import Path
 
 import torch
@@ -26,12 +27,23 @@ from torchsoft.physics.robots import Robots
 SOURCE = Path(__file__).with_name("native_step.cpp")
 
 
+PROFILE_ENV = "TORCHSOFT_PROFILE"  # =1: build the kernel with its stage timers
+STAGES = ("clock", "links", "near_lists", "contacts", "voxels")  # the timers, in order
+
+
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL | None:
-    """The compiled kernel, or None when no C++ compiler is available or it fails to build."""
-    lib = cpu_kernel.load_steps(SOURCE, "torchsoft_beam_steps")
+    """The compiled kernel, or None when no C++ compiler is available or it fails to build.
+    With TORCHSOFT_PROFILE=1 in the environment it is the build with stage timers
+    (``stage_seconds``; scripts/profile_beam.py)."""
+    profile = os.environ.get(PROFILE_ENV) == "1"
+    lib = cpu_kernel.load_steps(SOURCE, "torchsoft_beam_steps",
+                                ("TORCHSOFT_PROFILE",) if profile else ())
     if lib is None:
         return None
+    if profile:
+        lib.torchsoft_beam_stage_ns.argtypes = [ctypes.c_void_p]
+        lib.torchsoft_beam_stage_ns.restype = None
     fn = lib.torchsoft_beam_candidates
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
                    ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
@@ -42,6 +54,17 @@ def library() -> ctypes.CDLL | None:
 
 def available() -> bool:
     return library() is not None
+
+
+def stage_seconds() -> dict[str, float] | None:
+    """Thread-seconds spent in each of the kernel's STAGES since the last call (summed over
+    the threads), or None unless the kernel was built with its timers (TORCHSOFT_PROFILE)."""
+    lib = library()
+    if lib is None or not hasattr(lib, "torchsoft_beam_stage_ns"):
+        return None
+    out = (ctypes.c_double * len(STAGES))()
+    lib.torchsoft_beam_stage_ns(out)
+    return {name: out[i] * 1e-9 for i, name in enumerate(STAGES)}
 
 
 def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:

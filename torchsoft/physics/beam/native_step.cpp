@@ -21,6 +21,26 @@
 #include <limits>
 #include <vector>
 
+// Built with -DTORCHSOFT_PROFILE (native.library() under TORCHSOFT_PROFILE=1), the step
+// loop times its stages (native.STAGES) into per-stage totals summed over the threads,
+// read and reset by torchsoft_beam_stage_ns; otherwise the timers compile to nothing.
+#ifdef TORCHSOFT_PROFILE
+#include <atomic>
+#include <chrono>
+static std::atomic<long long> g_stage_ns[5];
+#define STAGE_START auto stage_t_ = std::chrono::steady_clock::now();
+#define STAGE_END(i)                                                                   \
+  {                                                                                    \
+    const auto now_ = std::chrono::steady_clock::now();                                \
+    g_stage_ns[i] += std::chrono::duration_cast<std::chrono::nanoseconds>(now_ - stage_t_) \
+                         .count();                                                     \
+    stage_t_ = now_;                                                                   \
+  }
+#else
+#define STAGE_START
+#define STAGE_END(i)
+#endif
+
 namespace {
 
 struct Dims {
@@ -681,6 +701,7 @@ struct Tile {
     const int64_t stride[3] = {CY * CZ * nb, CZ * nb, nb};
     for (int64_t s = 0; s < nsteps; ++s) {
       const int64_t step = k0 + s;
+      STAGE_START
       for (int64_t b = 0; b < nb; ++b) {
         if (b >= real) { sinc[b] = cosc[b] = act[b] = dt[b] = (T)0; continue; }
         const int64_t g = b0 + b;
@@ -707,15 +728,19 @@ struct Tile {
       }
       std::fill(force.begin(), force.end(), (T)0);
       std::fill(moment.begin(), moment.end(), (T)0);
+      STAGE_END(0)
       for (const Run& r : runs) {
         const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
         if (r.d == 0) links_row<0>(l0, ca, stride[0], r.k_lo, r.k_hi);
         else if (r.d == 1) links_row<1>(l0, ca, stride[1], r.k_lo, r.k_hi);
         else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
       }
+      STAGE_END(1)
       if (collide) {
         if (stale_near(s == 0, s == 0 && a.fresh)) rebuild_near();
+        STAGE_END(2)
         contacts();
+        STAGE_END(3)
       }
       const bool coll = collide;
       if (a.floor) {
@@ -723,6 +748,7 @@ struct Tile {
       } else {
         if (coll) voxels<true, false>(); else voxels<false, false>();
       }
+      STAGE_END(4)
     }
   }
 };
@@ -764,6 +790,12 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
 }  // namespace
 
 extern "C" {
+#ifdef TORCHSOFT_PROFILE
+// The stages' nanoseconds since the last call, summed over threads, into out[5]; resets.
+void torchsoft_beam_stage_ns(double* out) {
+  for (int i = 0; i < 5; ++i) out[i] = (double)g_stage_ns[i].exchange(0);
+}
+#endif
 // Advance robots [b0, b0 + nb) of the batch from step k0 by nsteps steps.
 void torchsoft_beam_steps_f32(const int64_t* dims, void** p, const double* scal, int64_t k0,
                               int64_t nsteps, int64_t b0, int64_t nb) {

@@ -1,0 +1,79 @@
+#!/usr/bin/env python
+"""Where the beam model's native kernel spends its time, printed as JSON.
+
+    python scripts/profile_beam.py [--cases 5x750,10x25] [--threads N] [--cycles C]
+
+Builds the kernel with its stage timers (TORCHSOFT_PROFILE=1: a separate cached build,
+the same arithmetic), simulates the bench's random CPPN bodies (scripts/bench.py) for
+0.5 s settle + C cycles, and reports per case the wall time and each stage's share: the
+actuation clock and rest sizes, the link rows, near-list upkeep, contacts and the voxel
+update, as shares of the wall time and as thread-nanoseconds per robot-step; "outside" is the
+wall time the kernel's threads did not spend in a stage (Python between calls, building
+the model, divergence checks, copying tiles in and out, threads waiting for each other).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ["TORCHSOFT_PROFILE"] = "1"  # before the kernel is first built
+
+import torchsoft.openmp  # noqa: E402,F401  (before torch: idle OpenMP workers sleep)
+
+# isort: split
+import torch  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import torchsoft as ts  # noqa: E402
+from bench import random_bodies  # noqa: E402
+from torchsoft.physics.beam import native  # noqa: E402
+
+
+def profile_case(resolution: int, count: int, cfg: ts.SimConfig, threads: int) -> dict:
+    robots = random_bodies(resolution, count)
+    ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
+    native.stage_seconds()  # reset the timers
+    t0 = time.perf_counter()
+    res = ts.simulate(robots, cfg)
+    wall = time.perf_counter() - t0
+    stages = native.stage_seconds()
+    robot_steps = float(res.steps.double().sum())
+    busy = sum(stages.values()) / threads
+    return {
+        "R": resolution,
+        "B": count,
+        "wall_s": round(wall, 3),
+        "robot_steps": int(robot_steps),
+        "stage_share": {k: round(v / threads / wall, 4) for k, v in stages.items()}
+        | {"outside": round(max(0.0, wall - busy) / wall, 4)},
+        "stage_ns_per_robot_step": {k: round(v * 1e9 / robot_steps, 1)
+                                    for k, v in stages.items()},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--cases", default="5x750,10x25", help="comma-separated RxB")
+    ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    ap.add_argument("--cycles", type=float, default=20.0,
+                    help="actuation cycles after the 0.5 s settle (the paper: 20)")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    if not native.available():
+        sys.exit("error: the beam kernel did not build (needs g++); nothing to profile")
+    cfg = ts.SimConfig(model="beam", cycles=args.cycles)
+    cases = [tuple(int(v) for v in case.split("x")) for case in args.cases.split(",")]
+    out = {"threads": args.threads, "cycles": args.cycles,
+           "cases": [profile_case(r, b, cfg, args.threads) for r, b in cases]}
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
