@@ -30,8 +30,9 @@ import torch  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import torchsoft as ts  # noqa: E402
 from bench import random_bodies  # noqa: E402
+
+import torchsoft as ts  # noqa: E402
 from torchsoft.physics.beam import native  # noqa: E402
 
 
