@@ -172,8 +172,10 @@ def parallel(call: Callable[..., None], items: list[tuple], threads: int | None 
         for item in items:
             call(*item)
         return
-    futures = [_pool(workers).submit(call, *item) for item in items]
+    pool, futures = _pool(workers), []
     try:
+        for item in items:
+            futures.append(pool.submit(call, *item))
         for future in futures:
             future.result()
     except BaseException:
