@@ -6,10 +6,11 @@
 Builds the kernel with its stage timers (TORCHSOFT_PROFILE=1: a separate cached build,
 the same arithmetic), simulates the bench's random CPPN bodies (scripts/bench.py) for
 0.5 s settle + C cycles, and reports per case the wall time and each stage's share: the
-actuation clock and rest sizes, the link rows, near-list upkeep, contacts and the voxel
-update, as shares of the wall time and as thread-nanoseconds per robot-step; "outside" is the
-wall time the kernel's threads did not spend in a stage (Python between calls, building
-the model, divergence checks, copying tiles in and out, threads waiting for each other).
+actuation clock and rest sizes, the link rows, near-list upkeep, contacts, the voxel
+update, and each call's copies of its tiles into the kernel's buffers and back, as shares
+of the wall time and as thread-nanoseconds per robot-step; "outside" is the wall time the
+kernel's threads spent in none of them (Python between calls, building the model,
+divergence checks, threads waiting for each other).
 """
 
 from __future__ import annotations

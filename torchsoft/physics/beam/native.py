@@ -28,7 +28,8 @@ SOURCE = Path(__file__).with_name("native_step.cpp")
 
 
 PROFILE_ENV = "TORCHSOFT_PROFILE"  # =1: build the kernel with its stage timers
-STAGES = ("clock", "links", "near_lists", "contacts", "voxels")  # the timers, in order
+# the timers, in order: the step's stages, then a call's copies of its tile in and out
+STAGES = ("clock", "links", "near_lists", "contacts", "voxels", "tile_copies")
 
 
 @functools.lru_cache(maxsize=1)

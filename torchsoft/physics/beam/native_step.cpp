@@ -27,8 +27,9 @@
 #ifdef TORCHSOFT_PROFILE
 #include <atomic>
 #include <chrono>
-static std::atomic<long long> g_stage_ns[5];
+static std::atomic<long long> g_stage_ns[6];
 #define STAGE_START auto stage_t_ = std::chrono::steady_clock::now();
+#define STAGE_START_AGAIN stage_t_ = std::chrono::steady_clock::now();
 #define STAGE_END(i)                                                                   \
   {                                                                                    \
     const auto now_ = std::chrono::steady_clock::now();                                \
@@ -38,6 +39,7 @@ static std::atomic<long long> g_stage_ns[5];
   }
 #else
 #define STAGE_START
+#define STAGE_START_AGAIN
 #define STAGE_END(i)
 #endif
 
@@ -214,6 +216,7 @@ template <typename T>
 struct Tile {
   const Args<T>& a;
   int64_t b0, real, nb, C, NL, P;  // nb: lanes, `real` robots padded to whole vectors
+  int64_t cap = 0;                   // slots held per lane by the near-list arrays
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
@@ -275,11 +278,13 @@ struct Tile {
     clock_row.resize(4 * d.Z * nb); box_row.resize(6 * d.Z * nb);
     if (a.collide && P > 0) {
       collide = true;
-      near.resize(P * nb); gather(a.near, near.data(), P, B, b0, real, nb);
       count.assign(nb, 0);  // the filler lanes have no contacts
       std::memcpy(count.data(), a.near_count + b0, sizeof(int32_t) * real);
-      // (slots past a robot's count keep cell 0: valid to load, never stored)
-      nf.assign(P * nb, 0); ns.assign(P * nb, 0); nk.assign(P * nb, (T)0); nc.assign(P * nb, (T)0);
+      // The near lists hold the slots in use only (a few hundred at most, of the up to
+      // 10^5 candidates), growing when a rebuild needs more; slots past a robot's count
+      // keep cell 0: valid to load, never stored.
+      grow(longest());
+      gather(a.near, near.data(), cap, B, b0, real, nb);
       expand_near();
       far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
@@ -295,13 +300,25 @@ struct Tile {
     scatter(stat.data(), a.stat, C, B, b0, real, nb);
     scatter(ext.data(), a.ext, 3 * NL, B, b0, real, nb);
     scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
-    if (!near.empty()) {
-      scatter(near.data(), a.near, P, B, b0, real, nb);
+    if (collide) {
+      scatter(near.data(), a.near, longest(), B, b0, real, nb);
       scatter(xnear.data(), a.near_x, 3 * C, B, b0, real, nb);
       std::memcpy(a.near_count + b0, count.data(), sizeof(int32_t) * real);
     }
   }
 
+  // The longest near list of the tile's robots, and room for `slots` slots in every lane.
+  int64_t longest() const {
+    int32_t most = 0;
+    for (int64_t b = 0; b < real; ++b) most = count[b] > most ? count[b] : most;
+    return most;
+  }
+  void grow(int64_t slots) {
+    if (slots <= cap) return;
+    cap = slots > 2 * cap ? slots : (2 * cap < P ? 2 * cap : P);
+    near.resize(cap * nb, 0); nf.resize(cap * nb, 0); ns.resize(cap * nb, 0);
+    nk.resize(cap * nb, (T)0); nc.resize(cap * nb, (T)0);
+  }
   // The near list's entries (cells, k, c) from its candidate slots.
   void expand_near() {
     for (int64_t b = 0; b < real; ++b)
@@ -402,6 +419,7 @@ struct Tile {
       int32_t n = 0;
       for (const int32_t p : far[b]) {
         if (!(dist2(p) < watch2)) continue;
+        grow(n + 1);
         set_near(b, n, p);
         ++n;
       }
@@ -782,18 +800,22 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
   a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
   a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.fresh = sc[j++] != 0.0;
+  STAGE_START
   Tile<T> tile(a, b0, nb);
+  STAGE_END(5)
   tile.run(k0, nsteps);
+  STAGE_START_AGAIN
   tile.store();
+  STAGE_END(5)
 }
 
 }  // namespace
 
 extern "C" {
 #ifdef TORCHSOFT_PROFILE
-// The stages' nanoseconds since the last call, summed over threads, into out[5]; resets.
+// The stages' nanoseconds since the last call, summed over threads, into out[6]; resets.
 void torchsoft_beam_stage_ns(double* out) {
-  for (int i = 0; i < 5; ++i) out[i] = (double)g_stage_ns[i].exchange(0);
+  for (int i = 0; i < 6; ++i) out[i] = (double)g_stage_ns[i].exchange(0);
 }
 #endif
 // Advance robots [b0, b0 + nb) of the batch from step k0 by nsteps steps.
