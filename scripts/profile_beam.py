@@ -22,12 +22,10 @@ import sys
 import time
 from pathlib import Path
 
-os.environ["TORCHSOFT_PROFILE"] = "1"  # before the kernel is first built
-
-import torchsoft.openmp  # noqa: E402,F401  (before torch: idle OpenMP workers sleep)
+import torchsoft.openmp  # noqa: F401  (before torch: idle OpenMP workers sleep)
 
 # isort: split
-import torch  # noqa: E402
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -60,6 +58,8 @@ def profile_case(resolution: int, count: int, cfg: ts.SimConfig, threads: int) -
 
 
 def main() -> None:
+    os.environ[native.PROFILE_ENV] = "1"  # the build with stage timers, from here on
+    native.library.cache_clear()
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--cases", default="5x750,10x25", help="comma-separated RxB")

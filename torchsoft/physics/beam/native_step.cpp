@@ -221,8 +221,8 @@ struct Tile {
   std::vector<uint8_t> stat, present;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
   std::vector<T> size, force, moment, stage;  // per step; per link row
-  std::vector<T> dt, sinc, cosc, act, box_row;
-  std::vector<T> clock_row;  // dt, act, sinc, cosc each repeated along a row, [4][Z][nb]
+  std::vector<T> box_row;
+  std::vector<T> clock_row;  // dt, act, sin, cos of each robot repeated along a row, [4][Z][nb]
   std::vector<int32_t> nf, ns, count, near;  // collision: the near list's cells
   std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
   std::vector<uint8_t> far_ok;
@@ -274,7 +274,6 @@ struct Tile {
     for (int64_t i = 0; i < d.X; ++i)
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
-    dt.resize(nb); sinc.resize(nb); cosc.resize(nb); act.resize(nb);
     clock_row.resize(4 * d.Z * nb); box_row.resize(6 * d.Z * nb);
     if (a.collide && P > 0) {
       collide = true;
@@ -430,8 +429,7 @@ struct Tile {
 
   // Self-collision forces, added onto the voxels' link forces.
   void contacts() {
-    int32_t most = 0;
-    for (int64_t b = 0; b < nb; ++b) most = count[b] > most ? count[b] : most;
+    const int64_t most = longest();  // the filler lanes have none
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *V0 = v.data(), *S = size.data();
     const T envelope = a.envelope;
@@ -720,20 +718,18 @@ struct Tile {
     for (int64_t s = 0; s < nsteps; ++s) {
       const int64_t step = k0 + s;
       STAGE_START
-      for (int64_t b = 0; b < nb; ++b) {
-        if (b >= real) { sinc[b] = cosc[b] = act[b] = dt[b] = (T)0; continue; }
-        const int64_t g = b0 + b;
-        robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sinc[b],
-                    cosc[b], act[b], dt[b]);
-      }
       const int64_t RL = d.Z * nb;
-      T* clk = clock_row.data();
-      for (int64_t k = 0; k < d.Z; ++k) {
-        std::memcpy(clk + k * nb, dt.data(), sizeof(T) * nb);
-        std::memcpy(clk + RL + k * nb, act.data(), sizeof(T) * nb);
-        std::memcpy(clk + 2 * RL + k * nb, sinc.data(), sizeof(T) * nb);
-        std::memcpy(clk + 3 * RL + k * nb, cosc.data(), sizeof(T) * nb);
+      T* clk = clock_row.data();  // row k = 0 from the clock, then copied along the row
+      for (int64_t b = 0; b < nb; ++b) {
+        T &dt = clk[b], &act = clk[RL + b], &sn = clk[2 * RL + b], &cs = clk[3 * RL + b];
+        if (b >= real) { dt = act = sn = cs = (T)0; continue; }
+        const int64_t g = b0 + b;
+        robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sn,
+                    cs, act, dt);
       }
+      for (int64_t f = 0; f < 4; ++f)
+        for (int64_t k = 1; k < d.Z; ++k)
+          std::memcpy(clk + f * RL + k * nb, clk + f * RL, sizeof(T) * nb);
       // the voxels' rest sizes (the padding cells keep 1 and are never read)
       for (const auto& [e_lo, e_hi] : cell_rows) {
         T* __restrict out = size.data() + e_lo;
