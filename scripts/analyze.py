@@ -12,6 +12,8 @@ Writes to --out (default ``<first path>/analysis``):
     results.csv           one row per treatment at the last --generations entry: best
                           fitness, lineage overtakes (morphological, controller), best-so-far
                           morphologies and the age-0 trend, each counted up to that generation
+    trials.csv            one row per trial at that generation: the values behind
+                          results.csv, for pooling batches analysed apart
     pvalues.csv           rank-sum p-values, between treatments and within each
     best_fitness.csv      mean best fitness per generation and treatment, with CI columns
     fitness.png           mean best fitness over generations, CI bands, per treatment
@@ -46,6 +48,7 @@ from torchsoft.analysis import (
     results_markdown,
     results_rows,
     summarize_runs,
+    trial_rows,
     within_rows,
     write_csv,
 )
@@ -105,6 +108,7 @@ def analyze(args: argparse.Namespace) -> int:
     g1, g2 = args.within if args.within else (round(0.2 * last), -1)
     pvalues = pairwise_rows(summaries, args.generations) + within_rows(summaries, g1, g2)
     write_csv(results, out / "results.csv")
+    write_csv(trial_rows(summaries, args.generations[-1]), out / "trials.csv")
     write_csv(pvalues, out / "pvalues.csv")
     (out / "results.md").write_text(results_markdown(results, pvalues))
 

@@ -82,7 +82,8 @@ def analysed(tmp_path_factory) -> tuple[Path, Path]:
 def test_analyze_writes_every_output(analysed):
     _, out = analysed
     treatments = ["control_R5", "morph_t0.2_R5", "none_R5"]
-    expected = ["results.md", "results.csv", "pvalues.csv", "best_fitness.csv", "fitness.png"]
+    expected = ["results.md", "results.csv", "trials.csv", "pvalues.csv", "best_fitness.csv",
+                "fitness.png"]
     expected += [f"waterfall_{t}.png" for t in treatments]
     expected += [f"morphologies_{t}.png" for t in treatments]
     for name in expected:
@@ -133,6 +134,29 @@ def test_analyze_numbers_match_the_rows(analysed):
     assert checked == 9
     # The synthetic treatments differ, so a table that mixed them up would show it.
     assert len({round(float(r["best_fitness"]), 9) for r in results.values()}) == 3
+
+
+def test_trials_csv_holds_each_trials_values_behind_the_table(analysed):
+    """trials.csv: one row per trial at the table's generation; its best fitness is the
+    trial's from the Parquet rows, and its columns average to results.csv's means."""
+    multi, out = analysed
+    with open(out / "trials.csv") as f:
+        trials = list(csv.DictReader(f))
+    with open(out / "results.csv") as f:
+        results = {r["treatment"]: r for r in csv.DictReader(f)}
+    assert len(trials) == 3 * 4
+    for t, dirs in TREATMENT_DIRS.items():
+        best = best_by_generation(multi, dirs)
+        rows = [r for r in trials if r["treatment"] == t]
+        assert [int(r["seed"]) for r in rows] == [1, 2, 3, 4]
+        assert all(r["generation"] == "11" for r in rows)
+        for r in rows:
+            assert float(r["best_fitness"]) == best[int(r["seed"])][11]
+        for col in ("best_fitness", "overtakes", "controller_overtakes",
+                    "best_so_far_morphologies"):
+            mean = np.mean([float(r[col]) for r in rows])
+            assert mean == pytest.approx(float(results[t][col]), rel=1e-12), (t, col)
+    assert sum(int(r["best_so_far_morphologies"]) for r in trials) > len(trials)
 
 
 def test_duplicate_trials_are_one_clean_line_each(tmp_path):

@@ -35,6 +35,7 @@ from torchsoft.analysis.report import (
     pairwise_rows,
     results_markdown,
     results_rows,
+    trial_rows,
     within_rows,
     write_csv,
 )
@@ -92,6 +93,7 @@ __all__ = [
     "results_rows",
     "summarize_runs",
     "summarize_trial",
+    "trial_rows",
     "turnover_generations",
     "within_rows",
     "write_csv",

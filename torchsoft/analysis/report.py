@@ -6,8 +6,9 @@ section 5) and best-so-far turnover with CIs, counted over generations 0 to g; a
 age-zero fitness trend over the same generations. At a run's last generation these are
 whole-run counts, as the paper's (76.7 / 1.4 / 1.3 morphological overtakes for
 morph / none / control protection, and 74.5 controller overtakes for control, all at
-generation 5000 of R=5, 30 trials). :func:`pairwise_rows`
-gives the Wilcoxon rank-sum p-value of the best fitness between every two treatments at
+generation 5000 of R=5, 30 trials). :func:`trial_rows` gives the same values per
+trial. :func:`pairwise_rows` gives the Wilcoxon rank-sum p-value of the best fitness
+between every two treatments at
 each chosen generation, and :func:`within_rows` the p-value inside each treatment from
 generation g1 to g2 (the paper's "progress stalls" test). Rows are plain dicts, so the
 CSV and Markdown writers need nothing but the standard library.
@@ -73,6 +74,34 @@ def results_rows(
             "best_so_far_morphologies_high": turn[2],
             "age0_slope": trend.slope, "age0_p": trend.p, "age0_n": trend.n,
         })
+    return rows
+
+
+def trial_rows(
+    summaries: Mapping[Treatment, TreatmentSummary], generation: int = -1
+) -> list[Row]:
+    """One row per trial at ``generation``: its best fitness and its counts over
+    generations 0 to ``generation``. The per-trial values behind :func:`results_rows`, so
+    batches analysed apart can be pooled later (means, CIs and rank-sum tests) without
+    their histories. A treatment that did not record ``generation`` gives no rows."""
+    rows = []
+    for t, s in summaries.items():
+        try:
+            best = s.best_at(generation)
+        except ValueError:
+            continue
+        counts = {name: s.count_at(name, generation) for name in
+                  ("morph_overtakes", "controller_overtakes", "turnover")}
+        for i, seed in enumerate(s.seeds.tolist()):
+            rows.append({
+                "treatment": t.label,
+                "seed": int(seed),
+                "generation": s.resolve(generation),
+                "best_fitness": float(best[i]),
+                "overtakes": int(counts["morph_overtakes"][i]),
+                "controller_overtakes": int(counts["controller_overtakes"][i]),
+                "best_so_far_morphologies": int(counts["turnover"][i]),
+            })
     return rows
 
 
