@@ -27,6 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 import torchsoft as ts
+from torchsoft.physics.config import recorded_settings
 from torchsoft.telemetry import hold_web_viewer, open_streams
 from torchsoft.telemetry.layout import MATERIALS, box_eye, lanes_eye
 from torchsoft.telemetry.voxels import (
@@ -99,9 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     robot, meta = ts.load_robots_with_metadata(path)
     sim_fields = {f.name for f in dataclasses.fields(ts.SimConfig)}
-    sim_meta = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["sim"].items()
-                if k in sim_fields}
-    sim_meta.setdefault("model", "lattice")  # champions saved before the beam model existed
+    sim_meta = {k: tuple(v) if isinstance(v, list) else v
+                for k, v in recorded_settings(meta["sim"]).items() if k in sim_fields}
     if args.device is not None:
         sim_meta["device"] = args.device
     sim = ts.SimConfig(**sim_meta)

@@ -17,6 +17,7 @@ import math
 import sys
 
 import torchsoft as ts
+from torchsoft.physics.config import recorded_settings
 
 FIELDS = {f.name: f for f in dataclasses.fields(ts.SimConfig)}
 
@@ -47,8 +48,8 @@ def stored_settings(metadata: dict) -> tuple[dict, list[str]]:
     sim = metadata.get("sim")
     if not isinstance(sim, dict):
         return {}, []
-    known = {k: tuple(v) if isinstance(v, list) else v for k, v in sim.items()
-             if k in FIELDS and k != "device"}
+    known = {k: tuple(v) if isinstance(v, list) else v
+             for k, v in recorded_settings(sim).items() if k in FIELDS and k != "device"}
     return known, sorted(set(sim) - set(FIELDS))
 
 

@@ -41,8 +41,11 @@ def test_actuated_robot_in_vacuum_does_not_self_propel():
 @pytest.mark.parametrize("floor", [False, True])
 def test_energy_is_conserved_without_damping(floor):
     bots = random_robots(2, (3, 3, 2), seed=5, fill=0.9)
-    cfg = vacuum(model="beam", self_collision=False, floor=floor, static_friction=0.0,
-                 kinetic_friction=0.0, gravity=(0.0, 0.0, -9.81 if floor else 0.0),
+    # The beam elements' energy (energy.py); Voxelyze's volumetric stress, which reads
+    # the previous step's transverse strains, is no energy's gradient, so it is off.
+    cfg = vacuum(model="beam", self_collision=False, volumetric=False, floor=floor,
+                 static_friction=0.0, kinetic_friction=0.0,
+                 gravity=(0.0, 0.0, -9.81 if floor else 0.0),
                  dt_fraction=0.5 if floor else 0.9, settle_time=1.0, cycles=0.0)
     model = BeamModel.build(bots, cfg)
     state = model.rest_state()

@@ -76,19 +76,52 @@ def test_cantilever_matches_euler_bernoulli_from_the_clamped_voxel_centre(free):
     assert tip / euler_bernoulli_tip(free, g, 0.5) > 1.5
 
 
-def test_column_under_self_weight_shortens_as_hooke_says():
-    # A vertical one-voxel column on a clamped base voxel: link j carries the weight of
-    # the voxels above it, and each shortens by F L / (E A).
-    free, g = 6, 0.5
+def voxelyze_column_drop(free: int, g: float, nu: float | None) -> float:
+    """Static shortening of a vertical one-voxel column of ``free`` voxels on a clamped
+    base voxel, by plain loops: link j (from the bottom) carries the weight of the
+    free - j voxels above it. nu None: Hooke, each link shortens by F L / (E L^2). Else
+    Voxelyze's volumetric stress (volume.py) solved by fixed-point iteration: voxel i's z
+    strain is its links' mean, in tension for the clamped base and the inner voxels, not
+    for the top one; its x and y (no links) take (1 + pulled)^-nu - 1."""
+    loads = [(free - j) * M * g for j in range(free)]
+    eps = [-f / (E * L * L) for f in loads]
+    if nu is None:
+        return -sum(eps) * L
+    e_hat = 1 / ((1 - 2 * nu) * (1 + nu))
+    for _ in range(100):
+        strain_z = [eps[0]] + [(eps[i - 1] + eps[i]) / 2 for i in range(1, free)] + [eps[-1]]
+        pulled = [z if i < free else 0.0 for i, z in enumerate(strain_z)]
+        side = [(1 + p) ** -nu - 1 for p in pulled]  # x and y of every voxel
+        across = [2 * p for p in side]
+        area = [(1 + p) ** 2 for p in side]
+        eps = [((-loads[j] / (E * L * L * e_hat * (area[j] + area[j + 1]) / 2))
+                - nu * (across[j] + across[j + 1]) / 2) / (1 - nu) for j in range(free)]
+    return -sum(eps) * L
+
+
+def test_column_under_self_weight_shortens_as_hooke_says_or_as_voxelyze_with_poisson():
+    # A vertical one-voxel column on a clamped base voxel. Without the volumetric stress
+    # each link shortens by F L / (E A). With it, to first order the same for the inner
+    # links (E_hat (1 - nu - 2 nu^2) = E), but the top link, whose top voxel is free on
+    # all three axes, is stiffer: the column shortens ~1% less. The ratio of the two runs
+    # cancels what both share (the settle's residue).
+    free, g, nu = 6, 0.5, 0.35
     material = block(1, 1, free + 1)
     fixed = torch.zeros_like(material, dtype=torch.bool)
     fixed[:, :, 0] = True
-    cfg = beam_vacuum(gravity=(0.0, 0.0, -g), internal_damping=1.0, global_damping=0.05,
-                      settle_time=0.3, cycles=0.0)
-    res = ts.simulate(robots(material, fixed=fixed), cfg)
-    drop = (free + 0.5) * L - float(res.voxel_centers[0, 0, 0, -1, 2])
-    expected = M * g * L / (E * L * L) * free * (free + 1) / 2
-    assert drop == pytest.approx(expected, rel=0.005)
+    drop = {}
+    for volumetric in (False, True):
+        cfg = beam_vacuum(gravity=(0.0, 0.0, -g), internal_damping=1.0, global_damping=0.05,
+                          settle_time=0.3, cycles=0.0, volumetric=volumetric,
+                          poisson_ratio=nu)
+        res = ts.simulate(robots(material, fixed=fixed), cfg)
+        drop[volumetric] = (free + 0.5) * L - float(res.voxel_centers[0, 0, 0, -1, 2])
+    hooke = M * g * L / (E * L * L) * free * (free + 1) / 2
+    assert voxelyze_column_drop(free, g, None) == pytest.approx(hooke, rel=1e-12)
+    assert drop[False] == pytest.approx(hooke, rel=0.005)
+    expected = voxelyze_column_drop(free, g, nu)
+    assert expected < 0.995 * hooke
+    assert drop[True] / drop[False] == pytest.approx(expected / hooke, abs=5e-4)
 
 
 def test_torsion_of_a_one_voxel_bar_oscillates_with_gj_over_l():

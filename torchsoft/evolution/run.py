@@ -50,6 +50,7 @@ from torchsoft.evolution.step import (
 from torchsoft.evolution.stops import DeadGenerations, Interrupted
 from torchsoft.evolution.streams import TrialStreams
 from torchsoft.genome import GenomeConfig
+from torchsoft.physics.config import recorded_settings
 from torchsoft.telemetry import HistoryWriter, Progress, RecordingSettings, TrialRecordings
 
 log = logging.getLogger(__name__)
@@ -221,6 +222,8 @@ def run_evolution(
     ckpt = load_checkpoint(run_dir)
     if ckpt is not None:
         old = json.loads(ckpt["identity"])
+        if isinstance(old.get("sim"), dict):  # fields it predates ran as they were then
+            old["sim"] = recorded_settings(old["sim"])
         for key, value in _flat(json.loads(json.dumps(identity, default=list))).items():
             was = _flat(old).get(key)
             if was != value:

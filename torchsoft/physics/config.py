@@ -14,6 +14,15 @@ BACKENDS = ("auto", "eager", "native", "triton")
 MODELS = ("beam", "lattice")
 # The backends each model has; 'auto' picks the fastest that works on the device.
 MODEL_BACKENDS = {"beam": ("auto", "eager", "native"), "lattice": BACKENDS}
+# What a record of SimConfig fields (a robot file's "sim", a run's checkpoint) made before a
+# field existed ran with: its value then, not today's default.
+UNRECORDED = {"model": "lattice", "volumetric": False}
+
+
+def recorded_settings(sim: dict) -> dict:
+    """A stored record of SimConfig fields with the fields it predates filled in as they
+    were (UNRECORDED), so that it re-creates the physics it was made with."""
+    return {**UNRECORDED, **sim}
 
 
 def _positive(name: str, value: float) -> None:
@@ -46,6 +55,14 @@ class SimConfig:
         static_friction, kinetic_friction: Coulomb coefficients mu_s >= mu_d >= 0.
         internal_damping, global_damping, floor_damping: damping ratios zeta in
             Voxelyze's sense (see docs/physics.md).
+        poisson_ratio: nu of every material, in [0, 0.5).
+        volumetric: the beam model's Poisson (volume) effects, as Voxelyze has them
+            whenever nu != 0 (with nu = 0 it changes nothing): a link's axial stress
+            E_hat ((1 - nu) eps + nu S) from the transverse strains S of its voxels, over
+            their Poisson-shrunk cross-section (docs/beam.md). False: E eps over L^2, the
+            model before 2026-12-17 (robot files and runs that do not record this field
+            were made with it; see UNRECORDED).
+        self_collision: contacts between a robot's own voxels (beam model).
         dt_fraction: the time step as a fraction in (0, 1] of the explicit stability limit.
         dt: a fixed time step in seconds for every robot, overriding dt_fraction.
         settle_time: seconds without actuation before fitness is measured.
@@ -77,6 +94,7 @@ class SimConfig:
     global_damping: float = 0.01
     floor_damping: float = 0.8
     poisson_ratio: float = 0.35
+    volumetric: bool = True
     self_collision: bool = True
     dt_fraction: float = 0.9
     dt: float | None = None
@@ -131,8 +149,9 @@ class SimConfig:
                 f"model={having[0]!r}")
         if not (isinstance(self.poisson_ratio, (int, float)) and 0 <= self.poisson_ratio < 0.5):
             raise ValueError(f"poisson_ratio: must be in [0, 0.5), got {self.poisson_ratio!r}")
-        if not isinstance(self.self_collision, bool):
-            raise ValueError(f"self_collision: must be True or False, got {self.self_collision!r}")
+        for name in ("volumetric", "self_collision"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
         for name in ("check_every", "chunk_size"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):

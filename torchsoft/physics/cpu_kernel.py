@@ -27,8 +27,13 @@ import torch
 
 # -fopenmp-simd honours the kernels' `omp simd` loops without an OpenMP runtime;
 # -ffp-contract=off keeps SIMD lanes and scalar tails bit-identical (no FMA contraction).
+# -fno-trapping-math changes no value (traps are off anyway): without it GCC will not
+# if-convert a float select (x > tiny ? x : tiny) or vectorise floor on CPUs without
+# AVX-512's masks, and left the beam kernel's frame loop, voxel updates and volumetric
+# terms scalar on an AVX2 machine (AMD EPYC): 2x slower at R=5, B=750.
 FLAGS = ["-O3", "-march=native", "-mprefer-vector-width=512", "-fopenmp-simd",
-         "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-std=c++17"]
+         "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math", "-fPIC", "-shared",
+         "-std=c++17"]
 # Every kernel entry point: (dims, pointers, scalars, k0, nsteps, b0, nb).
 STEP_ARGS = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64,
              ctypes.c_int64, ctypes.c_int64, ctypes.c_int64]

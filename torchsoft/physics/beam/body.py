@@ -88,6 +88,10 @@ class BeamBody:
         settle_steps: [B] long, the step at which the settle ends.
         end_steps: [B] long, the step at which the robot's evaluation ends.
         exists: [B] bool, robots with at least one voxel.
+        strain_share: [2, 3, X+1, Y+1, Z+1, B] each voxel's weights of its -axis and +axis
+            links' strains in its strain per axis, and
+        tension: [3, X+1, Y+1, Z+1, B] bool, its axes in tension (strain_weights; for
+            SimConfig.volumetric).
     """
 
     rest_x: Tensor
@@ -108,6 +112,8 @@ class BeamBody:
     settle_steps: Tensor
     end_steps: Tensor
     exists: Tensor
+    strain_share: Tensor
+    tension: Tensor
 
     @property
     def batch_size(self) -> int:
@@ -126,6 +132,35 @@ class BeamBody:
         """The robots ``index`` ([B'] long), in that order (every field's last axis)."""
         return BeamBody(**{f.name: getattr(self, f.name)[..., index].contiguous()
                            for f in dataclasses.fields(self)})
+
+
+def strain_weights(cells_E: Tensor, link_E: Tensor, fixed: Tensor) -> tuple[Tensor, Tensor]:
+    """Each voxel's weights of its links' strains per axis, and which axes are in tension,
+    for the volumetric stress (volume.py; Voxelyze's CVX_Voxel::strain).
+
+    Args:
+        cells_E: [X+1, Y+1, Z+1, B] each voxel's Young's modulus (0 where empty).
+        link_E: [3, X, Y, Z, B] each link's (0 where none).
+        fixed: [X+1, Y+1, Z+1, B] bool, clamped voxels.
+
+    Returns:
+        share [2, 3, X+1, Y+1, Z+1, B]: per voxel and axis, the weight of the link on its
+        -axis side (row 0) and on its +axis side (row 1) in its strain on that axis (0
+        where no link; halved where it has both); tension [3, X+1, Y+1, Z+1, B] bool.
+    """
+    grid = tuple(link_E.shape[1:4])
+    E = cells_E.double()
+    share = torch.zeros((2, 3, *cells_E.shape), dtype=torch.float64, device=cells_E.device)
+    for d in range(3):
+        exists = link_E[d] > 0
+        e_neg, e_pos = own(E, grid), neighbour(E, d, grid)  # the link's - and + voxels
+        ratio = e_pos / torch.where(exists, e_neg, 1.0)  # CVX_Link::strainRatio
+        neighbour(share[0, d], d, grid)[:] = torch.where(exists, 2 * ratio / (1 + ratio), 0.0)
+        own(share[1, d], grid)[:] = torch.where(exists, 2 / (1 + ratio), 0.0)
+    bonds = (share > 0).sum(0)  # [3, ...] links per axis
+    share = torch.where(bonds == 2, 0.5 * share, share)
+    tension = (bonds == 2) | (fixed & (bonds == 1))
+    return share.to(cells_E.dtype), tension
 
 
 def recommended_dt(link_E: Tensor, cell_E: Tensor, mass: float, voxel_size: float,
@@ -201,6 +236,7 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
         rest_x[2] -= torch.where(exists, lowest, 0).to(dt_) * L
 
     actuation, sin_phase, cos_phase = (pad_high(f) for f in actuation_fields(robots, cfg))
+    strain_share, tension = strain_weights(cells_E, link_E, pad_high(fixed))
     return BeamBody(
         rest_x=rest_x,
         present=cells_present,
@@ -220,4 +256,6 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
         settle_steps=settle_steps,
         end_steps=end_steps,
         exists=exists,
+        strain_share=strain_share,
+        tension=tension,
     )

@@ -38,6 +38,7 @@ import dataclasses
 import torch
 import torch.nn.functional as F
 
+from torchsoft.physics.beam import quaternion as qt
 from torchsoft.physics.beam.body import BeamBody, pad_high
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
@@ -228,10 +229,10 @@ def contact_forces(near: NearList, x: Tensor, v: Tensor, size: Tensor,
     va, vb = _ends(v, near)
     sa, sb = _ends(size.unsqueeze(0), near)
     d = xb - xa
-    r = torch.sqrt((d * d).sum(0))  # [K, B]
+    r = qt.sqrt(qt.dot(d, d))  # [K, B], as the kernel
     overlap = ENVELOPE * cfg.voxel_size * (sa[0] + sb[0]) - r
     unit = d / r.clamp_min(1e-30)
-    approach = ((va - vb) * unit).sum(0)
+    approach = qt.dot(va - vb, unit)
     magnitude = near.stiffness * overlap + near.damping * approach
     touching = (overlap > 0) & near.valid
     f = torch.where(touching, unit * magnitude, 0.0)  # on the second voxel; minus on the first

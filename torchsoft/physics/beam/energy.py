@@ -7,7 +7,9 @@
       + sum_v k_floor depth^2 / 2                                           floor
 
 with the link's chord-frame extension e and end rotations t1, t2 (links.py), whose
-gradients are the link forces; muscles at rest size.
+gradients are the link forces; muscles at rest size. (Without SimConfig.volumetric:
+Voxelyze's volumetric stress reads the previous step's transverse strains and is no
+energy's gradient.)
 """
 
 from __future__ import annotations

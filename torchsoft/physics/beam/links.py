@@ -14,6 +14,9 @@ whenever the material is strained little, however far the pair has turned:
 with the beam terms of body.py (chord offsets are zero in this frame):
 
     F_a = ( E A e / L0,  -b2 (t1z + t2z),  b2 (t1y + t2y) ),   F_b = -F_a
+
+(with SimConfig.volumetric the axial term is Voxelyze's E_hat ((1 - nu) e / L0 + nu S)
+over the voxels' Poisson-shrunk cross-section instead: volume.py)
     M_a = ( a2 (t2x - t1x),  -b3 (2 t1y + t2y),  -b3 (2 t1z + t2z) )
     M_b = ( a2 (t1x - t2x),  -b3 (t1y + 2 t2y),  -b3 (t1z + 2 t2z) )
 
@@ -44,6 +47,7 @@ import math
 import torch
 
 from torchsoft.physics.beam import quaternion as qt
+from torchsoft.physics.beam import volume
 from torchsoft.physics.beam.body import BeamBody, link_pairs
 from torchsoft.types import Tensor
 
@@ -59,10 +63,12 @@ class LinkTerms:
 
     a1, b1 [m], b2 [m^2], b3, a2 [m^3]; the dashpot terms are sqrt(k * inertia/mass) per
     sqrt(E): sq_a1 = sqrt(a1), sq_b2 = sqrt(b2 L / 2), sq_a2 = sqrt(a2 L^2 / 6),
-    sq_b3 = sqrt(b3 L^2 / 6).
+    sq_b3 = sqrt(b3 L^2 / 6). e_hat = 1 / ((1 - 2 nu)(1 + nu)): E_hat / E, the modulus of
+    the volumetric stress (volume.py).
     """
 
     area: float
+    e_hat: float
     a2: float
     b2: float
     b3: float
@@ -76,7 +82,8 @@ class LinkTerms:
         L = voxel_size
         a1, b2, b3 = L, L * L / 2.0, L**3 / 6.0
         a2 = L**3 / (12.0 * (1.0 + poisson_ratio))
-        return LinkTerms(area=L * L, a2=a2, b2=b2, b3=b3, sq_a1=math.sqrt(a1),
+        e_hat = 1.0 / ((1.0 - 2.0 * poisson_ratio) * (1.0 + poisson_ratio))
+        return LinkTerms(area=L * L, e_hat=e_hat, a2=a2, b2=b2, b3=b3, sq_a1=math.sqrt(a1),
                          sq_a2=math.sqrt(a2 * L * L / 6.0), sq_b2=math.sqrt(b2 * L / 2.0),
                          sq_b3=math.sqrt(b3 * L * L / 6.0))
 
@@ -89,11 +96,15 @@ class LinkHistory:
         extension: [3, X, Y, Z, B] metres, e = |d| - L0.
         rot_a: [3 (xyz), 3, X, Y, Z, B] radians, t1.
         rot_b: [3 (xyz), 3, X, Y, Z, B] radians, t2.
+        voxel_strain: [3, X+1, Y+1, Z+1, B] the axial strains shared onto each voxel per
+            axis (volume.voxel_strain), for the volumetric stress; zeros unless
+            SimConfig.volumetric.
     """
 
     extension: Tensor
     rot_a: Tensor
     rot_b: Tensor
+    voxel_strain: Tensor
 
 
 def rest_history(body: BeamBody) -> LinkHistory:
@@ -101,7 +112,8 @@ def rest_history(body: BeamBody) -> LinkHistory:
     e = torch.zeros_like(body.link_E)
     return LinkHistory(extension=e, rot_a=torch.zeros((3, *e.shape), dtype=e.dtype,
                                                       device=e.device),
-                       rot_b=torch.zeros((3, *e.shape), dtype=e.dtype, device=e.device))
+                       rot_b=torch.zeros((3, *e.shape), dtype=e.dtype, device=e.device),
+                       voxel_strain=torch.zeros_like(body.rest_x))
 
 
 def _axis_frames(like: Tensor) -> Tensor:
@@ -111,7 +123,7 @@ def _axis_frames(like: Tensor) -> Tensor:
 
 
 def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Tensor,
-                history: LinkHistory, voxel_size: float
+                history: LinkHistory, voxel_size: float, nu: float | None = None
                 ) -> tuple[Tensor, Tensor, Tensor, Tensor, LinkHistory, Tensor]:
     """World-frame forces and moments of every link on its two voxels.
 
@@ -120,6 +132,8 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
         q: [4, X+1, Y+1, Z+1, B] voxel orientations (w, x, y, z).
         size: [X+1, Y+1, Z+1, B] each voxel's rest-size factor s(t).
         history: the links' deformation at the previous step.
+        nu: Poisson's ratio for the volumetric stress (SimConfig.volumetric), or None
+            for E e / L0 over L^2.
 
     Returns:
         F_a, M_a (on the -axis voxel), F_b, M_b (on the +axis voxel), each
@@ -136,7 +150,7 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     d = qt.rotate_inverse(qa, x_b - x_a)  # b from a, in qa's frame
     q_rel = qt.multiply(qt.conjugate(qa), qb)
 
-    length = torch.sqrt(qt.dot(d, d).clamp_min(qt.TINY))
+    length = qt.sqrt(qt.dot(d, d).clamp_min(qt.TINY))
     q_align = qt.align_to_x(d, length)
     # Each end's rotation relative to the chord: [3, 3, X, Y, Z, B] each.
     t1, t2 = qt.to_rotation_vector(torch.stack([q_align, qt.multiply(q_align, q_rel)],
@@ -148,7 +162,15 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     E, sE = body.link_E, body.link_sqrt_E
     b2, b3, a2 = E * terms.b2, E * terms.b3, E * terms.a2
     bend = t1 + t2  # [3, ...]
-    f_a = torch.stack([E * terms.area * strain, -b2 * bend[2], b2 * bend[1]])
+    if nu is None:
+        axial = E * terms.area * strain
+    else:
+        across, section = volume.transverse(history.voxel_strain, body.tension, nu)
+        (across_a, across_b), (section_a, section_b) = (volume.link_ends(across),
+                                                        volume.link_ends(section))
+        stress = terms.e_hat * ((1 - nu) * strain + nu * (0.5 * (across_a + across_b)))
+        axial = E * terms.area * ((0.5 * (section_a + section_b)) * stress)
+    f_a = torch.stack([axial, -b2 * bend[2], b2 * bend[1]])
     m_a = torch.stack([a2 * (t2[0] - t1[0]), -b3 * (t1[1] + bend[1]), -b3 * (t1[2] + bend[2])])
     m_b = torch.stack([-m_a[0], -b3 * (t2[1] + bend[1]), -b3 * (t2[2] + bend[2])])
 
@@ -171,5 +193,7 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     # One rotation matrix turns the four vectors back to the world: [3, 4, 3, X, Y, Z, B].
     to_world = qt.to_matrix(qt.multiply(qa, qt.conjugate(q_align))).unsqueeze(2)
     world = qt.apply(to_world, torch.stack([f_a, m_a, f_b, m_b], dim=1))
-    history = LinkHistory(extension=e, rot_a=t1, rot_b=t2)
+    shared = (history.voxel_strain if nu is None
+              else volume.voxel_strain(body.strain_share, strain))
+    history = LinkHistory(extension=e, rot_a=t1, rot_b=t2, voxel_strain=shared)
     return world[:, 0], world[:, 1], world[:, 2], world[:, 3], history, strain

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from torchsoft.physics import cpu_kernel
-from torchsoft.physics.beam import collision
+from torchsoft.physics.beam import collision, volume
 from torchsoft.physics.beam.body import BeamBody
 from torchsoft.physics.beam.links import LinkTerms
 from torchsoft.physics.beam.step import BeamState
@@ -28,8 +28,9 @@ SOURCE = Path(__file__).with_name("native_step.cpp")
 
 
 PROFILE_ENV = "TORCHSOFT_PROFILE"  # =1: build the kernel with its stage timers
-# the timers, in order: the step's stages, then a call's copies of its tile in and out
-STAGES = ("clock", "links", "near_lists", "contacts", "voxels", "tile_copies")
+# the timers, in order: the step's stages, then a call's copies of its tile in and out, then
+# the volumetric stress's per-voxel terms (timed between the clock and the links)
+STAGES = ("clock", "links", "near_lists", "contacts", "voxels", "tile_copies", "volume")
 
 
 @functools.lru_cache(maxsize=1)
@@ -129,6 +130,7 @@ class NativeStepper:
             body.floor_k, body.floor_c, body.actuation, body.sin_phase, body.cos_phase,
             body.movable, body.present.to(torch.uint8), *cand,
             body.dt.double(), body.frequency.double(), body.end_steps.long())]
+        self._volume = [body.strain_share.contiguous(), body.tension.to(dtype).contiguous()]
         self._by_robot = [t.contiguous() for t in by_robot]
         self._dims = (ctypes.c_int64 * 5)(X, Y, Z, B, P)
         L = cfg.voxel_size
@@ -139,7 +141,9 @@ class NativeStepper:
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
                       (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 2.0) * L) ** 2,
                       (1.96 * L) ** 2, collision.ENVELOPE * L,
-                      1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0]
+                      1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
+                      0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
+                      1 - cfg.poisson_ratio, -cfg.poisson_ratio, t.e_hat]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
@@ -147,14 +151,15 @@ class NativeStepper:
         h = state.history
         s = [t.contiguous() for t in (state.x, state.v, state.q, state.w)]
         static = state.static.contiguous()
-        hist = [t.contiguous() for t in (h.extension, h.rot_a, h.rot_b)]
+        hist = [t.contiguous() for t in (h.extension, h.rot_a, h.rot_b, h.voxel_strain)]
         out = BeamState(x=s[0], v=s[1], q=s[2], w=s[3], static=static,
-                        history=type(h)(extension=hist[0], rot_a=hist[1], rot_b=hist[2]))
+                        history=type(h)(extension=hist[0], rot_a=hist[1], rot_b=hist[2],
+                                        voxel_strain=hist[3]))
         if n <= 0:
             return out
         frozen_u8 = frozen.to(torch.uint8).contiguous()
-        tensors = [*s, static, *hist, self._near, self._count, self._near_x, *self._keep,
-                   frozen_u8, self._margin2, *self._by_robot]
+        tensors = [*s, static, *hist[:3], self._near, self._count, self._near_x, *self._keep,
+                   frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume]
         ptrs = (ctypes.c_void_p * len(tensors))(*[t.data_ptr() for t in tensors])
         scal = (ctypes.c_double * (len(self._scal) + 1))(*self._scal,
                                                          1.0 if self._fresh else 0.0)

@@ -27,7 +27,7 @@
 #ifdef TORCHSOFT_PROFILE
 #include <atomic>
 #include <chrono>
-static std::atomic<long long> g_stage_ns[6];
+static std::atomic<long long> g_stage_ns[7];
 #define STAGE_START auto stage_t_ = std::chrono::steady_clock::now();
 #define STAGE_START_AGAIN stage_t_ = std::chrono::steady_clock::now();
 #define STAGE_END(i)                                                                   \
@@ -73,11 +73,14 @@ struct Args {
   const int64_t* end_steps;   // [B]
   const uint8_t* frozen;      // [B]
   const T* margin2;           // [B] collision.near_margin
+  T* vs;                      // [3][C][B] state: strains shared onto the voxels (volume.py)
+  const T *share, *tension;   // [2][3][C][B], [3][C][B] body.strain_weights
   double settle;
   T L, gx, gy, gz, mu_s, mu_d, m, inertia;
   T area, a2, b2, b3, sq_a1, sq_a2, sq_b2, sq_b3;
   T watch2, far2, moved2, envelope;
-  bool floor, collide, fresh;  // fresh: build the near lists at the first step
+  T nu, one_minus_nu, minus_nu, e_hat;  // the volumetric stress (volume.py)
+  bool floor, collide, vol, fresh;  // fresh: build the near lists at the first step
 };
 
 // A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
@@ -120,6 +123,63 @@ inline T series(T z, const double (&c)[N]) {
   T out = (T)c[N - 1];
   for (int n = N - 2; n >= 0; --n) out = out * z + (T)c[n];
   return out;
+}
+
+// x^(-nu) (minus_nu = -nu) by exact bit operations, +, -, * and /, as volume.pow_neg:
+// x = m 2^e with m in [sqrt(1/2), sqrt(2)), ln m by the series of atanh, exp(t) as 2^k exp(r).
+constexpr double kPowMin = 1e-6;
+constexpr double kAtanhF32[5] = {1.0, 1.0 / 3, 1.0 / 5, 1.0 / 7, 1.0 / 9};
+constexpr double kAtanh[11] = {1.0, 1.0 / 3, 1.0 / 5, 1.0 / 7, 1.0 / 9, 1.0 / 11,
+                               1.0 / 13, 1.0 / 15, 1.0 / 17, 1.0 / 19, 1.0 / 21};
+constexpr double kExpF32[9] = {1.0, 1.0, 1.0 / 2, 1.0 / 6, 1.0 / 24, 1.0 / 120, 1.0 / 720,
+                               1.0 / 5040, 1.0 / 40320};
+constexpr double kExp[17] = {1.0, 1.0, 1.0 / 2, 1.0 / 6, 1.0 / 24, 1.0 / 120, 1.0 / 720,
+                             1.0 / 5040, 1.0 / 40320, 1.0 / 362880, 1.0 / 3628800,
+                             1.0 / 39916800, 1.0 / 479001600, 1.0 / 6227020800.0,
+                             1.0 / 87178291200.0, 1.0 / 1307674368000.0,
+                             1.0 / 20922789888000.0};
+template <typename T> struct PowBits;
+template <> struct PowBits<float> {
+  using U = uint32_t;
+  static constexpr int kMant = 23;
+  static constexpr U kBias = 127;
+  static constexpr double kLn2Hi = 0.693145751953125, kLn2Lo = 1.428606765330187e-06;
+};
+template <> struct PowBits<double> {
+  using U = uint64_t;
+  static constexpr int kMant = 52;
+  static constexpr U kBias = 1023;
+  static constexpr double kLn2Hi = 6.93147180369123816490e-01, kLn2Lo = 1.90821492927058770002e-10;
+};
+// Written to vectorise on AVX2 as on AVX-512: unsigned shifts of the bits (x > 0) and
+// 32-bit integer exponents.
+template <typename T>
+inline T pow_neg(T x, T minus_nu) {
+  using B = PowBits<T>;
+  using U = typename B::U;
+  constexpr bool f32 = sizeof(T) == 4;
+  x = x > (T)kPowMin ? x : (T)kPowMin;
+  const U bits = __builtin_bit_cast(U, x);  // memcpy would keep x in memory
+  int32_t e = (int32_t)(bits >> B::kMant) - (int32_t)B::kBias;
+  const U mbits = (bits & ((((U)1) << B::kMant) - 1)) | (B::kBias << B::kMant);
+  T m = __builtin_bit_cast(T, mbits);
+  const bool big = m > (T)1.4142135623730951;
+  m = big ? m * (T)0.5 : m;
+  e = big ? e + 1 : e;
+  const T s = (m - (T)1) / (m + (T)1);
+  const T z = s * s;
+  T atanh_series, exp_series;
+  if constexpr (f32) atanh_series = series(z, kAtanhF32);
+  else atanh_series = series(z, kAtanh);
+  const T log_x = (T)e * (T)0.6931471805599453 + (T)2 * s * atanh_series;
+  const T t = minus_nu * log_x;
+  const T k = std::floor(t * (T)1.4426950408889634 + (T)0.5);
+  const int32_t ki = (int32_t)k;  // |k| < 400
+  const T r = (t - k * (T)B::kLn2Hi) - k * (T)B::kLn2Lo;
+  if constexpr (f32) exp_series = series(r, kExpF32);
+  else exp_series = series(r, kExp);
+  const U kbits = (U)(ki + (int32_t)B::kBias) << B::kMant;
+  return exp_series * __builtin_bit_cast(T, kbits);
 }
 
 template <typename T>
@@ -233,6 +293,9 @@ struct Tile {
   std::vector<uint8_t> flag = std::vector<uint8_t>(kChunk);
   bool collide = false;
   std::vector<uint8_t> need;
+  // the volumetric stress: the strains shared onto the voxels (state), their weights and
+  // tension flags, and per step the voxels' transverse strain sums and cross-sections
+  std::vector<T> vs, kneg, kpos, tens, across, section;
   // Per link axis and (i, j) row, the k range that holds a link of any robot of the tile:
   // the others give exactly zero (their slots in `link` stay zero) and are skipped.
   struct Run { int d; int64_t i, j, k_lo, k_hi; };
@@ -275,6 +338,11 @@ struct Tile {
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
     clock_row.resize(4 * d.Z * nb); box_row.resize(6 * d.Z * nb);
+    if (a.vol) {
+      load(vs, a.vs, 3 * C); load(kneg, a.share, 3 * C); load(kpos, a.share + 3 * C * B, 3 * C);
+      load(tens, a.tension, 3 * C);
+      across.assign(3 * C * nb, (T)0); section.assign(3 * C * nb, (T)1);  // as the padding's
+    }
     if (a.collide && P > 0) {
       collide = true;
       count.assign(nb, 0);  // the filler lanes have no contacts
@@ -299,6 +367,7 @@ struct Tile {
     scatter(stat.data(), a.stat, C, B, b0, real, nb);
     scatter(ext.data(), a.ext, 3 * NL, B, b0, real, nb);
     scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
+    if (a.vol) scatter(vs.data(), a.vs, 3 * C, B, b0, real, nb);
     if (collide) {
       scatter(near.data(), a.near, longest(), B, b0, real, nb);
       scatter(xnear.data(), a.near_x, 3 * C, B, b0, real, nb);
@@ -427,6 +496,36 @@ struct Tile {
     }
   }
 
+  // The voxels' transverse strain sums and cross-sections of the volumetric stress
+  // (volume.transverse) from the strains their links shared onto them at the previous
+  // step; then those are cleared for this step's links to add theirs. The padding cells
+  // keep 0 and 1, as the eager path computes for them.
+  void volume_terms() {
+    const int64_t CN = C * nb;
+    const T minus_nu = a.minus_nu;
+    for (const auto& [e_lo, e_hi] : cell_rows) {
+      const T *__restrict s0 = vs.data() + e_lo, *__restrict s1 = s0 + CN, *__restrict s2 = s1 + CN;
+      const T *__restrict t0 = tens.data() + e_lo, *__restrict t1 = t0 + CN,
+              *__restrict t2 = t1 + CN;
+      T *__restrict c0 = across.data() + e_lo, *__restrict c1 = c0 + CN, *__restrict c2 = c1 + CN;
+      T *__restrict a0_ = section.data() + e_lo, *__restrict a1_ = a0_ + CN,
+        *__restrict a2_ = a1_ + CN;
+      const int64_t n = e_hi - e_lo;
+#pragma omp simd
+      for (int64_t e = 0; e < n; ++e) {
+        const T pulled = (t0[e] * s0[e] + t1[e] * s1[e]) + t2[e] * s2[e];
+        const T free_ = pow_neg((T)1 + pulled, minus_nu) - (T)1;
+        const T p0 = t0[e] != (T)0 ? s0[e] : free_, p1 = t1[e] != (T)0 ? s1[e] : free_,
+                p2 = t2[e] != (T)0 ? s2[e] : free_;
+        c0[e] = p1 + p2; c1[e] = p0 + p2; c2[e] = p0 + p1;
+        a0_[e] = ((T)1 + p1) * ((T)1 + p2);
+        a1_[e] = ((T)1 + p0) * ((T)1 + p2);
+        a2_[e] = ((T)1 + p0) * ((T)1 + p1);
+      }
+    }
+    std::fill(vs.begin(), vs.end(), (T)0);
+  }
+
   // Self-collision forces, added onto the voxels' link forces.
   void contacts() {
     const int64_t most = longest();  // the filler lanes have none
@@ -470,7 +569,7 @@ struct Tile {
   // through `stage`: written as one loop, a link's long chain of dependent sqrt, div and
   // polynomial steps leaves the cores idle (it is latency-bound, not throughput-bound),
   // while the iterations of a short loop overlap. The arithmetic is the same either way.
-  template <int DAX>
+  template <int DAX, bool VOL>
   void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
     const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
     const int64_t lo = DAX * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
@@ -488,6 +587,13 @@ struct Tile {
     const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
     const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
             sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
+    const T nu = a.nu, one_minus_nu = a.one_minus_nu, e_hat = a.e_hat;
+    // the volumetric terms of this axis (volume.link_ends), and the strains shared out
+    const T *__restrict AC = VOL ? across.data() + DAX * CN : nullptr,
+            *__restrict SC = VOL ? section.data() + DAX * CN : nullptr,
+            *__restrict KN = VOL ? kneg.data() + DAX * CN : nullptr,
+            *__restrict KP = VOL ? kpos.data() + DAX * CN : nullptr;
+    T* __restrict VS = VOL ? vs.data() + DAX * CN : nullptr;
     const int64_t e0 = k_lo * nb, n = (k_hi - k_lo) * nb;
     // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
     // into arrays and then gives up on the float version.
@@ -537,7 +643,17 @@ struct Tile {
       const T Ee = E[e], se = sE[e];
       const T b2 = Ee * cb2, b3 = Ee * cb3, a2 = Ee * ca2;
       const T by = t1.y + t2.y, bz = t1.z + t2.z;  // bend = t1 + t2
-      const T fa_x = Ee * area * strain, fa_y = -b2 * bz, fa_z = b2 * by;
+      T fa_x;
+      if (VOL) {  // as links.link_forces; the strain shared out as volume.voxel_strain
+        const T across_ = (T)0.5 * (AC[ia] + AC[ib]), section_ = (T)0.5 * (SC[ia] + SC[ib]);
+        const T stress = e_hat * (one_minus_nu * strain + nu * across_);
+        fa_x = Ee * area * (section_ * stress);
+        VS[ib] += KN[ib] * strain;
+        VS[ia] += KP[ia] * strain;
+      } else {
+        fa_x = Ee * area * strain;
+      }
+      const T fa_y = -b2 * bz, fa_z = b2 * by;
       V3<T> ma{a2 * (t2.x - t1.x), -b3 * (t1.y + by), -b3 * (t1.z + bz)};
       V3<T> mb{-ma.x, -b3 * (t2.y + by), -b3 * (t2.z + bz)};
       // damping on the half-changes since the last step
@@ -743,11 +859,19 @@ struct Tile {
       std::fill(force.begin(), force.end(), (T)0);
       std::fill(moment.begin(), moment.end(), (T)0);
       STAGE_END(0)
+      if (a.vol) volume_terms();
+      STAGE_END(6)
       for (const Run& r : runs) {
         const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
-        if (r.d == 0) links_row<0>(l0, ca, stride[0], r.k_lo, r.k_hi);
-        else if (r.d == 1) links_row<1>(l0, ca, stride[1], r.k_lo, r.k_hi);
-        else links_row<2>(l0, ca, stride[2], r.k_lo, r.k_hi);
+        if (a.vol) {
+          if (r.d == 0) links_row<0, true>(l0, ca, stride[0], r.k_lo, r.k_hi);
+          else if (r.d == 1) links_row<1, true>(l0, ca, stride[1], r.k_lo, r.k_hi);
+          else links_row<2, true>(l0, ca, stride[2], r.k_lo, r.k_hi);
+        } else {
+          if (r.d == 0) links_row<0, false>(l0, ca, stride[0], r.k_lo, r.k_hi);
+          else if (r.d == 1) links_row<1, false>(l0, ca, stride[1], r.k_lo, r.k_hi);
+          else links_row<2, false>(l0, ca, stride[2], r.k_lo, r.k_hi);
+        }
       }
       STAGE_END(1)
       if (collide) {
@@ -788,6 +912,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.margin2 = (const T*)p[i++];
   a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
   a.cand_count = (const int32_t*)p[i++];
+  a.vs = (T*)p[i++]; a.share = (const T*)p[i++]; a.tension = (const T*)p[i++];
   int j = 0;
   a.settle = sc[j++];
   a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
@@ -795,7 +920,9 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.area = (T)sc[j++]; a.a2 = (T)sc[j++]; a.b2 = (T)sc[j++]; a.b3 = (T)sc[j++];
   a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
   a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
-  a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.fresh = sc[j++] != 0.0;
+  a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.vol = sc[j++] != 0.0;
+  a.nu = (T)sc[j++]; a.one_minus_nu = (T)sc[j++]; a.minus_nu = (T)sc[j++]; a.e_hat = (T)sc[j++];
+  a.fresh = sc[j++] != 0.0;
   STAGE_START
   Tile<T> tile(a, b0, nb);
   STAGE_END(5)
@@ -809,9 +936,9 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
 
 extern "C" {
 #ifdef TORCHSOFT_PROFILE
-// The stages' nanoseconds since the last call, summed over threads, into out[6]; resets.
+// The stages' nanoseconds since the last call, summed over threads, into out[7]; resets.
 void torchsoft_beam_stage_ns(double* out) {
-  for (int i = 0; i < 6; ++i) out[i] = (double)g_stage_ns[i].exchange(0);
+  for (int i = 0; i < 7; ++i) out[i] = (double)g_stage_ns[i].exchange(0);
 }
 #endif
 // Advance robots [b0, b0 + nb) of the batch from step k0 by nsteps steps.

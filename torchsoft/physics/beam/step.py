@@ -4,7 +4,8 @@ The order of operations is Voxelyze's (CVoxelyze::doTimeStep, CVX_Voxel::timeSte
 
 1. actuation: each voxel's rest-size factor s = 1 + a sin(2 pi (f t + phase));
 2. links: forces and moments from the positions and orientations at the start of the
-   step (links.py);
+   step (links.py), with the volumetric stress from the previous step's strains
+   (volume.py);
 3. self-collision: contact forces between nearby voxels that are not close in the
    lattice (collision.py);
 4. per voxel, translation: F = links + collisions + m g - c_g v, then the floor
@@ -26,6 +27,7 @@ from collections.abc import Callable
 import torch
 
 from torchsoft.physics.beam import quaternion as qt
+from torchsoft.physics.beam import volume
 from torchsoft.physics.beam.body import BeamBody, own
 from torchsoft.physics.beam.links import LinkHistory, LinkTerms, link_forces, rest_history
 from torchsoft.physics.config import SimConfig
@@ -104,6 +106,7 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
     m = cfg.density * L**3
     inertia = m * L * L / 6.0
     terms = LinkTerms.of(L, cfg.poisson_ratio)
+    nu = volume.poisson_ratio(cfg)
     mu_s, mu_d = cfg.static_friction, cfg.kinetic_friction
     floor = cfg.floor
     dev, dtype = body.rest_x.device, body.rest_x.dtype
@@ -114,7 +117,7 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
              ) -> BeamState:
         size = actuation_scale(body, sin_cycle, cos_cycle, actuating)
         f_a, m_a, f_b, m_b, history, _ = link_forces(body, terms, state.x, state.q, size,
-                                                     state.history, L)
+                                                     state.history, L, nu)
         force, moment = gather_links(body, f_a, m_a, f_b, m_b)
         if contact is not None:
             force = force + contact(state.x, state.v, size)
@@ -145,7 +148,7 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         was_static = state.static & touching
         static = was_static & ~breaks
         sliding = touching & ~was_static
-        speed = torch.sqrt(vx * vx + vy * vy)
+        speed = qt.sqrt(vx * vx + vy * vy)
         kinetic = torch.where(sliding & (speed > 0), mu_d * normal / speed.clamp_min(qt.TINY),
                               0.0)
         fric_x, fric_y = -kinetic * vx, -kinetic * vy
