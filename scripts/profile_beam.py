@@ -7,7 +7,8 @@ Builds the kernel with its stage timers (TORCHSOFT_PROFILE=1: a separate cached 
 the same arithmetic), simulates the bench's random CPPN bodies (scripts/bench.py) for
 0.5 s settle + C cycles, and reports per case the wall time and each stage's share: the
 actuation clock and rest sizes, the link rows, near-list upkeep, contacts, the voxel
-update, and each call's copies of its tiles into the kernel's buffers and back, as shares
+update, each call's copies of its tiles into the kernel's buffers and back, and the
+volumetric stress's per-voxel terms ("volume", with SimConfig.volumetric), as shares
 of the wall time and as thread-nanoseconds per robot-step; "outside" is the wall time the
 kernel's threads spent in none of them (Python between calls, building the model,
 divergence checks, threads waiting for each other).

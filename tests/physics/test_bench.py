@@ -34,6 +34,7 @@ def test_profile_beam_prints_every_stage_and_shares_of_the_wall_time():
     assert (case["R"], case["B"]) == (4, 4) and case["robot_steps"] > 0
     share = case["stage_share"]
     assert set(share) == {"clock", "links", "near_lists", "contacts", "voxels", "tile_copies",
-                          "outside"}
+                          "volume", "outside"}
+    assert share["volume"] > 0  # the default has the volumetric stress
     assert sum(share.values()) == pytest.approx(1.0, abs=0.02)  # one thread: stages + rest
     assert share["links"] > 0 and case["stage_ns_per_robot_step"]["links"] > 0
