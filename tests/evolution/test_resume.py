@@ -151,6 +151,27 @@ def test_resume_with_another_physics_model_names_sim_model(tmp_path, settings, t
         run_evolution(settings(generations=4, sim={"model": "lattice"}), tmp_path, evaluate=toy)
 
 
+def test_a_checkpoint_that_predates_a_setting_resumes_only_as_it_was_made(tmp_path, settings,
+                                                                         toy):
+    # A run checkpointed before SimConfig.volumetric existed ran without the volumetric
+    # stress: resuming it with today's default is refused, naming the key and the value it
+    # was made with; with that value it resumes.
+    from torchsoft.evolution.checkpoint import save_checkpoint
+
+    run_evolution(settings(generations=2, sim={"volumetric": False}), tmp_path, evaluate=toy)
+    ckpt = load_checkpoint(tmp_path)
+    identity = json.loads(ckpt["identity"])
+    del identity["sim"]["volumetric"]
+    save_checkpoint(tmp_path, {**{k: v for k, v in ckpt.items()
+                                  if k not in ("format", "version")},
+                               "identity": json.dumps(identity)})
+    with pytest.raises(ValueError, match="^sim.volumetric: the checkpoint .* "
+                                         "sim.volumetric=False, not True"):
+        run_evolution(settings(generations=4), tmp_path, evaluate=toy)
+    run_evolution(settings(generations=4, sim={"volumetric": False}), tmp_path, evaluate=toy)
+    assert load_checkpoint(tmp_path)["generation"] == 4
+
+
 def test_unreadable_checkpoint_is_a_clear_error(tmp_path, settings, toy):
     (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="checkpoint: .* is unreadable"):

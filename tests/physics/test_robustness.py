@@ -200,6 +200,24 @@ def test_simulate_script_uses_the_files_stored_settings_and_overrides_win(tmp_pa
     assert "overridden by cycles=2.0" in note
 
 
+def test_a_file_that_predates_a_setting_replays_as_it_was_made(tmp_path):
+    # A champion saved before the volumetric stress existed records no "volumetric": it ran
+    # without it, and simulate.py must re-simulate it so (config.UNRECORDED), not with
+    # today's default.
+    bots = random_robots(1, (3, 3, 3), seed=6)
+    made = ts.SimConfig(settle_time=0.05, cycles=1.0, volumetric=False)
+    recorded = float(ts.simulate(bots, made).fitness[0])
+    today = float(ts.simulate(bots, made.replace(volumetric=True)).fitness[0])
+    assert abs(today - recorded) > 1e-4 * abs(recorded)  # the setting matters here
+    sim = dataclasses.asdict(made)
+    del sim["volumetric"]
+    path = ts.save_robots(tmp_path / "old.npz", bots, metadata={"fitness": recorded, "sim": sim})
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path)],
+                         capture_output=True, text=True, check=True, cwd=ROOT)
+    assert json.loads(out.stdout)["fitness"] == pytest.approx(recorded, rel=1e-9)
+    assert "volumetric=False" in out.stderr
+
+
 def test_simulate_script_reports_bad_input_without_a_traceback(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"),
                           str(tmp_path / "nope.npz")], capture_output=True, text=True, cwd=ROOT)
