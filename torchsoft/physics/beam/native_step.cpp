@@ -117,7 +117,7 @@ constexpr double kCos[7] = {1.0, -1.0 / 2, 1.0 / 24, -1.0 / 720, 1.0 / 40320,
 constexpr double kSinc[7] = {1.0, -1.0 / 6, 1.0 / 120, -1.0 / 5040, 1.0 / 362880,
                              -1.0 / 39916800, 1.0 / 6227020800.0};
 
-// sum_n c[n] z^n by Horner's rule, as quaternion._series.
+// sum_n c[n] z^n by Horner's rule, as quaternion.series.
 template <typename T, int N>
 inline T series(T z, const double (&c)[N]) {
   T out = (T)c[N - 1];

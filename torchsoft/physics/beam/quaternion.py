@@ -84,7 +84,7 @@ _COS = tuple((-1) ** n / math.factorial(2 * n) for n in range(7))
 _SINC = tuple((-1) ** n / math.factorial(2 * n + 1) for n in range(7))
 
 
-def _series(z: Tensor, coefficients: tuple[float, ...]) -> Tensor:
+def series(z: Tensor, coefficients: tuple[float, ...]) -> Tensor:
     """sum_n c_n z^n by Horner's rule."""
     out = torch.full_like(z, coefficients[-1])
     for c in coefficients[-2::-1]:
@@ -115,7 +115,7 @@ def to_rotation_vector(q: Tensor) -> Tensor:
         a = 1 + w
         g = 1 + sqrt(1 + s2 / (a * a))
         inv = 1 / (a * g)  # tan(phi / 4) / |u|
-        factor = 8 * _series(s2 * inv * inv, _ATAN_F32) * inv
+        factor = 8 * series(s2 * inv * inv, _ATAN_F32) * inv
         return u * torch.copysign(factor, q[0])
     r = sqrt(s2 + w * w)
     t1 = sqrt(s2) / (r + w)  # tan(phi / 2)
@@ -123,7 +123,7 @@ def to_rotation_vector(q: Tensor) -> Tensor:
     t2 = t1 / g1  # tan(phi / 4)
     g2 = 1 + sqrt(1 + t2 * t2)
     t3 = t2 / g2  # tan(phi / 8)
-    factor = 16 * _series(t3 * t3, _ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
+    factor = 16 * series(t3 * t3, _ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
     return u * torch.copysign(factor, q[0])
 
 
@@ -152,7 +152,7 @@ def from_rotation_vector(v: Tensor) -> Tensor:
     radian in one step, far beyond any stable motion), and no transcendental functions.
     """
     h2 = 0.25 * dot(v, v)
-    return torch.cat([_series(h2, _COS).unsqueeze(0), v * (0.5 * _series(h2, _SINC))])
+    return torch.cat([series(h2, _COS).unsqueeze(0), v * (0.5 * series(h2, _SINC))])
 
 
 def align_to_x(d: Tensor, length: Tensor) -> Tensor:

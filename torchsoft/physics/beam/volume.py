@@ -31,7 +31,7 @@ import math
 import torch
 
 from torchsoft.physics.beam.body import neighbour, own
-from torchsoft.physics.beam.quaternion import _series
+from torchsoft.physics.beam.quaternion import series
 from torchsoft.types import Tensor
 
 # pow_neg: x is clamped to [POW_MIN, inf) (a voxel compressed to nothing, or NaN, which
@@ -60,7 +60,7 @@ def poisson_ratio(cfg) -> float | None:
 
 
 def pow_neg(x: Tensor, nu: float) -> Tensor:
-    """x^(-nu) elementwise for float32/64 x > 0 (clamped to POW_MIN), to about an ulp.
+    """x^(-nu) elementwise for float32/64 x > 0 (clamped to POW_MIN), within 8 ulp.
 
     x = m 2^e with m in [sqrt(1/2), sqrt(2)) by the bits of x; ln m = 2 atanh(s),
     s = (m - 1) / (m + 1), by its series; then exp(t), t = -nu ln x, as 2^k exp(r) with
@@ -75,12 +75,12 @@ def pow_neg(x: Tensor, nu: float) -> Tensor:
     m = torch.where(big, m * 0.5, m)
     e = torch.where(big, e + 1, e)
     s = (m - 1) / (m + 1)
-    log_x = e.to(x.dtype) * LN2 + 2 * s * _series(s * s, ATANH[x.dtype])
+    log_x = e.to(x.dtype) * LN2 + 2 * s * series(s * s, ATANH[x.dtype])
     t = -nu * log_x
     k = torch.floor(t * INV_LN2 + 0.5)
     r = (t - k * LN2_HI[x.dtype]) - k * LN2_LO[x.dtype]
     scale = ((k.to(itype) + bias) << mant).view(x.dtype)
-    return _series(r, EXP[x.dtype]) * scale
+    return series(r, EXP[x.dtype]) * scale
 
 
 def voxel_strain(share: Tensor, strain: Tensor) -> Tensor:
