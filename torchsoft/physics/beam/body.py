@@ -163,6 +163,12 @@ def strain_weights(cells_E: Tensor, link_E: Tensor, fixed: Tensor) -> tuple[Tens
     return share.to(cells_E.dtype), tension
 
 
+def e_hat(poisson_ratio: float) -> float:
+    """E_hat / E = 1 / ((1 - 2 nu)(1 + nu)), the constrained (p-wave) modulus over E: the
+    axial stiffness of Voxelyze's dt rule and the modulus of its volumetric stress."""
+    return 1.0 / ((1.0 - 2.0 * poisson_ratio) * (1.0 + poisson_ratio))
+
+
 def recommended_dt(link_E: Tensor, cell_E: Tensor, mass: float, voxel_size: float,
                    poisson_ratio: float) -> Tensor:
     """Voxelyze's recommended step per robot: one radian of its stiffest axial mode.
@@ -180,8 +186,7 @@ def recommended_dt(link_E: Tensor, cell_E: Tensor, mass: float, voxel_size: floa
     Returns:
         [B] seconds (1.0 for a robot without voxels).
     """
-    e_hat = 1.0 / ((1.0 - 2.0 * poisson_ratio) * (1.0 + poisson_ratio))
-    k_link = (link_E * e_hat * voxel_size).flatten(0, 3).amax(0)  # [B]
+    k_link = (link_E * e_hat(poisson_ratio) * voxel_size).flatten(0, 3).amax(0)  # [B]
     k_voxel = (cell_E * voxel_size).flatten(0, 2).amax(0)
     k = torch.where(k_link > 0, k_link, k_voxel)
     dt = 1.0 / (2.0 * math.pi * torch.sqrt(k / mass).clamp_min(1e-300))

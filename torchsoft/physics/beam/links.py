@@ -14,11 +14,11 @@ whenever the material is strained little, however far the pair has turned:
 with the beam terms of body.py (chord offsets are zero in this frame):
 
     F_a = ( E A e / L0,  -b2 (t1z + t2z),  b2 (t1y + t2y) ),   F_b = -F_a
+    M_a = ( a2 (t2x - t1x),  -b3 (2 t1y + t2y),  -b3 (2 t1z + t2z) )
+    M_b = ( a2 (t1x - t2x),  -b3 (t1y + 2 t2y),  -b3 (t1z + 2 t2z) )
 
 (with SimConfig.volumetric the axial term is Voxelyze's E_hat ((1 - nu) e / L0 + nu S)
 over the voxels' Poisson-shrunk cross-section instead: volume.py)
-    M_a = ( a2 (t2x - t1x),  -b3 (2 t1y + t2y),  -b3 (2 t1z + t2z) )
-    M_b = ( a2 (t1x - t2x),  -b3 (t1y + 2 t2y),  -b3 (t1z + 2 t2z) )
 
 Damping (Voxelyze's "bond" damping) acts on the change of (e, t1, t2) since the last
 step, a finite-difference rate in the link's co-rotating frame, so rigid motion is never
@@ -48,7 +48,7 @@ import torch
 
 from torchsoft.physics.beam import quaternion as qt
 from torchsoft.physics.beam import volume
-from torchsoft.physics.beam.body import BeamBody, link_pairs
+from torchsoft.physics.beam.body import BeamBody, e_hat, link_pairs
 from torchsoft.types import Tensor
 
 _H = math.sqrt(0.5)
@@ -82,8 +82,8 @@ class LinkTerms:
         L = voxel_size
         a1, b2, b3 = L, L * L / 2.0, L**3 / 6.0
         a2 = L**3 / (12.0 * (1.0 + poisson_ratio))
-        e_hat = 1.0 / ((1.0 - 2.0 * poisson_ratio) * (1.0 + poisson_ratio))
-        return LinkTerms(area=L * L, e_hat=e_hat, a2=a2, b2=b2, b3=b3, sq_a1=math.sqrt(a1),
+        return LinkTerms(area=L * L, e_hat=e_hat(poisson_ratio), a2=a2, b2=b2, b3=b3,
+                         sq_a1=math.sqrt(a1),
                          sq_a2=math.sqrt(a2 * L * L / 6.0), sq_b2=math.sqrt(b2 * L / 2.0),
                          sq_b3=math.sqrt(b3 * L * L / 6.0))
 

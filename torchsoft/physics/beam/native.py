@@ -143,7 +143,7 @@ class NativeStepper:
                       (1.96 * L) ** 2, collision.ENVELOPE * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
                       0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
-                      1 - cfg.poisson_ratio, -cfg.poisson_ratio, t.e_hat]
+                      t.e_hat]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:

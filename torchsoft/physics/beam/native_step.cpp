@@ -921,7 +921,8 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
   a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
   a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.vol = sc[j++] != 0.0;
-  a.nu = (T)sc[j++]; a.one_minus_nu = (T)sc[j++]; a.minus_nu = (T)sc[j++]; a.e_hat = (T)sc[j++];
+  const double nu = sc[j++];  // (1 - nu) and -nu in double, then rounded, as Python's
+  a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
   a.fresh = sc[j++] != 0.0;
   STAGE_START
   Tile<T> tile(a, b0, nb);
