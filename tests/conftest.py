@@ -3,6 +3,10 @@ machine thread hand-offs cost far more than they save (see torchsoft/threads.py)
 
 Without a GPU, the Triton kernel's tests run it in Triton's CPU interpreter, which has
 to be chosen before triton is first imported: hence the variable is set here.
+
+The suite runs on one worker per CPU (pytest-xdist, `-n logical` in pyproject.toml); the
+interpreter's tests are the longest (minutes together), so they are collected first and
+start at once instead of keeping one worker busy after the other has finished.
 """
 
 import os
@@ -20,3 +24,10 @@ if not torch.cuda.is_available():
 def _one_torch_thread():
     with one_thread():
         yield
+
+
+LONGEST_FIRST = ("test_triton.py",)
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: item.path.name not in LONGEST_FIRST)  # stable: others keep order
