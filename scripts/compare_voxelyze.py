@@ -129,6 +129,17 @@ def agreement(ours: list[float | None], ref: list[float | None]) -> dict:
     }
 
 
+def caveats(kind: str, cfg: ts.SimConfig) -> list[str]:
+    """Settings of ``cfg`` that the reference ``kind`` cannot follow."""
+    notes = []
+    if kind == "vx2" and cfg.model == "beam" and not cfg.volumetric and cfg.poisson_ratio:
+        # Voxelyze has no such switch: its volume effects follow the Poisson ratio
+        notes.append("volumetric=false has no Voxelyze counterpart; VX2 keeps its volume "
+                     f"effects at poisson_ratio={cfg.poisson_ratio} (give poisson_ratio=0 to "
+                     "turn them off in both)")
+    return notes
+
+
 def compare(robots: ts.Robots, cfg: ts.SimConfig, references: dict[str, str],
             workers: int) -> dict:
     ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
@@ -146,11 +157,8 @@ def compare(robots: ts.Robots, cfg: ts.SimConfig, references: dict[str, str],
                       "evaluations_per_s": n / ts_wall},
     }
     for kind, path in references.items():
-        if kind == "vx2" and cfg.model == "beam" and not cfg.volumetric and cfg.poisson_ratio:
-            # Voxelyze has no such switch: its volume effects follow the Poisson ratio
-            print("note: volumetric=false has no Voxelyze counterpart; VX2 keeps its volume "
-                  f"effects at poisson_ratio={cfg.poisson_ratio} (give poisson_ratio=0 to turn "
-                  "them off in both)", file=sys.stderr)
+        for note in caveats(kind, cfg):
+            print(f"note: {note}", file=sys.stderr)
         single, single_wall = run_reference(kind, path, robots, cfg, 1)
         parallel_wall = None
         if workers > 1:

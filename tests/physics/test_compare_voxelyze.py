@@ -14,7 +14,7 @@ import torchsoft as ts
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "scripts"))
-from compare_voxelyze import agreement, vx2_input  # noqa: E402
+from compare_voxelyze import agreement, caveats, vx2_input  # noqa: E402
 
 # A stand-in for vx2_driver: reads the driver's input format, reports the voxel count.
 FAKE_DRIVER = """#!{python}
@@ -58,6 +58,16 @@ def test_reports_per_robot_pairs_and_agreement_against_a_reference(tmp_path):
     assert report["vx2"]["agreement"]["robots_compared"] == 4
     assert report["sim"]["cycles"] == 0.5
     assert report["vx2"]["evaluations_per_s_2_processes"] > 0
+    assert "note:" not in proc.stderr  # nothing the reference cannot follow
+
+
+def test_it_notes_a_setting_voxelyze_cannot_follow():
+    cfg = ts.SimConfig()
+    assert caveats("vx2", cfg) == [] and caveats("vx2", cfg.replace(model="lattice")) == []
+    (note,) = caveats("vx2", cfg.replace(volumetric=False))
+    assert note.startswith("volumetric=false has no Voxelyze counterpart") and "0.35" in note
+    assert caveats("vx2", cfg.replace(volumetric=False, poisson_ratio=0.0)) == []
+    assert caveats("vx1", cfg.replace(volumetric=False)) == []
 
 
 def test_agreement_statistics():
