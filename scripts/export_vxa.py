@@ -4,7 +4,9 @@
     python scripts/export_vxa.py FILE.npz [-o OUT] [--index I] [field=value ...]
 
 One robot: OUT (default FILE.vxa). Several: OUT_0.vxa, OUT_1.vxa, ... (or only --index I).
-Fields are ts.SimConfig fields, e.g. ``cycles=5 self_collision=false``. The mapping from
+The settings are those stored in the file (a champion's ``sim`` metadata), else the
+``ts.SimConfig`` defaults, as in simulate.py; ``field=value`` overrides win, e.g.
+``cycles=5 self_collision=false``. Which settings were used goes to stderr. The mapping from
 SimConfig to VXA fields is in docs/voxelyze.md ("VXA export"). Open a file in VoxCad, or run
 it with the paper-era command-line simulator: ``voxelyze -f OUT.vxa``.
 """
@@ -18,7 +20,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's torchsoft, and simulate.py
 
-from simulate import parse_overrides  # noqa: E402
+from simulate import describe, parse_overrides, stored_settings  # noqa: E402
 
 import torchsoft as ts  # noqa: E402
 
@@ -38,13 +40,16 @@ def main(argv: list[str]) -> int:
     ap.add_argument("overrides", nargs="*", help="SimConfig field=value")
     args = ap.parse_intermixed_args(argv)
     try:
-        cfg = ts.SimConfig(**parse_overrides(args.overrides))
-        robots = ts.load_robots(args.file)
+        overrides = parse_overrides(args.overrides)
+        robots, metadata = ts.load_robots_with_metadata(args.file)
+        stored, unknown = stored_settings(metadata)
+        cfg = ts.SimConfig(**{**stored, **overrides})
         b = robots.batch_size
         if args.index is not None and not 0 <= args.index < b:
             raise ValueError(f"index: must be in 0..{b - 1}, got {args.index}")
         indices = [args.index] if args.index is not None else list(range(b))
         paths = output_paths(Path(args.file), args.output, indices, b)
+        print(describe(cfg, stored, overrides, unknown, "export_vxa"), file=sys.stderr)
         for i, path in zip(indices, paths, strict=True):
             ts.save_vxa(path, robots, cfg, index=i)
             print(path)

@@ -53,13 +53,14 @@ def stored_settings(metadata: dict) -> tuple[dict, list[str]]:
     return known, sorted(set(sim) - set(FIELDS))
 
 
-def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str]) -> str:
+def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str],
+             script: str = "simulate") -> str:
     """One line: where the settings came from, and those that differ from the defaults."""
     default = ts.SimConfig()
     changed = [f"{k}={v}" for k, v in dataclasses.asdict(cfg).items()
                if v != getattr(default, k)]
     source = "the file's stored settings" if stored else "the defaults (the file stores none)"
-    line = f"simulate: {source}"
+    line = f"{script}: {source}"
     if overrides:
         line += ", overridden by " + " ".join(f"{k}={v}" for k, v in overrides.items())
     line += "; not default: " + (" ".join(changed) or "none")

@@ -176,6 +176,26 @@ def test_export_script_writes_one_file_per_robot(tmp_path):
     assert bad.returncode == 2 and "index" in bad.stderr
 
 
+def test_export_script_uses_the_settings_the_file_stores(tmp_path):
+    src = tmp_path / "champion.npz"
+    robots = sample_robots()
+    ts.save_robots(src, robots, metadata={"sim": {"settle_time": 0.2, "cycles": 8.0}})
+    run = [sys.executable, str(ROOT / "scripts/export_vxa.py"), str(src), "--index", "1"]
+    proc = subprocess.run(run + ["-o", str(tmp_path / "a.vxa")], capture_output=True,
+                          text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert "stored settings" in proc.stderr and "cycles=8.0" in proc.stderr
+    root = parse(tmp_path / "a.vxa")
+    assert math.isclose(number(root, "Simulator/StopCondition/InitCmTime"), 0.2)
+    assert math.isclose(number(root, "Simulator/StopCondition/StopConditionValue"), 0.2 + 8 / 8)
+    # an override still wins over the stored value
+    proc = subprocess.run(run + ["-o", str(tmp_path / "b.vxa"), "cycles=4"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0 and "overridden by cycles=4.0" in proc.stderr, proc.stderr
+    root = parse(tmp_path / "b.vxa")
+    assert math.isclose(number(root, "Simulator/StopCondition/StopConditionValue"), 0.2 + 4 / 8)
+
+
 VX1 = os.environ.get("TORCHSOFT_VX1") or shutil.which("voxelyze")
 
 
