@@ -92,6 +92,19 @@ def unknown_key(overrides: list[str]) -> str | None:
     return None
 
 
+def without_plus(args: list[str]) -> list[str]:
+    """``+sim.dtype=...`` as ``sim.dtype=...``: every sim.* and genome.* key has a default
+    in the schema, and Hydra refuses to add (``+``) a key that exists."""
+    keys = _known_keys()
+    out = []
+    for arg in args:
+        key = arg[1:].partition("=")[0]
+        top, _, sub = key.partition(".")
+        known = top in ("sim", "genome") and sub in (keys[top] or ())
+        out.append(arg[1:] if arg.startswith("+") and arg[1:2] != "+" and known else arg)
+    return out
+
+
 def ignored_threshold(s: EvolveSettings) -> str | None:
     """A warning when a threshold is set for protections that ignore it and no morph
     treatment of the run uses it."""
@@ -188,4 +201,5 @@ if __name__ == "__main__":
     if problem := unknown_key([a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]):
         print(f"error: {problem}", file=sys.stderr)
         sys.exit(2)
+    sys.argv[1:] = without_plus(sys.argv[1:])
     main()

@@ -75,6 +75,16 @@ def test_valid_overrides_are_not_taken_for_misspelt_keys():
                         "~threads"]) is None
 
 
+@pytest.mark.parametrize("flag", [["--help"], ["--cfg", "job"]])
+def test_help_and_cfg_show_every_sim_and_genome_default(flag):
+    res = evolve(*flag, "sim.cycles=3", "+genome.weight_sigma=0.25")
+    assert res.returncode == 0, res.stderr
+    assert "???" not in res.stdout
+    for line in ("  cycles: 3", "  settle_time: 0.2", "  dtype: float32", "  backend: auto",
+                 "  weight_sigma: 0.25", "  node_capacity: 64", "  device: null"):
+        assert f"\n{line}\n" in res.stdout, res.stdout
+
+
 def test_threshold_without_morph_protection_is_warned_about():
     from torchsoft.evolution.settings import EvolveSettings
 

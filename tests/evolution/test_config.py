@@ -1,5 +1,6 @@
 """conf/ composes into EvolveSettings; the user-facing keys of issue 4 exist."""
 
+import dataclasses
 import importlib.util
 from pathlib import Path
 
@@ -7,6 +8,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from torchsoft.evolution.settings import EvolveSettings, validate
+from torchsoft.genome import GenomeConfig
+from torchsoft.physics.config import SimConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -18,10 +21,16 @@ def _evolve_module():
     return module
 
 
+def _defaults(cls, *leave_out):
+    """Every field's default as the composed config holds it (tuples become lists)."""
+    return {f.name: list(f.default) if isinstance(f.default, tuple) else f.default
+            for f in dataclasses.fields(cls) if f.name not in leave_out}
+
+
 def _compose(overrides):
     evolve = _evolve_module()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=overrides)
+        cfg = compose(config_name="config", overrides=evolve.without_plus(overrides))
     return evolve.to_settings(cfg)
 
 
@@ -72,9 +81,9 @@ def test_bad_values_name_the_key(key, value, match):
 def test_any_sim_or_genome_field_can_be_set_with_or_without_a_plus(plus):
     s = _compose([f"{plus}sim.dtype=float64", f"{plus}sim.backend=eager",
                   f"{plus}genome.weight_sigma=0.3"])
-    # Only what the config or the command line set reaches the library (plus the demo's).
-    assert s.sim == {"settle_time": 0.2, "cycles": 8.0, "dtype": "float64", "backend": "eager"}
-    assert s.genome == {"weight_sigma": 0.3}
+    set_here = {"settle_time": 0.2, "cycles": 8.0, "dtype": "float64", "backend": "eager"}
+    assert s.sim == {**_defaults(SimConfig, "device"), **set_here}  # device: the run's
+    assert s.genome == {**_defaults(GenomeConfig), "weight_sigma": 0.3}
 
 
 @pytest.mark.parametrize("override", ["sim.cylces=3", "genome.weigth_sigma=0.3"])

@@ -151,6 +151,49 @@ def test_resume_with_another_physics_model_names_sim_model(tmp_path, settings, t
         run_evolution(settings(generations=4, sim={"model": "lattice"}), tmp_path, evaluate=toy)
 
 
+def test_resume_with_another_genome_setting_names_the_field_in_one_short_line(tmp_path,
+                                                                           settings, toy):
+    run_evolution(settings(generations=2), tmp_path, evaluate=toy)
+    with pytest.raises(ValueError) as err:
+        run_evolution(settings(generations=4, genome={"weight_sigma": 0.3}), tmp_path,
+                      evaluate=toy)
+    message = str(err.value)
+    assert message.startswith("genome.weight_sigma: the checkpoint ") and \
+        "genome.weight_sigma=0.5, not 0.3" in message, message
+    assert len(message) < 200 + len(str(tmp_path))  # not the whole GenomeConfig twice
+
+
+def test_a_checkpoint_with_the_genome_as_a_repr_resumes_and_names_a_changed_field(
+        tmp_path, settings, toy):
+    # Checkpoints before 2026-12-18 record repr(GenomeConfig(...)), not its fields.
+    from torchsoft.evolution.checkpoint import save_checkpoint
+    from torchsoft.genome import GenomeConfig
+
+    run_evolution(settings(generations=2, genome={"min_filled": 0.2}), tmp_path, evaluate=toy)
+    ckpt = load_checkpoint(tmp_path)
+    identity = json.loads(ckpt["identity"])
+    identity["genome"] = repr(GenomeConfig(min_filled=0.2))
+    save_checkpoint(tmp_path, {**{k: v for k, v in ckpt.items()
+                                  if k not in ("format", "version")},
+                               "identity": json.dumps(identity)})
+    with pytest.raises(ValueError, match="^genome.min_filled: .* genome.min_filled=0.2, not 0.1"):
+        run_evolution(settings(generations=4), tmp_path, evaluate=toy)
+    run_evolution(settings(generations=4, genome={"min_filled": 0.2}), tmp_path, evaluate=toy)
+    assert load_checkpoint(tmp_path)["generation"] == 4
+
+
+def test_run_json_records_every_genome_and_sim_setting(tmp_path, settings, toy):
+    import dataclasses
+
+    from torchsoft.genome import GenomeConfig
+
+    run_evolution(settings(generations=1, genome={"weight_sigma": 0.3}), tmp_path, evaluate=toy)
+    run = json.loads((tmp_path / "run.json").read_text())
+    expected = json.loads(json.dumps(dataclasses.asdict(GenomeConfig(weight_sigma=0.3))))
+    assert run["genome"] == expected
+    assert "cycles" in run["sim"] and "volumetric" in run["sim"]
+
+
 def test_a_checkpoint_that_predates_a_setting_resumes_only_as_it_was_made(tmp_path, settings,
                                                                          toy):
     # A run checkpointed before SimConfig.volumetric existed ran without the volumetric

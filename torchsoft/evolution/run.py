@@ -23,6 +23,7 @@ Outputs in ``run_dir``: ``run.json``, ``history.parquet``, ``champions/``,
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import json
 import logging
@@ -95,6 +96,9 @@ def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
     unknown = sorted(set(s.sim) - fields)
     if unknown:
         raise ValueError(f"sim.{unknown[0]}: unknown setting; allowed: {', '.join(sorted(fields))}")
+    if "device" in s.sim:
+        raise ValueError(f"sim.device: the physics runs on the run's device; set "
+                         f"device={s.sim['device']}, not sim.device")
     try:
         sim = ts.SimConfig(**{**s.sim, "device": s.device})
     except ValueError as err:
@@ -111,7 +115,17 @@ def _identity(s: EvolveSettings, rules: Rules, sim: ts.SimConfig) -> dict:
     sim_fields = {k: v for k, v in dataclasses.asdict(sim).items() if k != "device"}
     return {"treatments": [dataclasses.asdict(t) for t in s.treatments],
             "resolution": s.resolution, "seed": s.seed, "trials": s.trials,
-            "population": s.population, "sim": sim_fields, "genome": repr(rules.genome)}
+            "population": s.population, "sim": sim_fields,
+            "genome": dataclasses.asdict(rules.genome)}
+
+
+def _recorded_genome(genome: str | dict) -> dict:
+    """A checkpoint's genome settings as fields; checkpoints before 2026-12-18 hold
+    ``repr(GenomeConfig(...))``, whose keyword values are Python literals."""
+    if isinstance(genome, dict):
+        return genome
+    call = ast.parse(genome, mode="eval").body
+    return {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -224,6 +238,8 @@ def run_evolution(
         old = json.loads(ckpt["identity"])
         if isinstance(old.get("sim"), dict):  # fields it predates ran as they were then
             old["sim"] = recorded_settings(old["sim"])
+        if "genome" in old:
+            old["genome"] = json.loads(json.dumps(_recorded_genome(old["genome"])))
         for key, value in _flat(json.loads(json.dumps(identity, default=list))).items():
             was = _flat(old).get(key)
             if was != value:
@@ -246,7 +262,7 @@ def run_evolution(
         "seeds": list(seeds), "seed": s.seed, "trials": s.trials, "generations": s.generations,
         "population": s.population, "device": s.device, "model": sim.model,
         "sim": identity["sim"],
-        "genome": dict(s.genome),
+        "genome": identity["genome"],
     })
 
     history = HistoryWriter(run_dir)

@@ -208,40 +208,42 @@ def validate(s: EvolveSettings) -> EvolveSettings:
                                treatments=treatments)
 
 
-UNSET = "???"  # OmegaConf's MISSING: settable as `sim.dtype=...` and as `+sim.dtype=...`
-
-
-def _every_field_of(cls: type, name: str) -> type:
-    """A schema with every field of ``cls``, each unset by default, meaning "the default
-    of ``cls``". Values are left untyped here: ``cls`` checks them, with errors that name
-    the field."""
+def _every_field_of(cls: type, name: str, **defaults: Any) -> type:
+    """A schema with every field of ``cls`` and its default (``defaults`` override some), so
+    that ``--help`` and ``--cfg job`` show the values a run uses. Values are left untyped
+    here: ``cls`` checks them, with errors that name the field."""
     schema = dataclasses.make_dataclass(
-        name, [(f.name, Any, dataclasses.field(default=UNSET)) for f in dataclasses.fields(cls)])
+        name, [(f.name, Any, dataclasses.field(default=defaults.get(f.name, f.default)))
+               for f in dataclasses.fields(cls)])
     schema.__module__ = __name__  # importable by name, so that configs pickle (joblib)
-    schema.__doc__ = f"Every ``{cls.__name__}`` field, for ``conf/``; unset keeps the default."
+    schema.__doc__ = f"Every ``{cls.__name__}`` field, for ``conf/``, with its default."
     return schema
 
 
-SimSettings = _every_field_of(SimConfig, "SimSettings")
+# sim.device: null; the physics runs on the run's top-level ``device``.
+SimSettings = _every_field_of(SimConfig, "SimSettings", device=None)
 GenomeSettings = _every_field_of(GenomeConfig, "GenomeSettings")
 
 
 @dataclasses.dataclass
 class EvolveSchema(EvolveSettings):
     """The Hydra schema of ``conf/``: :class:`EvolveSettings` with ``sim`` and ``genome``
-    spelled out, so that ``sim.dtype=float64`` or ``genome.weight_sigma=0.3`` work on the
-    command line without a ``+``, and a misspelt key is an error naming it."""
+    spelled out with their defaults, so that ``sim.dtype=float64`` or
+    ``genome.weight_sigma=0.3`` work on the command line without a ``+``, and a misspelt
+    key is an error naming it."""
 
     sim: Any = dataclasses.field(default_factory=SimSettings)
     genome: Any = dataclasses.field(default_factory=GenomeSettings)
 
 
 def from_config(d: dict) -> EvolveSettings:
-    """Plain settings from the composed config as a dict (unset ``sim``/``genome`` entries
-    keep the library's defaults)."""
+    """Plain settings from the composed config as a dict (``sim.device: null`` left out:
+    the run's ``device`` holds it)."""
     d = dict(d)
     for group in ("sim", "genome"):
-        d[group] = {k: v for k, v in (d.get(group) or {}).items() if v != UNSET}
+        d[group] = dict(d.get(group) or {})
+    if d["sim"].get("device", "") is None:
+        del d["sim"]["device"]
     d["log"] = LogSettings(**d.get("log", {}))
     d["treatments"] = list(d.get("treatments") or [])
     return EvolveSettings(**d)
