@@ -46,11 +46,20 @@ def test_every_robot_gets_a_stable_step_of_its_own():
     assert float(res.dt[0] / res.dt[1]) == pytest.approx(10.0, rel=0.05)  # dt ~ 1/sqrt(E)
 
 
-def test_an_empty_robot_is_harmless():
+def test_an_empty_robot_is_harmless_but_warned_about():
     material = torch.stack([block(2, 2, 2), torch.zeros(2, 2, 2, dtype=torch.long)])
-    res = ts.simulate(robots(material), ts.SimConfig(model="lattice", cycles=1.0, settle_time=0.05))
+    with pytest.warns(UserWarning, match=r"^robots: 1 without voxels \(index 1\); their fitness"):
+        res = ts.simulate(robots(material), ts.SimConfig(model="lattice", cycles=1.0,
+                                                         settle_time=0.05))
     assert res.fitness[1] == 0 and not res.diverged.any()
     assert torch.isnan(res.voxel_centers[1]).all()
+
+
+def test_an_integer_frequency_is_called_an_integer_not_a_non_positive_one():
+    with pytest.raises(ValueError, match=r"^frequency: expected a floating-point tensor \(Hz\), "
+                                         r"got torch.int64"):
+        ts.Robots(material=torch.ones(1, 2, 2, 2, dtype=torch.long),
+                  phase=torch.zeros(1, 2, 2, 2), frequency=torch.tensor([7]))
 
 
 @pytest.mark.parametrize("change, field", [
@@ -94,6 +103,16 @@ def test_bad_robots_raise_errors_naming_the_field(change, field):
 def test_bad_settings_raise_errors_naming_the_field(change, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         ts.SimConfig(model="lattice", **change)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_a_torch_dtype_is_accepted_and_recorded_by_name(dtype):
+    cfg = ts.SimConfig(dtype=dtype)
+    assert cfg.torch_dtype == dtype and cfg.dtype == str(dtype).removeprefix("torch.")
+    assert json.loads(json.dumps(dataclasses.asdict(cfg)))["dtype"] == cfg.dtype
+    with pytest.raises(ValueError, match=r"^dtype: must be one of \['float32', 'float64'\], "
+                                         r"got 'float16'"):
+        ts.SimConfig(dtype=torch.float16)
 
 
 def test_dt_fraction_is_a_fraction_of_the_stability_limit():
@@ -145,6 +164,17 @@ def test_bad_robot_files_raise_clear_errors(tmp_path):
     for word in ("save_robots", "format='torchsoft-robots'", "material [B, X, Y, Z]",
                  "phase", "frequency [B]"):
         assert word in str(err.value)
+    good = ts.save_robots(tmp_path / "good.npz", robots(block(2, 2, 2)))
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good.read_bytes()[:200])
+    corrupt = tmp_path / "corrupt.npz"
+    data = bytearray(good.read_bytes())
+    data[100:400] = bytes(300)
+    corrupt.write_bytes(bytes(data))
+    for bad in (cut, corrupt):
+        with pytest.raises(ValueError, match="^robot file: .* is a truncated or corrupt .npz "
+                                             "archive; a robot file is"):
+            ts.load_robots(bad)
     other = tmp_path / "other.npz"
     np.savez(other, x=np.zeros(3))
     with pytest.raises(ValueError, match="^robot file: .* lacks format='torchsoft-robots'; a "):

@@ -135,6 +135,8 @@ class SimConfig:
         object.__setattr__(self, "gravity", tuple(float(c) for c in g))
         if self.fitness not in ("xy", "x"):
             raise ValueError(f"fitness: must be 'xy' or 'x', got {self.fitness!r}")
+        if isinstance(self.dtype, torch.dtype):  # torch.float64 -> 'float64': records stay JSON
+            object.__setattr__(self, "dtype", str(self.dtype).removeprefix("torch."))
         if self.dtype not in _DTYPES:
             raise ValueError(f"dtype: must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
         if self.model not in MODELS:

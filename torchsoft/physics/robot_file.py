@@ -71,7 +71,10 @@ def load_robots_with_metadata(
             fields = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
         # numpy's own message (about pickles) says nothing useful about robot files
-        raise ValueError(f"robot file: {str(path)!r} is not a .npz archive; {HOLDS}") from err
+        with open(path, "rb") as f:
+            zipped = f.read(4) in (b"PK\x03\x04", b"PK\x05\x06")  # a zip's first bytes
+        what = "a truncated or corrupt .npz archive" if zipped else "not a .npz archive"
+        raise ValueError(f"robot file: {str(path)!r} is {what}; {HOLDS}") from err
     if str(fields.get("format", "")) != FORMAT:
         raise ValueError(f"robot file: {str(path)!r} lacks format={FORMAT!r}; {HOLDS}")
     version = int(fields.get("version", -1))

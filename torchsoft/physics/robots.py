@@ -78,7 +78,10 @@ class Robots:
         if f.shape != (m.shape[0],):
             raise ValueError(
                 f"frequency: expected shape [{m.shape[0]}] (one per robot), got {list(f.shape)}")
-        if not f.dtype.is_floating_point or not bool((torch.isfinite(f) & (f > 0)).all()):
+        if not f.dtype.is_floating_point:
+            raise ValueError(f"frequency: expected a floating-point tensor (Hz), got {f.dtype}; "
+                             "e.g. torch.tensor([7.0])")
+        if not bool((torch.isfinite(f) & (f > 0)).all()):
             raise ValueError("frequency: every value must be a finite number of Hz > 0")
         if fx is not None:
             if not isinstance(fx, torch.Tensor) or fx.shape != m.shape or fx.dtype != torch.bool:

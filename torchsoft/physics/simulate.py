@@ -11,6 +11,7 @@ divergence checks, trace frames) the model advances the state; the events run he
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import torch
 
@@ -88,6 +89,11 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
         raise ValueError(f"robots: expected ts.Robots, got {type(robots).__name__}")
     if record_every is not None and not (isinstance(record_every, int) and record_every >= 1):
         raise ValueError(f"record_every: must be an int >= 1 or None, got {record_every!r}")
+    empty = torch.nonzero(~robots.present.flatten(1).any(1)).flatten().tolist()
+    if empty:  # nothing to move: fitness 0, which says nothing about a robot
+        warnings.warn(f"robots: {len(empty)} without voxels (index "
+                      f"{', '.join(map(str, empty[:10]))}{', ...' if len(empty) > 10 else ''}); "
+                      "their fitness 0 means nothing, and save_vxa refuses them", stacklevel=2)
     robots = robots.to(cfg.torch_device)
     B = robots.batch_size
     resolve_backend(cfg)  # bad backend choices fail before any work
