@@ -5,6 +5,7 @@ defaults:
   - evolve_schema          # torchsoft.evolution.settings.EvolveSettings
   - _self_
   - protection: morph      # none | morph | control
+  - controller: phase      # phase | neural (closed-loop networks, docs/neural.md)
 
 threshold: 0.0             # fraction of R^3 cells a body mutation must change to reset age
 treatments: []             # several in one batch, replacing protection: [none,morph,control]

@@ -13,7 +13,10 @@ age at g):
   ``threshold * R**3`` cells *and* whose shape is not in its trial's shape table is
   reborn (age 0). A body child whose shape *is* in the table takes the larger of its
   inherited age and the table's entry for that shape.
-* ``control``: a controller child is reborn.
+* ``control``: a controller child is reborn. With the closed-loop controller
+  (controller 'neural') only when it changed more than ``min_control_changed``
+  synapse-matrix entries, the authors' minControlDiffForAgeReset 0.05 of the grid's
+  R**3 * 16 entries (cppn/mainSoftbotTwoNetworks_neuralNet.py; :func:`min_synapses_changed`).
 * ``none``: children inherit; selection ignores age.
 
 **The shape table** (the authors' code writes it at every evaluation). Per trial it maps
@@ -43,6 +46,13 @@ from torchsoft.types import Tensor
 
 PROTECTIONS = ("none", "morph", "control")
 KIND_INIT, KIND_BODY, KIND_CONTROL = 0, 1, 2
+MIN_CONTROL_DIFF = 0.05  # the authors' minControlDiffForAgeReset (controller 'neural')
+
+
+def min_synapses_changed(resolution: int, synapses: int = 16) -> float:
+    """The synapse entries a controller child must change, strictly more than, to be
+    reborn under controller protection: 0.05 * R**3 * 16."""
+    return MIN_CONTROL_DIFF * resolution**3 * synapses
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,6 +166,8 @@ def child_births(
     morph: Tensor,
     table: MorphologyTable,
     min_changed: float | Tensor,
+    synapses_changed: Tensor | None = None,
+    min_synapses: float | None = None,
 ) -> tuple[Tensor, MorphologyTable]:
     """Birth generations of the children made at ``generation``, and the table they leave.
 
@@ -169,6 +181,9 @@ def child_births(
         table: each trial's shape table before this generation's children.
         min_changed: threshold * R**3, the voxel changes a body mutation needs; a number,
             or [T] per trial.
+        synapses_changed: [T, C] int64 synapse entries changed from the parent, and
+        min_synapses: the count a controller child must exceed to be reborn under
+            ``control`` (controller 'neural'); None: every controller child is reborn.
 
     Returns:
         [T, C] int64 birth generations, and ``table`` with the children's ages written in
@@ -178,8 +193,10 @@ def child_births(
     code = protection_codes(protection, t).to(parent_birth.device)[:, None]  # [T, 1]
     inherited = generation - parent_birth  # [T, C] ages
     zero = torch.zeros_like(inherited)
-    age = torch.where((code == PROTECTIONS.index("control")) & (kind == KIND_CONTROL),
-                      zero, inherited)
+    reborn = (code == PROTECTIONS.index("control")) & (kind == KIND_CONTROL)
+    if min_synapses is not None:
+        reborn = reborn & (synapses_changed.to(torch.float64) > min_synapses)
+    age = torch.where(reborn, zero, inherited)
     body_morph = (code == PROTECTIONS.index("morph")) & (kind == KIND_BODY)  # [T, C]
     threshold = torch.as_tensor(min_changed, dtype=torch.float64, device=age.device)
     enough = voxels_changed.to(torch.float64) >= threshold.reshape(-1, 1)

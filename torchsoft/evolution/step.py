@@ -23,7 +23,12 @@ import torch
 
 import torchsoft as ts
 from torchsoft.body import express, is_viable, morph_id
-from torchsoft.evolution.ages import KIND_INIT, MorphologyTable, child_births
+from torchsoft.evolution.ages import (
+    KIND_INIT,
+    MorphologyTable,
+    child_births,
+    min_synapses_changed,
+)
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.selection import select_survivors
 from torchsoft.evolution.streams import TrialStreams
@@ -74,6 +79,14 @@ class Rules:
     def min_changed(self) -> Tensor:
         """[T] float64 threshold * R**3 per trial."""
         return torch.tensor(self.thresholds, dtype=torch.float64) * self.resolution**3
+
+    @property
+    def min_synapses(self) -> float | None:
+        """The synapse entries a controller child must exceed to be reborn under control
+        protection (controller 'neural'), None for the phase controller."""
+        if self.genome.controller != "neural":
+            return None
+        return min_synapses_changed(self.resolution)
 
     @property
     def use_age(self) -> Tensor:
@@ -204,6 +217,8 @@ def generation_step(
         protection=rules.protections, generation=g, parent_birth=torch.gather(pop.birth, 1, local),
         kind=kind, voxels_changed=changed, morph=morph, table=pop.table,
         min_changed=rules.min_changed,
+        synapses_changed=report.synapses_changed.to(device).view(t, p),
+        min_synapses=rules.min_synapses,
     )
     ids = g * p + torch.arange(p, device=device).expand(t, p)  # [T, P], after 0..gP-1
     parent_ids = torch.gather(pop.ids, 1, local)

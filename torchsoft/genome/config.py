@@ -14,7 +14,8 @@ import dataclasses
 import math
 
 N_INPUTS = 5  # x, y, z, d, bias (SPEC section 1)
-N_CONTROL_OUTPUTS = 2  # phase, frequency
+N_CONTROL_OUTPUTS = 2  # phase, frequency (controller 'phase')
+CONTROL_OUTPUTS = {"phase": N_CONTROL_OUTPUTS, "neural": 32}  # neural: 16 weights, 16 presences
 NEW_NODE_FUNCTIONS = ("sigmoid", "random")
 
 
@@ -60,6 +61,9 @@ class GenomeConfig:
         min_filled, min_muscle: viability, as fractions of the grid's cells.
         min_voxels_changed: voxel labels a body mutation must change.
         frequency_base, frequency_gain: f = base + gain * clip(mean, -0.5, 0.5) Hz.
+        controller: 'phase' (the controller network paints phase offsets and a frequency)
+            or 'neural' (it paints every voxel's synapse matrix, 32 outputs;
+            torchsoft.control.neural; the frequency is then fixed at 10 Hz).
     """
 
     node_capacity: int = 64
@@ -83,13 +87,17 @@ class GenomeConfig:
     min_voxels_changed: int = 1
     frequency_base: float = 7.5
     frequency_gain: float = 5.0
+    controller: str = "phase"
 
     def __post_init__(self) -> None:
+        if self.controller not in CONTROL_OUTPUTS:
+            raise ValueError(f"controller: must be one of {list(CONTROL_OUTPUTS)}, "
+                             f"got {self.controller!r}")
         if not isinstance(self.hard_output, bool):
             raise ValueError(f"hard_output: must be True or False, got {self.hard_output!r}")
-        io = N_INPUTS + self.n_body_outputs
-        _int_at_least("node_capacity", self.node_capacity, io + 1)
-        _int_at_least("edge_capacity", self.edge_capacity, N_INPUTS * self.n_body_outputs + 1)
+        outputs = max(self.n_body_outputs, self.n_control_outputs)
+        _int_at_least("node_capacity", self.node_capacity, N_INPUTS + outputs + 1)
+        _int_at_least("edge_capacity", self.edge_capacity, N_INPUTS * outputs + 1)
         _int_at_least("max_retries", self.max_retries, 1)
         _int_at_least("max_init_draws", self.max_init_draws, 1)
         for name in ("init_add_node", "init_add_link", "init_weight", "init_remove_link",
@@ -133,6 +141,11 @@ class GenomeConfig:
     def n_body_outputs(self) -> int:
         """presence, muscle (and hard when hard_output)."""
         return 3 if self.hard_output else 2
+
+    @property
+    def n_control_outputs(self) -> int:
+        """phase, frequency (2) for 'phase'; 16 weights and 16 presences for 'neural'."""
+        return CONTROL_OUTPUTS[self.controller]
 
     @property
     def n_init_ops(self) -> int:

@@ -10,7 +10,8 @@ After the authors' code (Cheney et al. 2018):
 - The edit is retried, each time from a fresh copy with a newly drawn operator,
   until the phenotype changes: a body edit must change >= 1 voxel label (after the
   largest component is kept) and stay viable; a controller edit must change the
-  phase of some muscle voxel, or the frequency. After cfg.max_retries failed tries
+  phase of some muscle voxel, or the frequency (controller 'neural': the synapse matrix
+  of some voxel, passive or muscle). After cfg.max_retries failed tries
   (orig: 10000) the child is an unchanged copy of its parent and its report says
   success False.
 
@@ -32,6 +33,7 @@ import torch
 
 from torchsoft.body.morphology import frequency_from_outputs, material_from_outputs
 from torchsoft.body.viability import is_viable
+from torchsoft.control.neural import synapses_from_outputs
 from torchsoft.genome.config import N_CONTROL_OUTPUTS, GenomeConfig
 from torchsoft.genome.cppn import CPPN, EMPTY_SLOT, evaluate, grid_inputs
 from torchsoft.genome.genomes import Genomes
@@ -68,6 +70,9 @@ class MutationReport:
         tries: [N] int64, edits tried, the accepted one included.
         operator: [N] int64, the accepted operator (index into
             operators.OPERATOR_NAMES), -1 for failures and initial genomes.
+        synapses_changed: [N] int64, synapse-matrix entries (over every cell of the grid,
+            as the authors' controlDiff) that differ from the parent's; 0 for body
+            mutations, failures and the phase controller.
     """
 
     kind: Tensor
@@ -75,6 +80,11 @@ class MutationReport:
     success: Tensor
     tries: Tensor
     operator: Tensor
+    synapses_changed: Tensor | None = None
+
+    def __post_init__(self) -> None:
+        if self.synapses_changed is None:
+            object.__setattr__(self, "synapses_changed", torch.zeros_like(self.kind))
 
     @staticmethod
     def initial(n: int, device: torch.device | str = "cpu") -> MutationReport:
@@ -225,14 +235,14 @@ def init_population(generators: list[torch.Generator], per_trial: int, resolutio
     n = len(generators) * per_trial
     nbo = cfg.n_body_outputs
     body = _Rows.empty(n, cfg, nbo)
-    control = _Rows.empty(n, cfg, N_CONTROL_OUTPUTS)
+    control = _Rows.empty(n, cfg, cfg.n_control_outputs)
     inputs = grid_inputs(resolution, device)
     pending = list(range(n))
     for draw in range(cfg.max_init_draws):
         nets = _draw_networks(pending, per_trial, generators, nbo, cfg)
         if draw == 0:
-            for i, net in _draw_networks(pending, per_trial, generators, N_CONTROL_OUTPUTS,
-                                         cfg).items():
+            for i, net in _draw_networks(pending, per_trial, generators,
+                                         cfg.n_control_outputs, cfg).items():
                 control.put(i, net)
         cand = _Rows.from_nets([nets[i] for i in pending], cfg, nbo)
         out = evaluate(cand.to_cppn(device), inputs, nbo)
@@ -274,22 +284,28 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
     nbo = cfg.n_body_outputs
     p_body = evaluate(parents.body, inputs, nbo)
     p_material = material_from_outputs(p_body, resolution).flatten(1)  # [N, G]
-    p_control = evaluate(parents.control, inputs, N_CONTROL_OUTPUTS)  # [N, 2, G]
-    p_phase = p_control[:, 0]
-    p_freq = frequency_from_outputs(p_control, cfg.frequency_base, cfg.frequency_gain)
-    p_muscle = p_material == MUSCLE
+    neural = cfg.controller == "neural"
+    p_control = evaluate(parents.control, inputs, cfg.n_control_outputs)  # [N, 2 | 32, G]
+    if neural:
+        p_synapses = synapses_from_outputs(p_control, resolution).flatten(1, 3)  # [N, G, 16]
+        p_present = p_material > 0
+    else:
+        p_phase = p_control[:, 0]
+        p_freq = frequency_from_outputs(p_control, cfg.frequency_base, cfg.frequency_gain)
+        p_muscle = p_material == MUSCLE
 
     is_body: list[bool] = []
     for g in generators:  # which network each child mutates
         is_body += [u < cfg.body_probability for u in _uniform(g, (per_trial,))]
     rows = {True: _Rows.from_cppn(parents.body, nbo),
-            False: _Rows.from_cppn(parents.control, N_CONTROL_OUTPUTS)}
+            False: _Rows.from_cppn(parents.control, cfg.n_control_outputs)}
     children = {True: _Rows.from_cppn(parents.body, nbo),
-                False: _Rows.from_cppn(parents.control, N_CONTROL_OUTPUTS)}
+                False: _Rows.from_cppn(parents.control, cfg.n_control_outputs)}
     originals = [rows[is_body[i]].get(i) for i in range(n)]
     tries = [0] * n
     success = [False] * n
     changed = [0] * n
+    synapses_changed = [0] * n
     operator = [-1] * n
     pending = list(range(n))
     spent = 0  # tries made by every still-pending child
@@ -311,7 +327,7 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
                     op = choose_operator(u[0], cfg)
                     if OPERATORS[op](net, u[1], u[2], z, cfg):
                         cand[is_body[i]].append((i, j, net, op))
-        first: dict[int, tuple[int, HostNet, int, int]] = {}  # child -> earliest success
+        first: dict[int, tuple[int, HostNet, int, int, int]] = {}  # child -> earliest success
         for body_kind, items in cand.items():
             if not items:
                 continue
@@ -323,21 +339,31 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
                 diff = (material.flatten(1) != p_material[idx]).sum(1)
                 viable = is_viable(material, min_filled=cfg.min_filled, min_muscle=cfg.min_muscle)
                 ok = viable & (diff >= cfg.min_voxels_changed)
+                entries = torch.zeros_like(idx)
+            elif neural:
+                out = evaluate(nets, inputs, cfg.n_control_outputs)
+                new = synapses_from_outputs(out, resolution).flatten(1, 3) != p_synapses[idx]
+                ok = (new & p_present[idx, :, None]).flatten(1).any(1)  # some voxel's
+                entries = new.flatten(1).sum(1)  # [M], over every cell
+                diff = torch.zeros_like(idx)
             else:
                 out = evaluate(nets, inputs, N_CONTROL_OUTPUTS)
                 freq = frequency_from_outputs(out, cfg.frequency_base, cfg.frequency_gain)
                 moved = ((out[:, 0] != p_phase[idx]) & p_muscle[idx]).any(1)
                 ok = moved | (freq != p_freq[idx])
                 diff = torch.zeros_like(idx)
-            for (i, j, net, op), good, dv in zip(items, ok.tolist(), diff.tolist(), strict=True):
+                entries = torch.zeros_like(idx)
+            for (i, j, net, op), good, dv, de in zip(items, ok.tolist(), diff.tolist(),
+                                                     entries.tolist(), strict=True):
                 if good and (i not in first or j < first[i][0]):
-                    first[i] = (j, net, op, dv)
+                    first[i] = (j, net, op, dv, de)
         for i in pending:
             if i in first:
-                j, net, op, dv = first[i]
+                j, net, op, dv, de = first[i]
                 children[is_body[i]].put(i, net)
                 tries[i] = spent + j + 1
                 success[i], changed[i], operator[i] = True, dv, op
+                synapses_changed[i] = de
             else:
                 tries[i] = spent + k
         spent += k
@@ -352,5 +378,6 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
         success=tensor(success, torch.bool),
         tries=tensor(tries, torch.long),
         operator=tensor(operator, torch.long),
+        synapses_changed=tensor(synapses_changed, torch.long),
     )
     return Genomes(children[True].to_cppn(dev), children[False].to_cppn(dev)), report

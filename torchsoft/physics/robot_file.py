@@ -8,6 +8,9 @@ A robot file is an uncompressed NumPy ``.npz`` archive holding:
     phase      float32/64 [B, X, Y, Z]  actuation phase, cycles
     frequency  float32/64 [B]          actuation frequency, Hz
     fixed      bool     [B, X, Y, Z]  optional, voxels clamped in place
+    synapses   int8     [B, X, Y, Z, 16]  optional, the closed-loop controller's synapse
+                                      matrix (-1, 0, +1; torchsoft.control.neural); a
+                                      file without it holds phase-offset robots
     metadata   str      optional JSON object (e.g. recorded fitness, generation, seed)
 
 It can be read without torchsoft: ``numpy.load(path)``.
@@ -47,6 +50,8 @@ def save_robots(path: str | os.PathLike, robots: Robots,
     }
     if robots.fixed is not None:
         arrays["fixed"] = robots.fixed.detach().cpu().numpy()
+    if robots.synapses is not None:  # entries -1, 0, +1: exact in int8
+        arrays["synapses"] = robots.synapses.detach().cpu().numpy().astype(np.int8)
     if metadata is not None:
         arrays["metadata"] = np.array(json.dumps(metadata))
     return write_atomically(path, lambda f: np.savez(f, **arrays))
@@ -84,11 +89,13 @@ def load_robots_with_metadata(
         if key not in fields:
             raise ValueError(f"robot file: {str(path)!r} has no array {key!r}; {HOLDS}")
     fixed = fields.get("fixed")
+    synapses = fields.get("synapses")
     robots = Robots(
         material=torch.from_numpy(fields["material"].astype(np.int64)),
         phase=torch.from_numpy(np.asarray(fields["phase"])),
         frequency=torch.from_numpy(np.asarray(fields["frequency"])),
         fixed=None if fixed is None else torch.from_numpy(fixed.astype(bool)),
+        synapses=None if synapses is None else torch.from_numpy(synapses.astype(np.float32)),
     ).to(device)
     metadata = json.loads(str(fields["metadata"])) if "metadata" in fields else {}
     return robots, metadata

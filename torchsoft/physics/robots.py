@@ -2,7 +2,9 @@
 
 A robot is a grid of material codes (0 empty, 1 passive tissue, 2 muscle, 3 hard),
 a per-cell actuation phase in cycles, one actuation frequency in Hz, and an optional
-mask of voxels clamped in place. Grid cell (i, j, k) has its centre at
+mask of voxels clamped in place. A robot with a closed-loop controller (controller
+``neural``, torchsoft.control.neural) carries a synapse matrix per cell instead of using
+its phases; the frequency is then its CPG's. Grid cell (i, j, k) has its centre at
 ((i+.5)L, (j+.5)L, (k+.5)L) before the body is lowered onto the floor.
 """
 
@@ -12,6 +14,7 @@ import dataclasses
 
 import torch
 
+from torchsoft.control.neural import N_SYNAPSES
 from torchsoft.types import HARD, MATERIAL_CODES, MUSCLE, Tensor
 
 ALLOWED_DEVICES = "'cpu', 'cuda', 'cuda:N'"
@@ -45,12 +48,16 @@ class Robots:
         phase: [B, X, Y, Z] float, actuation phase offset in cycles.
         frequency: [B] float, actuation frequency in Hz, > 0.
         fixed: [B, X, Y, Z] bool or None, voxels clamped in place.
+        synapses: [B, X, Y, Z, 16] float, entries -1, 0 or +1, or None: each voxel's
+            network weights (torchsoft.control.neural); None for the phase controller.
+            A batch is all of one kind.
     """
 
     material: Tensor
     phase: Tensor
     frequency: Tensor
     fixed: Tensor | None = None
+    synapses: Tensor | None = None
 
     def __post_init__(self) -> None:
         m, p, f, fx = self.material, self.phase, self.frequency, self.fixed
@@ -86,7 +93,15 @@ class Robots:
         if fx is not None:
             if not isinstance(fx, torch.Tensor) or fx.shape != m.shape or fx.dtype != torch.bool:
                 raise ValueError(f"fixed: expected a bool tensor of shape {list(m.shape)} or None")
-        for name, value in (("phase", p), ("frequency", f), ("fixed", fx)):
+        w = self.synapses
+        if w is not None:
+            if not isinstance(w, torch.Tensor) or w.shape != (*m.shape, N_SYNAPSES) \
+                    or not w.dtype.is_floating_point:
+                raise ValueError(f"synapses: expected a float tensor of shape "
+                                 f"{[*m.shape, N_SYNAPSES]} or None")
+            if not bool(((w == -1) | (w == 0) | (w == 1)).all()):
+                raise ValueError("synapses: every entry must be -1, 0 or +1")
+        for name, value in (("phase", p), ("frequency", f), ("fixed", fx), ("synapses", w)):
             if value is not None and value.device != m.device:
                 raise ValueError(f"{name}: on {value.device}, but material is on {m.device}")
 
@@ -113,6 +128,11 @@ class Robots:
         return (self.material == HARD).flatten(1).any(1)
 
     @property
+    def controller(self) -> str:
+        """'neural' when the robots carry synapses, else 'phase'."""
+        return "phase" if self.synapses is None else "neural"
+
+    @property
     def muscle(self) -> Tensor:
         """[B, X, Y, Z] bool."""
         return self.material == MUSCLE
@@ -124,6 +144,7 @@ class Robots:
             phase=self.phase.to(dev),
             frequency=self.frequency.to(dev),
             fixed=None if self.fixed is None else self.fixed.to(dev),
+            synapses=None if self.synapses is None else self.synapses.to(dev),
         )
 
     def __getitem__(self, index) -> Robots:
@@ -135,6 +156,7 @@ class Robots:
             phase=self.phase[index],
             frequency=self.frequency[index],
             fixed=None if self.fixed is None else self.fixed[index],
+            synapses=None if self.synapses is None else self.synapses[index],
         )
 
     def __len__(self) -> int:
@@ -148,6 +170,10 @@ class Robots:
         grids = {r.grid for r in parts}
         if len(grids) != 1:
             raise ValueError(f"Robots.cat: all batches must share one grid, got {sorted(grids)}")
+        kinds = {r.controller for r in parts}
+        if len(kinds) != 1:
+            raise ValueError("Robots.cat: all batches must have one controller kind (all with "
+                             "synapses or none), got phase and neural")
         any_fixed = any(r.fixed is not None for r in parts)
         fixed = None
         if any_fixed:
@@ -160,4 +186,6 @@ class Robots:
             phase=torch.cat([r.phase for r in parts]),
             frequency=torch.cat([r.frequency for r in parts]),
             fixed=fixed,
+            synapses=None if parts[0].synapses is None
+            else torch.cat([r.synapses for r in parts]),
         )

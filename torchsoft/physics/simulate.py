@@ -36,6 +36,10 @@ class Trace:
         nodes: [F, B, NX, NY, NZ, 3] corner-node positions, metres; the lattice's, None
             for the beam model.
         model: the physics model that made it, 'beam' or 'lattice'.
+        outputs: [F, B, X, Y, Z] float64 the voxels' network outputs (controller
+            ``neural``, beam model), None otherwise.
+        touch: [F, B, X, Y, Z] float64 their touch sensors at the last network update
+            (+1 on the floor, -1 off it, 0 before the first update), or None.
     """
 
     time: Tensor
@@ -44,6 +48,8 @@ class Trace:
     orientations: Tensor | None = None
     nodes: Tensor | None = None
     model: str = "beam"
+    outputs: Tensor | None = None
+    touch: Tensor | None = None
 
     def voxel_centers(self) -> Tensor:
         """[F, B, X, Y, Z, 3] voxel centres, NaN where empty."""
@@ -115,7 +121,9 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
 
         trace = Trace(time=out["time"], present=robots.present,
                       positions=frames_of("positions"), orientations=frames_of("orientations"),
-                      nodes=frames_of("nodes"), model=cfg.model)
+                      nodes=frames_of("nodes"), model=cfg.model,
+                      outputs=_scalar_frames(frames_of("outputs")),
+                      touch=_scalar_frames(frames_of("touch")))
     return SimResult(
         fitness=out["fitness"],
         displacement=out["displacement"].T,
@@ -125,6 +133,11 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
         steps=out["steps"],
         trace=trace,
     )
+
+
+def _scalar_frames(frames: Tensor | None) -> Tensor | None:
+    """[F, B, X, Y, Z, 1] -> [F, B, X, Y, Z] (a per-voxel scalar's frames)."""
+    return None if frames is None else frames[..., 0]
 
 
 def resolve_backend(cfg: SimConfig) -> str:

@@ -14,16 +14,22 @@ Mapping (docs/voxelyze.md, "VXA export"):
     settle_time + cycles/f          StopCondition (type 2, sim time) StopConditionValue
     settle_time                     StopCondition/InitCmTime (fitness measured from here)
     gravity (0, 0, gz), floor       Environment/Gravity GravEnabled, GravAcc, FloorEnabled
-    amplitude, frequency            Thermal TempAmp = amplitude / CTE, TempPeriod = 1/f
+    amplitude, frequency            Thermal TempAmp = TempBase + amplitude / CTE (VX1 reads
+                                    TempAmp as a temperature: its amplitude is TempAmp -
+                                    TempBase), TempPeriod = 1/f
     voxel_size                      VXC/Lattice/Lattice_Dim
     youngs_modulus, hard_modulus,   Palette materials 1 Passive_Soft, 2 Passive_Hard,
     density, poisson_ratio, friction  3 Active_+ (CTE +0.01), 4 Active_-, 5 Aperture
     material 1 / 2 / 3              digit 1 / 3 / 2 (passive / muscle / hard)
     phase                           VXC/Structure/PhaseOffset, cycles
+    synapses (controller neural)    VXC/Structure/numSynapses 16 and SynapseWeights (in
+                                    place of PhaseOffset), for voxcad-code-2014_neuralNet
     fixed                           one fully fixed box region per fixed voxel
 
 Layers: one ``<Layer>`` per z, cells in x-fastest then y order (index x + X*y); the
-PhaseOffset layers list every cell the same way, comma separated. Empty bottom layers are
+PhaseOffset layers list every cell the same way, comma separated; SynapseWeights layers
+list every cell's 16 weights in turn (the simulator's indices), as the authors' writer
+of cppn/mainSoftbotTwoNetworks_neuralNet.py does. Empty bottom layers are
 dropped so that the lowest voxel starts on the floor, as in torchsoft.
 """
 
@@ -40,7 +46,7 @@ from torchsoft.durable import write_atomically
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 
-CTE_MUSCLE = 0.01  # the authors' Active_+ CTE; TempAmp is chosen so CTE*TempAmp = amplitude
+CTE_MUSCLE = 0.01  # the authors' Active_+ CTE; CTE (TempAmp - TempBase) = amplitude
 TEMP_BASE = 25.0
 DIGIT = {0: "0", 1: "1", 2: "3", 3: "2"}  # torchsoft material code -> VXA palette ID
 
@@ -74,8 +80,10 @@ def save_vxa(path: str | os.PathLike, robots: Robots, cfg: SimConfig | None = No
     k0 = int(np.nonzero(material.any(axis=(0, 1)))[0][0])  # lowest occupied layer
     material, phase = material[:, :, k0:], phase[:, :, k0:]
     fixed = None if fixed is None else fixed[:, :, k0:]
+    synapses = (None if robots.synapses is None
+                else robots.synapses[i, :, :, k0:].detach().cpu().double().numpy())
     frequency = float(robots.frequency[i])
-    text = _document(cfg, material, phase, fixed, frequency, gz, fitness_file)
+    text = _document(cfg, material, phase, fixed, frequency, gz, fitness_file, synapses)
     return write_atomically(Path(path), lambda f: f.write(text.encode("iso-8859-1")))
 
 
@@ -98,12 +106,20 @@ def _vertical_gravity(cfg: SimConfig) -> float:
     return gz
 
 
+def temp_amp(amplitude: float) -> float:
+    """The VXA TempAmp of a muscle size amplitude: VX1 (VX_Environment) sets its temperature
+    amplitude to TempAmp - TempBase when the file has no TempAmplitude, so the paper's
+    +-14% is TempAmp 39 at TempBase 25, as the authors' files say."""
+    return TEMP_BASE + amplitude / CTE_MUSCLE
+
+
 def _num(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else "0"
 
 
 def _document(cfg: SimConfig, material: np.ndarray, phase: np.ndarray,
-              fixed: np.ndarray | None, frequency: float, gz: float, fitness_file: str) -> str:
+              fixed: np.ndarray | None, frequency: float, gz: float, fitness_file: str,
+              synapses: np.ndarray | None = None) -> str:
     nx, ny, nz = material.shape
     self_collision, poisson = cfg.self_collision, cfg.poisson_ratio
     duration = cfg.settle_time + cfg.cycles / frequency
@@ -124,7 +140,7 @@ def _document(cfg: SimConfig, material: np.ndarray, phase: np.ndarray,
     out += _fixed_regions(fixed)
     out += [_block("Gravity", GravEnabled=int(gz != 0), GravAcc=_num(gz),
                    FloorEnabled=int(cfg.floor), FloorSlope=_num(0.0)),
-            _block("Thermal", TempEnabled=1, TempAmp=_num(cfg.amplitude / CTE_MUSCLE),
+            _block("Thermal", TempEnabled=1, TempAmp=_num(temp_amp(cfg.amplitude)),
                    TempBase=_num(TEMP_BASE), VaryTempEnabled=1, TempPeriod=_num(1.0 / frequency)),
             "</Environment>", '<VXC Version="0.93">',
             _block("Lattice", Lattice_Dim=_num(cfg.voxel_size), X_Dim_Adj=1, Y_Dim_Adj=1,
@@ -141,16 +157,34 @@ def _document(cfg: SimConfig, material: np.ndarray, phase: np.ndarray,
         out.append(_material(cfg, mid, name, rgb, modulus, cte, poisson))
     out += ["</Palette>", '<Structure Compression="ASCII_READABLE">',
             f"<X_Voxels>{nx}</X_Voxels>", f"<Y_Voxels>{ny}</Y_Voxels>",
-            f"<Z_Voxels>{nz}</Z_Voxels>", "<Data>"]
+            f"<Z_Voxels>{nz}</Z_Voxels>"]
+    if synapses is not None:
+        out.append(f"<numSynapses>{synapses.shape[-1]}</numSynapses>")
+    out.append("<Data>")
     for k in range(nz):  # x fastest, then y: the cell index is x + X*y
         digits = "".join(DIGIT[int(c)] for c in material[:, :, k].T.reshape(-1))
         out.append(f"<Layer><![CDATA[{digits}]]></Layer>")
-    out += ["</Data>", "<PhaseOffset>"]
-    for k in range(nz):
-        values = "".join(f"{_num(v)}, " for v in phase[:, :, k].T.reshape(-1))
-        out.append(f"<Layer><![CDATA[{values}]]></Layer>")
-    out += ["</PhaseOffset>", "</Structure>", "</VXC>", "</VXA>", ""]
+    out.append("</Data>")
+    if synapses is not None:
+        out += _synapse_layers(synapses)
+    else:
+        out.append("<PhaseOffset>")
+        for k in range(nz):
+            values = "".join(f"{_num(v)}, " for v in phase[:, :, k].T.reshape(-1))
+            out.append(f"<Layer><![CDATA[{values}]]></Layer>")
+        out.append("</PhaseOffset>")
+    out += ["</Structure>", "</VXC>", "</VXA>", ""]
     return "\n".join(out)
+
+
+def _synapse_layers(synapses: np.ndarray) -> list[str]:
+    """SynapseWeights: per z layer, every cell (x fastest, then y) with its weights."""
+    out = ["<SynapseWeights>"]
+    for k in range(synapses.shape[2]):
+        cells = synapses[:, :, k].transpose(1, 0, 2).reshape(-1)  # [Y * X * 16]
+        out.append(f"<Layer><![CDATA[{''.join(f'{_num(v)}, ' for v in cells)}]]></Layer>")
+    out.append("</SynapseWeights>")
+    return out
 
 
 def _block(tag: str, **fields: object) -> str:
