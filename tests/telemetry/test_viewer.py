@@ -68,3 +68,50 @@ def test_web_viewer_refuses_a_port_in_use():
         s.listen()
         with pytest.raises(ValueError, match="log.viewer: port"):
             viewer.WebViewer(s.getsockname()[1], free_port())
+
+
+CHILD = """
+import sys, time
+from pathlib import Path
+import rerun.blueprint as rrb
+from torchsoft.telemetry import viewer
+grpc, web = int(sys.argv[1]), int(sys.argv[2])
+viewer.open_streams([Path(sys.argv[3])], ["a"], rrb.Blueprint(), "web", ports=(grpc, web))
+print("pid", viewer._web.process.pid, flush=True)
+time.sleep(600)  # a long run, ended by the test's signal
+"""
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by init, does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+@pytest.mark.skipif(RERUN is None or not Path("/proc/net/tcp").exists(),
+                    reason="needs the rerun CLI and Linux's /proc")
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGKILL"])
+def test_web_viewer_stops_when_the_run_is_killed(tmp_path, sig):
+    """SIGTERM and SIGHUP end Python without atexit, SIGKILL without anything: the
+    server (in its own session, so the terminal's SIGHUP misses it) must stop anyway."""
+    import signal
+    import subprocess
+
+    grpc, web = free_port(), free_port()
+    run = subprocess.Popen([sys.executable, "-c", CHILD, str(grpc), str(web),
+                            str(tmp_path / "a.rrd")], stdout=subprocess.PIPE, text=True)
+    try:
+        server = int(next(line for line in run.stdout if line.startswith("pid")).split()[1])
+        assert alive(server) and listening(web)
+        run.send_signal(getattr(signal, sig))
+        assert run.wait(30) == -getattr(signal, sig)  # the run still dies of its signal
+        end = time.monotonic() + 15
+        while (alive(server) or listening(grpc) or listening(web)) and time.monotonic() < end:
+            time.sleep(0.2)
+        assert not alive(server), f"the viewer (pid {server}) outlived a {sig}"
+        assert not listening(grpc) and not listening(web)
+    finally:
+        run.kill()
+        run.wait()

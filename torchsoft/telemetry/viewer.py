@@ -5,12 +5,21 @@
 * ``web``: also stream to a web viewer served on 127.0.0.1 by the rerun CLI, and log the
   URL to open. The server is a child process, so it can outlive the run's streams:
   :func:`hold_web_viewer` keeps it up after the run until Ctrl-C (on a terminal) or says
-  that it stops; it is stopped when Python exits.
+  that it stops.
+
+The server must not outlive the run however it ends, or the next run finds its ports
+taken. It is stopped at exit (a normal end, an error, Ctrl-C), by SIGTERM and SIGHUP
+(which end Python without running ``atexit``: the handlers stop the server, then let the
+signal do what it would have done), and on Linux by the kernel when the run dies of
+SIGKILL (``PR_SET_PDEATHSIG`` on the viewer binary, started directly, not through the
+``rerun`` wrapper script that would survive it).
 """
 
 from __future__ import annotations
 
 import atexit
+import ctypes
+import importlib.util
 import logging
 import os
 import shutil
@@ -18,6 +27,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -31,14 +41,15 @@ VIEWERS = ("none", "spawn", "web")
 GRPC_PORT = 9876
 WEB_PORT = 9090
 HOST = "127.0.0.1"
+# Signals that end the run without atexit; SIGINT raises KeyboardInterrupt, which does.
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 class WebViewer:
     """The rerun CLI serving the web viewer and a gRPC proxy on 127.0.0.1."""
 
     def __init__(self, grpc_port: int = GRPC_PORT, web_port: int = WEB_PORT) -> None:
-        rerun = (shutil.which("rerun", path=str(Path(sys.executable).parent))
-                 or shutil.which("rerun"))
+        rerun = rerun_binary()
         if rerun is None:
             raise ValueError("log.viewer: 'web' needs the rerun CLI (from rerun-sdk) on the PATH")
         for port in (grpc_port, web_port):
@@ -50,8 +61,10 @@ class WebViewer:
         self.process = subprocess.Popen(
             [rerun, "--serve-web", "--bind", HOST, "--port", str(grpc_port),
              "--web-viewer-port", str(web_port)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+            preexec_fn=_die_with_parent)
         atexit.register(self.stop)
+        self._handlers = _stop_on_signals(self.stop)
         end = time.monotonic() + 30
         while True:
             try:
@@ -69,6 +82,56 @@ class WebViewer:
 
     def stop(self) -> None:
         stop_process_group(self.process)
+        for sig, previous in self._handlers.items():  # ours go with the server
+            signal.signal(sig, previous)
+        self._handlers = {}
+
+
+def rerun_binary() -> str | None:
+    """The rerun viewer binary itself, else the ``rerun`` command on the PATH.
+
+    The ``rerun`` command of rerun-sdk is a Python script that runs the binary bundled in
+    ``rerun_cli`` as its child; started directly, the binary is the process we signal.
+    """
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin is not None:
+        binary = Path(spec.origin).parent / "rerun"
+        if binary.is_file() and os.access(binary, os.X_OK):
+            return str(binary)
+    return shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: ask Linux for SIGTERM when the run dies (SIGKILL too)."""
+    if sys.platform.startswith("linux"):
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM))
+
+
+def _stop_on_signals(stop) -> dict:
+    """Run ``stop`` on SIGTERM and SIGHUP, then the signal's previous handler (or its
+    default action, re-raised). Returns the previous handlers. Signals that were ignored
+    (``nohup``) stay ignored: the run goes on, and so does its viewer. Python lets only
+    the main thread set handlers; elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for sig in STOP_SIGNALS:
+        before = signal.getsignal(sig)
+        if before == signal.SIG_IGN or before is None:
+            continue
+
+        def handler(signum, frame, before=before):
+            stop()
+            if callable(before):
+                before(signum, frame)
+            else:
+                signal.signal(signum, signal.SIG_DFL)
+                os.kill(os.getpid(), signum)
+
+        signal.signal(sig, handler)
+        previous[sig] = before
+    return previous
 
 
 def stop_process_group(process: subprocess.Popen) -> None:
