@@ -41,8 +41,9 @@ log:
 hydra:
   job:
     chdir: false
-  run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${protection}-s${seed}
+  output_subdir: null      # scripts/evolve.py writes .hydra/ once a launch is accepted
+  run:  # treatments_name: protection, or the treatments' labels (scripts/evolve.py)
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${treatments_name:${protection},${threshold},${treatments}}-s${seed}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${protection}-s${seed}-r${resolution}-t${threshold}
+    subdir: ${treatments_name:${protection},${threshold},${treatments}}-s${seed}-r${resolution}-t${threshold}

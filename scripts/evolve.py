@@ -9,7 +9,8 @@ This file is a thin edge: it registers the structured config (the plain dataclas
 ``torchsoft.evolution.settings``), turns the composed config into ``EvolveSettings`` and
 calls ``torchsoft.evolution.run.run_evolution`` in the Hydra output directory.
 User errors (a bad or misspelt key, an unreadable checkpoint) exit with status 2 and one
-line, and a launch rejected so leaves no run directory behind. A run in which no new
+line; a launch rejected so leaves no run directory behind, and a refused relaunch leaves
+its run's directory (``.hydra/`` included) as it was. A run in which no new
 robot can be scored for several generations stops with status 1; Ctrl-C stops with
 status 130 and one line saying how to resume.
 """
@@ -19,10 +20,12 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import logging
+import math
 import os
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 import hydra
 from hydra.core.config_store import ConfigStore
@@ -44,6 +47,23 @@ from torchsoft.evolution.stops import Interrupted, RunFailed
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
 ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
 log = logging.getLogger("torchsoft.evolution")
+
+
+def treatments_name(protection: str, threshold: float, treatments: Any) -> str:
+    """The treatment part of a run directory's name (conf/config.yaml): ``protection``, or
+    the labels of ``treatments`` joined by ``+`` (``none+morph-t0``) when it is set."""
+    entries = OmegaConf.to_container(treatments) if OmegaConf.is_config(treatments) \
+        else treatments
+    if not entries:
+        return str(protection)
+    try:
+        return "+".join(t.label for t in treatments_of(
+            EvolveSettings(protection=protection, threshold=threshold, treatments=entries)))
+    except ValueError:
+        return "treatments"  # refused with the reason once the run starts
+
+
+OmegaConf.register_new_resolver("treatments_name", treatments_name, replace=True)
 
 
 def to_settings(cfg: DictConfig) -> EvolveSettings:
@@ -119,9 +139,43 @@ def ignored_threshold(s: EvolveSettings) -> str | None:
 
 
 def remove_unused_run_dir(run_dir: Path, job_name: str) -> None:
-    """Delete a run directory that holds only what Hydra wrote for this rejected launch."""
-    if run_dir.is_dir() and {p.name for p in run_dir.iterdir()} <= {".hydra", f"{job_name}.log"}:
+    """Undo what this rejected launch wrote: a run directory that holds only that (Hydra's
+    log, empty until the launch is accepted, and .hydra/), and the folders above it that
+    it leaves empty, up to the working directory; a run it refused keeps its files."""
+    log_file = run_dir / f"{job_name}.log"
+    if log_file.is_file() and log_file.stat().st_size == 0:
+        log_file.unlink()
+    cwd = Path.cwd().resolve()
+    if run_dir.is_dir() and run_dir.resolve() != cwd and \
+            {p.name for p in run_dir.iterdir()} <= {".hydra"}:
         shutil.rmtree(run_dir, ignore_errors=True)
+    for folder in run_dir.resolve().parents:
+        if folder == cwd or cwd not in folder.parents:
+            break
+        try:
+            folder.rmdir()  # only when empty
+        except OSError:
+            break
+
+
+def save_hydra_files(cfg: DictConfig, run_dir: Path) -> None:
+    """Hydra's ``.hydra/`` files (config, hydra, overrides), written once the launch is
+    accepted; conf/config.yaml turns Hydra's own writing off, since it would rewrite the
+    files of a run whose relaunch is then refused."""
+    hydra_cfg = HydraConfig.instance().cfg
+    out = run_dir / ".hydra"
+    out.mkdir(parents=True, exist_ok=True)
+    for name, node in (("config.yaml", cfg), ("hydra.yaml", hydra_cfg),
+                       ("overrides.yaml", hydra_cfg.hydra.overrides.task)):
+        (out / name).write_text(OmegaConf.to_yaml(node), encoding="utf-8")
+
+
+def where_best(settings: EvolveSettings, best: tuple[float, ...], seeds: tuple[int, ...]) -> str:
+    """``morph-t0.2, trial 3``: the treatment and trial of the best final fitness."""
+    labels = [t.label for t in treatments_of(settings) for _ in range(settings.trials)]
+    finite = [b if b == b else -math.inf for b in best]  # NaN: no valid survivor
+    i = finite.index(max(finite))
+    return f"{labels[i]}, trial {seeds[i]}"
 
 
 def interrupted(err: KeyboardInterrupt, run_dir: Path, checkpoint_every: int) -> str:
@@ -164,12 +218,20 @@ def _threads(cfg: DictConfig) -> int:
 def main(cfg: DictConfig) -> float:
     import torch
 
-    from torchsoft.evolution.run import run_evolution
+    from torchsoft.evolution.run import check_launch, run_evolution
 
-    torch.set_num_threads(_threads(cfg))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    try:
+    job_name = HydraConfig.get().job.name
+    try:  # a refused launch leaves the run directory as it was, and says so before any log
         settings = to_settings(cfg)
+        check_launch(settings, run_dir)
+    except ValueError as err:
+        remove_unused_run_dir(run_dir, job_name)
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    save_hydra_files(cfg, run_dir)
+    torch.set_num_threads(_threads(cfg))
+    try:
         treatments = ", ".join(t.label for t in treatments_of(settings))
         log.info("run dir %s, treatments %s, seeds %d..%d each, torch threads %d", run_dir,
                  treatments, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
@@ -177,7 +239,7 @@ def main(cfg: DictConfig) -> float:
             log.warning(note)
         summary = run_evolution(settings, run_dir)
     except ValueError as err:
-        remove_unused_run_dir(run_dir, HydraConfig.get().job.name)
+        remove_unused_run_dir(run_dir, job_name)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     except RunFailed as err:
@@ -187,8 +249,9 @@ def main(cfg: DictConfig) -> float:
         print(interrupted(err, run_dir, cfg.checkpoint_every), file=sys.stderr)
         sys.exit(130)
     best = max(summary.best)
-    log.info("done: %s  best fitness %.4g  (%d evaluations, %.1fs, %.0f%% in physics)",
-             run_dir, best, summary.evaluations, summary.seconds,
+    log.info("done: %s  best fitness %.4g (%s)  (%d evaluations, %.1fs, %.0f%% in physics)",
+             run_dir, best, where_best(settings, summary.best, summary.seeds),
+             summary.evaluations, summary.seconds,
              100 * summary.physics_seconds / max(summary.seconds, 1e-9))
     if cfg.log.viewer == "web":
         from torchsoft.telemetry import hold_web_viewer

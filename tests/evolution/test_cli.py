@@ -164,6 +164,52 @@ def test_run_writes_every_output(tmp_path):
     assert "generation 2/2" in res.stdout + res.stderr  # plain progress lines off a TTY
 
 
+def _files(folder):
+    return {p.relative_to(folder): (p.read_bytes(), p.stat().st_mtime_ns)
+            for p in folder.rglob("*") if p.is_file()}
+
+
+def test_a_refused_relaunch_changes_nothing_in_the_run_dir(tmp_path):
+    run_dir = tmp_path / "run"
+    assert evolve(*TINY, "log.rerun=false", f"hydra.run.dir={run_dir}").returncode == 0
+    before = _files(run_dir)
+    assert Path(".hydra/overrides.yaml") in before
+    res = evolve(*TINY, "log.rerun=false", "sim.cycles=2", f"hydra.run.dir={run_dir}")
+    assert res.returncode == 2 and "error: sim.cycles: the checkpoint" in res.stderr, res.stderr
+    assert _files(run_dir) == before
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("population=0", "error: population: must be an int >= 1"),
+    ("threads=-1", "error: threads: must be an int >= 0, got -1"),
+    ("sim.cycles=0", "error: sim.cycles: must be > 0 to evolve"),
+])
+def test_a_rejected_launch_names_no_run_dir_and_leaves_no_folders(tmp_path, override, message):
+    res = evolve(*TINY, override, cwd=tmp_path)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [res.stderr.strip()] and \
+        res.stderr.startswith(message), res.stderr
+    assert "run dir" not in res.stdout + res.stderr
+    assert list(tmp_path.iterdir()) == []  # no outputs/<date>/ left behind
+
+
+def test_a_multi_treatment_run_is_named_by_its_treatments_and_says_where_its_best_is(tmp_path):
+    import numpy as np
+
+    res = evolve(*TINY, "treatments=[none,morph]", "trials=2", "log.rerun=false", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    (run_dir,) = tmp_path.glob("outputs/*/*")
+    assert run_dir.name.endswith("-none+morph-t0-s1"), run_dir.name
+    final = {}
+    for label in ("none", "morph-t0"):
+        for seed in (1, 2):
+            with np.load(run_dir / "champions" / f"{label}-trial-{seed}-final.npz") as z:
+                final[f"{label}, trial {seed}"] = json.loads(str(z["metadata"]))["fitness"]
+    best = max(final, key=final.get)
+    done = [line for line in (res.stdout + res.stderr).splitlines() if "] - done: " in line]
+    assert len(done) == 1 and f"best fitness {final[best]:.4g} ({best})" in done[0], done
+
+
 def test_multirun_2x2_with_the_basic_launcher(tmp_path):
     res = evolve("-m", "seed=1,2", "protection=none,morph", *TINY, "log.rerun=false",
                  f"hydra.sweep.dir={tmp_path}")

@@ -103,6 +103,9 @@ def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
         sim = ts.SimConfig(**{**s.sim, "device": s.device})
     except ValueError as err:
         raise ValueError(f"sim.{err}") from err
+    if sim.cycles == 0:  # no actuation: every robot scores 0 and selection is blind
+        raise ValueError("sim.cycles: must be > 0 to evolve (with 0 actuation cycles every "
+                         "fitness is 0), got 0")
     per_trial = [t for t in s.treatments for _ in range(s.trials)]
     rules = Rules(protections=tuple(t.protection for t in per_trial),
                   thresholds=tuple(t.threshold for t in per_trial), resolution=s.resolution,
@@ -201,6 +204,43 @@ def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, names,
         )
 
 
+def _resumable(s: EvolveSettings, identity: dict, run_dir: Path) -> dict | None:
+    """The checkpoint in ``run_dir`` (None when there is none), which this launch resumes.
+
+    Raises:
+        ValueError: it is unreadable, or made with other settings (naming the first key
+            that differs), or already past ``s.generations``.
+    """
+    ckpt = load_checkpoint(run_dir)
+    if ckpt is None:
+        return None
+    old = json.loads(ckpt["identity"])
+    if isinstance(old.get("sim"), dict):  # fields it predates ran as they were then
+        old["sim"] = recorded_settings(old["sim"])
+    if "genome" in old:
+        old["genome"] = json.loads(json.dumps(_recorded_genome(old["genome"])))
+    for key, value in _flat(json.loads(json.dumps(identity, default=list))).items():
+        was = _flat(old).get(key)
+        if was != value:
+            raise ValueError(
+                f"{key}: the checkpoint in {str(run_dir)!r} was made with "
+                f"{key}={was!r}, not {value!r}; relaunch with the same settings "
+                "or choose another hydra.run.dir")
+    if ckpt["generation"] > s.generations:
+        raise ValueError(f"generations: the run in {str(run_dir)!r} is already at generation "
+                         f"{ckpt['generation']} > {s.generations}")
+    return ckpt
+
+
+def check_launch(settings: EvolveSettings, run_dir: str | os.PathLike) -> None:
+    """Raise the ValueError that ``run_evolution(settings, run_dir)`` would raise before
+    its first step (a bad setting, a checkpoint of another run) without writing anything,
+    so that a caller can leave a refused run directory as it was."""
+    s = validate(settings)
+    rules, sim = _build(s)
+    _resumable(s, _identity(s, rules, sim), Path(run_dir))
+
+
 def run_evolution(
     settings: EvolveSettings, run_dir: str | os.PathLike, *, evaluate: Evaluator | None = None
 ) -> RunSummary:
@@ -223,33 +263,17 @@ def run_evolution(
     launch = time.perf_counter()
     s = validate(settings)
     rules, sim = _build(s)
-    evaluate = evaluate or simulate_evaluator(sim)
     run_dir = Path(run_dir)
+    identity = _identity(s, rules, sim)
+    ckpt = _resumable(s, identity, run_dir)  # refused before anything is written
+    evaluate = evaluate or simulate_evaluator(sim)
     run_dir.mkdir(parents=True, exist_ok=True)
     seeds = tuple(seed for _ in s.treatments for seed in range(s.seed, s.seed + s.trials))
     names = trial_names(s)
-    identity = _identity(s, rules, sim)
     # The population (genomes, ages, selection: many small, branchy steps) lives on the
     # CPU; only the physics runs on s.device (sim.device).
 
     _remove_temporaries(run_dir)
-    ckpt = load_checkpoint(run_dir)
-    if ckpt is not None:
-        old = json.loads(ckpt["identity"])
-        if isinstance(old.get("sim"), dict):  # fields it predates ran as they were then
-            old["sim"] = recorded_settings(old["sim"])
-        if "genome" in old:
-            old["genome"] = json.loads(json.dumps(_recorded_genome(old["genome"])))
-        for key, value in _flat(json.loads(json.dumps(identity, default=list))).items():
-            was = _flat(old).get(key)
-            if was != value:
-                raise ValueError(
-                    f"{key}: the checkpoint in {str(run_dir)!r} was made with "
-                    f"{key}={was!r}, not {value!r}; relaunch with the same settings "
-                    "or choose another hydra.run.dir")
-        if ckpt["generation"] > s.generations:
-            raise ValueError(f"generations: the run in {str(run_dir)!r} is already at generation "
-                             f"{ckpt['generation']} > {s.generations}")
     single = s.treatments[0] if len(s.treatments) == 1 else None
     _write_json(run_dir / "run.json", {
         # protection and threshold: the run's one treatment, null in a mixed run.

@@ -194,6 +194,7 @@ def validate(s: EvolveSettings) -> EvolveSettings:
     _int_at_least("generations", s.generations, 0)
     _int_at_least("population", s.population, 1)
     _int_at_least("checkpoint_every", s.checkpoint_every, 1)
+    _int_at_least("threads", s.threads, 0)
     _int_at_least("log.champion_every", s.log.champion_every, 0)
     _int_at_least("log.waterfall_every", s.log.waterfall_every, 0)
     _int_at_least("log.gait_every", s.log.gait_every, 0)
