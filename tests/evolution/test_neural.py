@@ -122,10 +122,41 @@ def test_a_neural_run_resumes_exactly_and_its_champions_replay(tmp_path):
         assert c1[name].keys() == c2[name].keys() and "synapses" in c1[name]
         for key in c1[name]:
             assert np.array_equal(c1[name][key], c2[name][key]), (name, key)
-    control = [m == "control" for m in h1["mutation"]]
-    assert any(control)
+    changed = [c for c, m in zip(h1["synapses_changed"], h1["mutation"], strict=True)
+               if m == "control"]
+    assert changed and all(c > 0 for c in changed)  # the history carries the controlDiff
+    assert all(c == 0 for c, m in zip(h1["synapses_changed"], h1["mutation"], strict=True)
+               if m != "control")
     for path in sorted((whole / "champions").glob("*-final.npz")):
         robots, meta = ts.load_robots_with_metadata(path)
         assert robots.controller == "neural"
         res = ts.simulate(robots, ts.SimConfig(**meta["sim"]))
         assert float(res.fitness[0]) == meta["fitness"]
+
+
+def test_a_checkpoint_and_history_part_from_before_synapses_changed_still_load(tmp_path):
+    import pyarrow as pa
+
+    from torchsoft.evolution.population import Population
+    from torchsoft.telemetry import SCHEMA, HistoryWriter
+
+    gens = [torch.Generator().manual_seed(1)]
+    genomes = init_population(gens, 2, 3, GenomeConfig())
+    z = torch.zeros(1, 2, dtype=torch.long)
+    pop = Population(generation=0, genomes=genomes, ids=z, parent_ids=z, morph=z, kind=z,
+                     voxels_changed=z, birth=z, fitness=z.double(), diverged=z.bool(),
+                     valid=z.bool(), table=MorphologyTable.empty(1))
+    old = pop.state_dict()
+    del old["synapses_changed"]
+    assert torch.equal(Population.from_state_dict(old).synapses_changed, z)
+    writer = HistoryWriter(tmp_path)
+    writer.resume(0)
+    names = [n for n in SCHEMA.names if n != "synapses_changed"]
+    part = {n: ["control" if n in ("mutation", "protection")
+                else False if n in ("diverged", "survived") else 0] for n in names}
+    pq.write_table(pa.table({n: pa.array(part[n], SCHEMA.field(n).type) for n in names}),
+                   tmp_path / "history" / "part-000000.parquet")
+    writer.resume(1)
+    writer.merge()
+    merged = pq.read_table(tmp_path / "history.parquet")
+    assert merged.schema.equals(SCHEMA) and merged["synapses_changed"].to_pylist() == [0]

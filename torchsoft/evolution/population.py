@@ -12,7 +12,8 @@ from torchsoft.types import Tensor
 
 # Per-individual tensor fields, all [T, P].
 FIELDS = ("ids", "parent_ids", "morph", "kind", "voxels_changed", "birth", "fitness",
-          "diverged", "valid")
+          "diverged", "valid", "synapses_changed")
+OPTIONAL = ("synapses_changed",)  # checkpoints before it existed load it as zeros
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +33,8 @@ class Population:
         diverged: [T, P] bool, the simulation blew up.
         valid: [T, P] bool, viable and simulated to a finite fitness.
         table: each trial's shape table (shape -> age at its latest evaluation).
+        synapses_changed: [T, P] int64 synapse entries changed from the parent (controller
+            'neural'; 0 otherwise).
     """
 
     generation: int
@@ -46,6 +49,11 @@ class Population:
     diverged: Tensor
     valid: Tensor
     table: MorphologyTable
+    synapses_changed: Tensor | None = None
+
+    def __post_init__(self) -> None:
+        if self.synapses_changed is None:
+            object.__setattr__(self, "synapses_changed", torch.zeros_like(self.kind))
 
     @property
     def trials(self) -> int:
@@ -78,5 +86,5 @@ class Population:
             generation=int(d["generation"]),
             genomes=Genomes.from_state_dict(d["genomes"]).to(device),
             table=MorphologyTable.from_state_dict(d["table"], device),
-            **{name: d[name].to(device) for name in FIELDS},
+            **{name: d[name].to(device) for name in FIELDS if name in d or name not in OPTIONAL},
         )

@@ -103,6 +103,7 @@ class GenerationRecord:
         seeds: [T] trial seeds.
         protections, thresholds: [T] each trial's treatment.
         ids, parent_ids, morph, kind, voxels_changed, age: [T, M] int64.
+        synapses_changed: [T, M] int64 synapse entries changed (controller 'neural').
         fitness: [T, M] float64.
         diverged, survived: [T, M] bool.
         evaluations: robots simulated in this generation.
@@ -124,6 +125,7 @@ class GenerationRecord:
     survived: Tensor
     evaluations: int
     physics_seconds: float
+    synapses_changed: Tensor | None = None
 
     def columns(self) -> dict[str, np.ndarray]:
         """The history columns (SPEC section 5), one row per individual, trial-major."""
@@ -146,6 +148,8 @@ class GenerationRecord:
             "fitness": flat(self.fitness).astype(np.float64),
             "diverged": flat(self.diverged),
             "survived": flat(self.survived),
+            "synapses_changed": (np.zeros(t * m, np.int64) if self.synapses_changed is None
+                                 else flat(self.synapses_changed)),
         }
 
 
@@ -213,12 +217,12 @@ def generation_step(
     # 3. Ages.
     kind = report.kind.to(device).view(t, p)
     changed = report.voxels_changed.to(device).view(t, p)
+    synapses = report.synapses_changed.to(device).view(t, p)
     birth, table = child_births(
         protection=rules.protections, generation=g, parent_birth=torch.gather(pop.birth, 1, local),
         kind=kind, voxels_changed=changed, morph=morph, table=pop.table,
         min_changed=rules.min_changed,
-        synapses_changed=report.synapses_changed.to(device).view(t, p),
-        min_synapses=rules.min_synapses,
+        synapses_changed=synapses, min_synapses=rules.min_synapses,
     )
     ids = g * p + torch.arange(p, device=device).expand(t, p)  # [T, P], after 0..gP-1
     parent_ids = torch.gather(pop.ids, 1, local)
@@ -227,7 +231,8 @@ def generation_step(
         name: torch.cat([getattr(pop, name), child], 1)
         for name, child in (("ids", ids), ("parent_ids", parent_ids), ("morph", morph),
                             ("kind", kind), ("voxels_changed", changed), ("birth", birth),
-                            ("fitness", fitness), ("diverged", diverged), ("valid", valid))
+                            ("fitness", fitness), ("diverged", diverged), ("valid", valid),
+                            ("synapses_changed", synapses))
     }  # each [T, 2P]
     age = g - pool["birth"]
     keep = select_survivors(pool["fitness"], age, pool["ids"], pool["valid"], survivors=p,
@@ -247,5 +252,6 @@ def generation_step(
         parent_ids=pool["parent_ids"], morph=pool["morph"], kind=pool["kind"],
         voxels_changed=pool["voxels_changed"], age=age, fitness=pool["fitness"],
         diverged=pool["diverged"], survived=survived, evaluations=evals, physics_seconds=seconds,
+        synapses_changed=pool["synapses_changed"],
     )
     return new, record

@@ -34,7 +34,21 @@ SCHEMA = pa.schema([
     ("survived", pa.bool_()),
     ("protection", pa.string()),  # the trial's treatment (a run may hold several)
     ("threshold", pa.float64()),
+    # controller 'neural': synapse entries a controller child changed (0 otherwise)
+    ("synapses_changed", pa.int64()),
 ])
+
+
+OPTIONAL = ("synapses_changed",)  # columns a writer may leave out (zeros)
+
+
+def _conform(table: pa.Table) -> pa.Table:
+    """A part written before a column existed, with that column as zeros."""
+    for field in SCHEMA:
+        if field.name not in table.schema.names:
+            table = table.append_column(field, pa.array(np.zeros(table.num_rows, np.int64),
+                                                        field.type))
+    return table.select(SCHEMA.names)
 
 
 class HistoryWriter:
@@ -90,8 +104,10 @@ class HistoryWriter:
         return [self._part(k) for k in range(self.parts)]
 
     def append(self, columns: dict[str, np.ndarray]) -> None:
-        batch = pa.RecordBatch.from_arrays([pa.array(columns[f.name], f.type) for f in SCHEMA],
-                                           schema=SCHEMA)
+        rows = len(columns["id"])
+        batch = pa.RecordBatch.from_arrays(
+            [pa.array(columns[f.name] if f.name in columns or f.name not in OPTIONAL
+                      else np.zeros(rows, np.int64), f.type) for f in SCHEMA], schema=SCHEMA)
         self._buffer.append(batch)
         self._buffered += batch.num_rows
         if self._buffered >= self.rows_per_group:
@@ -125,7 +141,7 @@ class HistoryWriter:
             for k in range(self.parts):
                 part = pq.ParquetFile(self._part(k))
                 for i in range(part.num_row_groups):
-                    writer.write_table(part.read_row_group(i))
+                    writer.write_table(_conform(part.read_row_group(i)))
         seal(tmp, self.path)
         for k in range(self.parts):
             self._part(k).unlink()
