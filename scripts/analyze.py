@@ -91,16 +91,20 @@ def main(argv: list[str] | None = None) -> int:
 
 def analyze(args: argparse.Namespace) -> int:
     start = time.perf_counter()
-    out = args.out or args.paths[0] / "analysis"
-    out.mkdir(parents=True, exist_ok=True)
-    try:
+    try:  # nothing is written before the paths are read
         runs = [info for d in find_run_dirs(args.paths) for info in read_run_infos(d)]
     except ValueError as err:
-        print(f"analyze: {err}", file=sys.stderr)
+        print(f"error: {err}", file=sys.stderr)
         return 2
+    out = args.out or args.paths[0] / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
     summaries = summarize_runs(runs, waterfall_seed=args.waterfall_trial)
     print(f"read {len(runs)} run(s), {sum(len(s.seeds) for s in summaries.values())} trial(s) "
           f"in {time.perf_counter() - start:.1f} s")
+    for t, s in summaries.items():
+        if len(s.seeds) < 2:
+            warnings.warn(f"{t.label}: one trial gives no statistics (no bootstrap CI, no "
+                          "rank-sum p-value); run several, e.g. trials=10", stacklevel=1)
     ci = dict(confidence=args.confidence, n_resamples=args.resamples, seed=args.seed)
 
     results = results_rows(summaries, args.generations[-1], **ci)

@@ -1,4 +1,4 @@
-"""Evolve voxel soft robots: the Hydra entry point of torchsoft (SPEC section 6).
+"""Evolve voxel soft robots: the Hydra entry point of torchsoft (README "Evolving robots").
 
     python scripts/evolve.py protection=morph                # the demo, a few minutes
     python scripts/evolve.py -m seed='range(1,4)' protection=none,morph,control

@@ -175,3 +175,37 @@ def test_help_cites_the_paper_and_the_readme():
     assert proc.returncode == 0
     assert "SPEC" not in proc.stdout
     assert "Cheney" in proc.stdout and "README" in proc.stdout
+
+
+def test_a_path_that_does_not_exist_is_an_error_that_creates_nothing(tmp_path):
+    missing = tmp_path / "no-such-run"
+    proc = analyze(missing)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"error: paths: {str(missing)!r} does not exist"
+    assert not missing.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_one_trial_gives_no_statistics_and_says_so(tmp_path):
+    runs = tmp_path / "runs"
+    for i, protection in enumerate(("morph", "none")):
+        d = runs / str(i)
+        write_run_json(d, protection, [1])
+        simulate_history(d / "history.parquet", seeds=(1,), generations=6, population=5,
+                         protection=protection, rng_seed=i)
+    out = tmp_path / "out"
+    proc = analyze(runs, "--out", out, "--resamples", "50", "--ci-points", "3")
+    assert proc.returncode == 0, proc.stderr
+    warned = [line for line in proc.stderr.splitlines() if "one trial gives no statistics" in line]
+    assert len(warned) == 2 and warned[0].startswith("analyze: warning: "), proc.stderr
+    md = (out / "results.md").read_text()
+    assert "One trial gives no statistics: morph t=0 R=5, none R=5 have a single trial" in md
+    with open(out / "pvalues.csv") as f:
+        assert all(row["p"] == "nan" for row in csv.DictReader(f))  # no p from samples of 1
+    assert "p n/a" in md
+
+
+def test_results_and_the_readme_cite_the_paper_not_an_absent_spec(analysed):
+    _, out = analysed
+    md = (out / "results.md").read_text()
+    assert "SPEC" not in md and "Cheney et al. 2018" in md
+    assert "SPEC" not in (ROOT / "README.md").read_text()

@@ -49,6 +49,8 @@ def test_rank_sum_equals_scipy():
     assert rank_sum_p(x, y) == pytest.approx(stats.ranksums(x, y).pvalue, rel=1e-12)
     assert rank_sum_p(np.append(x, -np.inf), y) == pytest.approx(stats.ranksums(x, y).pvalue)
     assert math.isnan(rank_sum_p(np.array([]), y))
+    assert math.isnan(rank_sum_p(np.array([1.0]), np.array([2.0])))  # 1 vs 1: no test
+    assert math.isnan(rank_sum_p(np.array([1.0, -np.inf]), y))  # one finite value
 
 
 def test_linear_trend_equals_scipy_and_is_nan_when_undefined():

@@ -1,6 +1,6 @@
 """Analysis of evolution runs: the statistics and figures of Cheney et al. (2018).
 
-Reads only the files a run writes (SPEC section 5): ``history.parquet``, ``run.json``
+Reads only the files a run writes (torchsoft/evolution/run.py): ``history.parquet``, ``run.json``
 (or ``.hydra/config.yaml``) and ``champions/*.npz``. Data flows:
 
     runs (find, treatment) -> history (columns) -> measures, overtakes (per trial)

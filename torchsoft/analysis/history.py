@@ -1,4 +1,4 @@
-"""Reading a run's history: the per-individual, per-generation Parquet table (SPEC section 5).
+"""Reading a run's history: the per-individual, per-generation Parquet table.
 
 ``history.parquet`` (a file, or a directory of part files; any number of row groups)
 holds one row per individual per generation that took part in selection, that is that

@@ -1,4 +1,4 @@
-"""Lineage overtakes (SPEC section 5; Cheney et al. 2018, "morphological innovation protection").
+"""Lineage overtakes (Cheney et al. 2018, "morphological innovation protection"; README "Analysis").
 
 A **morphological overtake**: a body child c of parent p is born below p; c's body is
 then readapted by controller mutations, and at some generation the best of c's side

@@ -1,8 +1,8 @@
 """The paper's results tables (Cheney et al. 2018, tables 1-2) as rows, CSV and Markdown.
 
 :func:`results_rows` gives one row per treatment at a generation g: mean best fitness with
-its bootstrap CI; the mean lineage overtakes (morphological, and controller; SPEC
-section 5) and best-so-far turnover with CIs, counted over generations 0 to g; and the
+its bootstrap CI; the mean lineage overtakes (morphological, and controller; the
+README's "Analysis") and best-so-far turnover with CIs, counted over generations 0 to g; and the
 age-zero fitness trend over the same generations. At a run's last generation these are
 whole-run counts, as the paper's (76.7 / 1.4 / 1.3 morphological overtakes for
 morph / none / control protection, and 74.5 controller overtakes for control, all at
@@ -162,14 +162,20 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
         gens = sorted({r["generation"] for r in results})
         lines += [
             f"Means over trials at generation {', '.join(map(str, gens))}, "
-            "95% bootstrap CI in brackets. Overtakes (lineage, SPEC §5), best-so-far "
-            "morphologies and the age-0 trend count generations 0 to that one.",
+            "95% bootstrap CI in brackets. Overtakes (lineage-based, after Cheney et al. "
+            "2018; defined in torchsoft's README, \"Analysis\"), best-so-far morphologies "
+            "and the age-0 trend count generations 0 to that one.",
             "",
             "| treatment | trials | mean best fitness | morphological overtakes "
             "| controller overtakes "
             "| best-so-far morphologies | age-0 fitness slope (p) |",
             "| --- | ---: | --- | --- | --- | --- | --- |",
         ]
+        single = [r["treatment"] for r in results if r["trials"] < 2]
+        if single:
+            lines[-3:-3] = ["", f"One trial gives no statistics: {', '.join(single)} "
+                                f"{'has' if len(single) == 1 else 'have'} a single trial, so "
+                                "no CI and no rank-sum p-value."]
         for r in results:
             lines.append(
                 f"| {r['treatment']} | {r['trials']} "

@@ -20,7 +20,7 @@ numbered sub-directory of a Hydra multirun dir). Analysis needs two things from 
 
 A *treatment* is the triple (protection, threshold, resolution) that the paper compares
 (Cheney et al. 2018, tables 1-2). The threshold only changes what ``protection=morph``
-does (SPEC section 4), so it is dropped (``None``) for the other protections: runs of
+does, so it is dropped (``None``) for the other protections: runs of
 ``none`` that differ only in an unused threshold are one treatment.
 """
 
@@ -112,7 +112,7 @@ def find_run_dirs(paths: Iterable[str | Path]) -> list[Path]:
     for raw in paths:
         root = Path(raw)
         if not root.exists():
-            raise ValueError(f"analysis: path {str(root)!r} does not exist")
+            raise ValueError(f"paths: {str(root)!r} does not exist")
         if _is_run_dir(root):
             hits = [root]
         else:

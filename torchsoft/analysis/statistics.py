@@ -100,14 +100,16 @@ def mean_ci(
 
 
 def rank_sum_p(x: np.ndarray, y: np.ndarray) -> float:
-    """The two-sided Wilcoxon rank-sum p-value of samples x and y; NaN if one is empty.
+    """The two-sided Wilcoxon rank-sum p-value of samples x and y; NaN if either holds
+    fewer than two values (one trial is no sample to rank: 1 vs 1 would give p = 0.32
+    whatever the values).
 
     Non-finite values (diverged trials) are dropped first.
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     x, y = x[np.isfinite(x)], y[np.isfinite(y)]
-    if len(x) == 0 or len(y) == 0:
+    if len(x) < 2 or len(y) < 2:
         return float("nan")
     return float(stats.ranksums(x, y).pvalue)
 

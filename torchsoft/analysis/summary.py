@@ -44,7 +44,7 @@ class TrialSummary:
         turnover_generations: [M] int, the generation at which each distinct
             best-so-far morphology first held the best-so-far.
         morph_overtake_generations: [K] int, the generation at which each overtaking
-            body child's side first led its parent's (lineage overtakes, SPEC section 5).
+            body child's side first led its parent's (lineage overtakes, README "Analysis").
         controller_overtake_generations: [K'] int, the same for controller children.
         age_zero_generation: [A] int, generation of each age-zero row.
         age_zero_fitness: [A] float, its fitness.
