@@ -33,6 +33,21 @@ def test_editing_an_included_header_rebuilds_the_kernel(tmp_path, monkeypatch):
     cpu_kernel.build.cache_clear()
 
 
+@pytest.mark.skipif(shutil.which("g++") is None, reason="needs a C++ compiler")
+def test_the_first_build_says_so_in_one_line_and_a_cached_one_is_silent(tmp_path, monkeypatch,
+                                                                        capfd):
+    monkeypatch.setenv("TORCHSOFT_CACHE", str(tmp_path / "cache"))
+    source = tmp_path / "kernel.cpp"
+    source.write_text('extern "C" int answer() { return 3; }\n')
+    for _ in range(2):
+        cpu_kernel.build.cache_clear()
+        assert cpu_kernel.build(source) is not None
+    cpu_kernel.build.cache_clear()
+    err = capfd.readouterr().err.splitlines()
+    assert err == [f"torchsoft: compiling the C++ kernel {tmp_path.name}/kernel.cpp (first use, "
+                   f"about 10 s) into {tmp_path / 'cache'}"]
+
+
 def test_spans_cover_every_item_once_over_the_threads(monkeypatch):
     monkeypatch.setattr(torch, "get_num_threads", lambda: 3)
     for count in (0, 1, 2, 7, 750):

@@ -18,6 +18,7 @@ import platform
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -82,7 +83,9 @@ def build(source: Path, defines: tuple[str, ...] = ()) -> ctypes.CDLL | None:
     except OSError:  # e.g. a read-only home: build into the temp folder instead
         target = Path(tempfile.gettempdir()) / "torchsoft-native-cache" / target.name
         target.parent.mkdir(parents=True, exist_ok=True)
-    if not target.exists():
+    if not target.exists():  # the first use on this machine: say why it pauses
+        print(f"torchsoft: compiling the C++ kernel {source.parent.name}/{source.name} "
+              f"(first use, about 10 s) into {target.parent}", file=sys.stderr, flush=True)
         fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so")
         os.close(fd)
         try:
