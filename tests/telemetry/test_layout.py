@@ -102,3 +102,41 @@ def test_pareto_axes_are_round_and_hold_every_point():
     assert xy[np.argmax(fit), 1] == xy[:, 1].min()  # the fittest is drawn highest (y down)
     pos, text = pareto.axis_labels(ranges)
     assert len(pos) == len(text) and "age (generations)" in text
+
+
+def tall_tilted_column(height=6, tilt=0.5, frames=12, voxel=0.01) -> Gait:
+    """A 1 x 1 x ``height`` column walking 8 voxels along +x, its voxels turned by
+    ``tilt`` radians about x (as the beam model's rigid voxels turn)."""
+    z = (np.arange(height) + 0.5) * voxel
+    x = np.linspace(0, 8 * voxel, frames)
+    centers = np.stack(np.broadcast_arrays(x[:, None], 0.0, z[None]), axis=-1)  # [F, V, 3]
+    half = 0.5 * tilt
+    q = np.broadcast_to([math.sin(half), 0.0, 0.0, math.cos(half)], (frames, height, 4))
+    return Gait(np.linspace(0, 1, frames), centers, np.zeros((frames, height, 3), np.uint8),
+                q.copy())
+
+
+def test_lanes_hold_every_turned_corner_and_clear_the_image_of_tall_bodies():
+    """Boxes turned by the beam model reach past their centres' half voxel, and a tall
+    body, seen VIEW_ELEVATION degrees up, covers the floor behind it: neighbouring lanes
+    overlapped and final poses hung past their lane's floor."""
+    from scipy.spatial.transform import Rotation
+
+    from torchsoft.telemetry.voxels import VIEW_ELEVATION
+
+    voxel, gait = 0.01, tall_tilted_column()
+    first = lane_for(gait, -LANE_GAP * voxel, voxel)
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+    turned = Rotation.from_quat(first.turn(gait.quaternions).reshape(-1, 4))  # x y z w
+    offsets = np.stack([turned.apply(0.5 * voxel * s) for s in signs], axis=1)  # [F*V, 8, 3]
+    corners = first.place(gait.centers).reshape(-1, 1, 3) + offsets - first.origin
+    assert corners[..., 0].min() >= first.x_lo - 1e-12
+    assert corners[..., 0].max() <= first.x_hi + 1e-12
+    assert corners[..., 1].min() >= first.lo - 1e-12
+    assert corners[..., 1].max() <= first.hi + 1e-12
+    assert corners[..., 1].max() > gait.centers[..., 1].max() + 0.5 * voxel  # tilt shows
+    second = lane_for(gait, first.top, voxel)
+    height = corners[..., 2].max()
+    image_edge = first.origin[1] + corners[..., 1].max() + height / math.tan(
+        math.radians(VIEW_ELEVATION))
+    assert second.origin[1] + second.lo >= image_edge + LANE_GAP * voxel - 1e-12

@@ -1,5 +1,6 @@
 """Each trial's .rrd holds the blueprint, the curves, the waterfall, morphologies and gaits."""
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -14,7 +15,9 @@ from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
 from torchsoft.evolution.step import simulate_evaluator
 from torchsoft.palette import morph_colors
+from torchsoft.telemetry import layout
 from torchsoft.telemetry.pareto import pareto_front, staircase
+from torchsoft.telemetry.voxels import LABEL_CHAR
 
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent))
 GENERATIONS = 6
@@ -175,3 +178,106 @@ def test_recorded_gaits_walk_in_separate_lanes(run_dirs):
     spans.sort()
     for (_, hi), (lo, _) in zip(spans, spans[1:], strict=False):
         assert lo > hi  # no two gaits share a strip of floor
+
+
+def blueprint_rows(path: Path) -> dict[str, dict]:
+    """The stored blueprint: entity path -> {component: value} (the views' names too)."""
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.blueprints()
+    out: dict[str, dict] = {}
+    for c in reader.stream(store=store).to_chunks():
+        rb = c.to_record_batch()
+        out.setdefault(c.entity_path, {}).update(
+            {n: rb.column(n).to_pylist()[-1][0] for n in rb.schema.names if ":" in n
+             and rb.column(n).to_pylist()[-1]})
+    return out
+
+
+def views(rows: dict[str, dict]) -> dict[str, str]:
+    """View name -> its entity path in the blueprint."""
+    return {r["ViewBlueprint:display_name"]: p for p, r in rows.items()
+            if "ViewBlueprint:display_name" in r}
+
+
+def test_plots_have_legends_axis_titles_that_fit_and_margins(run_dirs):
+    """At 1280 x 800 a third of the window holds ~45 characters of title: a key in the
+    title was cut off. The curves get a legend of series names, the titles name the
+    axes, and the x axis runs past both ends, so that no column sits on a border."""
+    rows = blueprint_rows(run_dirs[0] / "trial-3.rrd")
+    named = views(rows)
+    top_row = [layout.FITNESS, layout.WATERFALL, layout.PARETO, layout.BEST]
+    assert set(top_row) <= set(named)
+    assert all(len(name) <= layout.TITLE_CHARS for name in top_row)
+    assert "generation" in layout.FITNESS and "voxel lengths" in layout.FITNESS
+    fitness = named[layout.FITNESS]
+    assert rows[f"{fitness}/PlotLegend"]["PlotLegend:visible"] is True
+    for view in (fitness, named[layout.WATERFALL]):
+        span = rows[f"{view}/TimeAxis"]["TimeAxis:view_range"]
+        assert span["start"] < 0 and span["end"] > GENERATIONS, span
+    cs = chunks(run_dirs[0] / "trial-3.rrd")
+    names = {c.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
+             for entity in ("/fitness/best", "/fitness/median", "/fitness/age_zero")
+             for c in cs[entity + ":static"]}
+    assert names == {"best", "median survivor", "age-0 mean"}
+
+
+def test_hovering_a_pareto_point_names_the_individual(run_dirs):
+    """The hover card shows a point's instanced components: its label must say who it is
+    (id, fitness, age), since its position is in the box's rescaled coordinates."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(run_dirs[0] / "history.parquet")
+    h = {k: table[k].to_numpy() for k in ("trial", "generation", "id", "fitness", "age",
+                                           "survived")}
+    cs = chunks(run_dirs[0] / "trial-3.rrd")
+    (style,) = cs["/pareto/population:static"]
+    assert style.to_record_batch().column("Points2D:show_labels").to_pylist() == [[False]]
+    for c in cs["/pareto/population"]:
+        rb = c.to_record_batch()
+        for g, labels in zip(rb.column("generation").to_pylist(),
+                             rb.column("Points2D:labels").to_pylist(), strict=True):
+            mine = (h["trial"] == 3) & h["survived"] & (h["generation"] == g)
+            expected = {f"id {i}: fitness {f:.3g}, age {a}" for i, f, a in
+                        zip(h["id"][mine], h["fitness"][mine], h["age"][mine], strict=True)}
+            assert {label.split(" (")[0] for label in labels} == expected, g
+
+
+def test_on_the_sim_time_timeline_every_view_but_the_waterfall_has_data(run_dirs):
+    """Switching to sim_time to play the gaits used to empty four of the five views."""
+    cs = chunks(run_dirs[0] / "trial-3.rrd")
+    on_sim_time = {p.split("/")[1] for p, cc in cs.items() if not p.endswith(":static")
+                   and any("sim_time" in c.to_record_batch().schema.names for c in cc)}
+    assert on_sim_time >= {"fitness", "pareto", "best", "gait"}
+    # The fitness view shows each gait's distance so far, ending at its recorded fitness.
+    for g in (0, 4, 6):
+        (c,) = cs[f"/fitness/gait-{g:06d}"]
+        assert "generation" not in c.to_record_batch().schema.names  # not on the curves
+    # A lane's label ends left of its lane, where its body never stands.
+    for g in (0, 4, 6):
+        label = cs[f"/gait/gen-{g:06d}/label"][0].to_record_batch()
+        text = label.column("Points3D:labels").to_pylist()[0][0]
+        x = np.asarray(label.column("Points3D:positions").to_pylist()[0][0])[0]
+        lane = cs[f"/gait/gen-{g:06d}/lane"][0].to_record_batch()
+        x0 = np.asarray(lane.column("LineStrips3D:strips").to_pylist()[0][0])[:, 0].min()
+        assert x + 0.5 * LABEL_CHAR * len(text) * 0.01 < x0, (g, text)
+
+
+def test_a_run_of_several_treatments_compares_them_in_one_recording(tmp_path):
+    settings = dataclasses.replace(tiny(), treatments=["none", "morph"], generations=3)
+    run_evolution(settings, tmp_path)
+    path = tmp_path / "treatments.rrd"
+    cs = chunks(path)
+    labels = ("none", "morph-t0")
+    for label in labels:
+        for seed in (3, 4):
+            entity = f"/best/{label}/trial-{seed}"
+            assert generations(cs[entity]) == [0, 1, 2, 3], entity
+            (style,) = cs[entity + ":static"]
+            name = style.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
+            assert name == f"{label} trial {seed}"  # each source named by treatment and trial
+        assert generations(cs[f"/median/{label}"]) == [0, 1, 2, 3]
+    named = views(blueprint_rows(path))
+    assert {f"{label}: best fitness by generation" for label in labels} <= set(named)
+    # The trials' own recordings are named after treatment and trial, not their start time.
+    props = chunks(tmp_path / "morph-t0-trial-4.rrd")["/__properties:static"]
+    assert "morph-t0-trial-4" in str([c.to_record_batch().to_pylist() for c in props])

@@ -18,7 +18,7 @@ its files are named ``<treatment>-trial-<seed>`` when the run holds more than on
 treatment (``trial-<seed>`` otherwise).
 
 Outputs in ``run_dir``: ``run.json``, ``history.parquet``, ``champions/``,
-``trial-<seed>.rrd``, ``checkpoint.pt``.
+``trial-<seed>.rrd`` (and ``treatments.rrd`` comparing the treatments), ``checkpoint.pt``.
 """
 
 from __future__ import annotations
@@ -322,7 +322,8 @@ def run_evolution(
         recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
             waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
             gait_frames=s.log.gait_frames), viewer=s.log.viewer, grid=s.resolution,
-            generations=s.generations, names=names)
+            generations=s.generations, names=names,
+            treatments=[t.label for t in s.treatments for _ in range(s.trials)])
     if ckpt is not None:
         pop = Population.from_state_dict(ckpt["population"])
         streams.load_state_dict(ckpt["streams"])

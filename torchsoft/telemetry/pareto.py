@@ -4,8 +4,12 @@ Selection ranks by (age down, fitness up) (SPEC section 4). Age runs to the gene
 count and fitness to a few voxel lengths, so one shared scale flattens the plot. Each
 generation is therefore drawn in a fixed ``WIDTH`` x ``HEIGHT`` box whose axes are scaled
 to that generation: age from 0 to a round number above the oldest survivor, fitness from
-min(0, worst) to a round number above the best. The axes carry tick labels, so the plot
-reads like a chart in Rerun's 2D view (whose y axis points down; fitter is drawn up).
+min(0, worst) to a round number above the best. The axes carry tick labels and titles
+outside the box, so the plot reads like a chart in Rerun's 2D view (whose y axis points
+down; fitter is drawn up). Each point carries a hidden label with its individual id,
+fitness, age and morphology, which the viewer shows when the point is hovered (its
+coordinates there are the box's, not the data's). Rows also sit at ``sim_time`` 0, so
+that the last front shows on that timeline too.
 """
 
 from __future__ import annotations
@@ -19,7 +23,10 @@ from torchsoft.palette import morph_colors
 
 WIDTH, HEIGHT = 2.2, 1.0
 # What the 2D view shows: the box plus room for tick labels and axis titles.
-BOUNDS_X, BOUNDS_Y = (-0.25, WIDTH + 0.1), (-0.15, HEIGHT + 0.24)
+BOUNDS_X, BOUNDS_Y = (-0.25, WIDTH + 0.1), (-0.26, HEIGHT + 0.24)
+# The fitness axis title's anchor: above the box, clear of a point at the top (a label's
+# box is about 0.08 tall at the view's framing).
+TITLE_Y = -0.16
 AXIS_RGB, FRONT_RGB = (150, 150, 150), (20, 20, 20)
 
 
@@ -90,7 +97,7 @@ def axis_labels(ranges: tuple[float, float, float]) -> tuple[np.ndarray, list[st
         text.append(_fmt(u * age_max))
         pos.append((-0.1, (1.0 - u) * HEIGHT))
         text.append(_fmt(lo + u * (hi - lo)))
-    pos += [(0.5 * WIDTH, HEIGHT + 0.17), (0.25 * WIDTH, -0.07)]
+    pos += [(0.5 * WIDTH, HEIGHT + 0.17), (0.1 * WIDTH, TITLE_Y)]
     text += ["age (generations)", "fitness (voxel lengths)"]
     return np.asarray(pos), text
 
@@ -106,9 +113,11 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
     Args:
         stream: the recording.
         gens: [G] generations.
-        rows: G dicts of [M] arrays ``age``, ``fitness``, ``morph_id``, ``survived``.
+        rows: G dicts of [M] arrays ``id``, ``age``, ``fitness``, ``morph_id``,
+            ``survived``.
     """
     points, colors, lengths, fronts, label_gens, label_pos, label_text = ([] for _ in range(7))
+    hover = []
     previous = None
     for g, r in zip(gens, rows, strict=True):
         keep = r["survived"] & np.isfinite(r["fitness"])
@@ -117,6 +126,7 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
         xy = to_plot(age, fit, ranges)  # [N, 2]
         points.append(xy)
         colors.append(morph_colors(r["morph_id"][keep]))
+        hover += point_labels(r["id"][keep], fit, age, r["morph_id"][keep])
         lengths.append(len(xy))
         front = xy[pareto_front(age, fit)]
         fronts.append(staircase(front[np.argsort(front[:, 0], kind="stable")]))
@@ -126,24 +136,36 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
             label_pos.append(pos)
             label_text += text
             previous = ranges
-    index = [rr.TimeColumn("generation", sequence=gens)]
+    index = [rr.TimeColumn("generation", sequence=gens),
+             rr.TimeColumn("sim_time", duration=np.zeros(len(gens)))]
     stream.send_columns(f"{entity}/population", indexes=index,
                         columns=rr.Points2D.columns(
                             positions=np.concatenate(points), colors=np.concatenate(colors),
-                        ).partition(lengths))
+                            labels=hover).partition(lengths))
     stream.send_columns(f"{entity}/front", indexes=index,
                         columns=rr.LineStrips2D.columns(strips=fronts))
     k = len(label_pos[0])
     stream.send_columns(f"{entity}/labels",
-                        indexes=[rr.TimeColumn("generation", sequence=label_gens)],
+                        indexes=[rr.TimeColumn("generation", sequence=label_gens),
+                                 rr.TimeColumn("sim_time",
+                                               duration=np.zeros(len(label_gens)))],
                         columns=rr.Points2D.columns(positions=np.concatenate(label_pos),
                                                     labels=label_text).partition(
                                                         [k] * len(label_gens)))
 
 
+def point_labels(ids: np.ndarray, fitness: np.ndarray, age: np.ndarray,
+                 morph: np.ndarray) -> list[str]:
+    """[N] hover texts: who each point is, in the data's own units."""
+    return [f"id {i}: fitness {f:.3g}, age {a:.0f} (morphology {m})"
+            for i, f, a, m in zip(ids, fitness, age, morph, strict=True)]
+
+
 def log_static(stream: rr.RecordingStream, entity: str = "pareto") -> None:
     """The parts that never change: styles and the axis lines."""
-    stream.log(f"{entity}/population", rr.Points2D.from_fields(radii=0.025), static=True)
+    # Hidden labels: the hover card shows them; drawn, 25 would bury the plot.
+    stream.log(f"{entity}/population", rr.Points2D.from_fields(radii=0.025, show_labels=False),
+               static=True)
     stream.log(f"{entity}/front", rr.LineStrips2D.from_fields(colors=FRONT_RGB, radii=0.006),
                static=True)
     stream.log(f"{entity}/labels", rr.Points2D.from_fields(

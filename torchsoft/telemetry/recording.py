@@ -1,6 +1,7 @@
 """Rerun recordings: one headless ``trial-<seed>.rrd`` per trial (SPEC section 6).
 
-Each recording stores a blueprint and logs, on the ``generation`` timeline,
+Each recording is named after its trial (``morph-t0-trial-3`` in a run of several
+treatments), stores a blueprint and logs, on the ``generation`` timeline,
 
 * ``fitness/best``, ``fitness/median`` (valid survivors) and ``fitness/age_zero`` (mean of
   the generation's age-zero individuals, the paper's age-zero trend);
@@ -13,6 +14,17 @@ Each recording stores a blueprint and logs, on the ``generation`` timeline,
 and ``gait/gen-<g>/*``: the champion re-simulated at every ``gait_every``-th generation and
 at the end, each in its own lane, on ``sim_time`` (to play) and at generation g (the final
 pose; see :mod:`torchsoft.telemetry.voxels`). The layout is :mod:`.layout`.
+
+On the ``sim_time`` timeline, where the gaits play, the best morphology and the Pareto
+front show the run's last (their rows also sit at ``sim_time`` 0, where the latest row
+wins), and the fitness view shows each gait's distance so far, ``fitness/gait-<g>``
+(voxel lengths along its lane; the last frame's is the gait's fitness, up to the
+evaluation's own measure).
+
+A run of several treatments also gets ``treatments.rrd``: every trial's best fitness
+under ``best/<treatment>/trial-<seed>`` and each treatment's median over its trials under
+``median/<treatment>``, one source per curve named by treatment and trial, to compare
+the treatments side by side (:func:`torchsoft.telemetry.layout.treatments_blueprint`).
 
 The evolution loop hands over the same columns it gives the history writer, plus the
 best ids and a lazy way to express the champions. Per-generation values are buffered and
@@ -42,7 +54,7 @@ import torch
 
 import torchsoft as ts
 from torchsoft.telemetry import pareto
-from torchsoft.telemetry.layout import blueprint
+from torchsoft.telemetry.layout import blueprint, treatments_blueprint
 from torchsoft.telemetry.viewer import open_streams
 from torchsoft.telemetry.voxels import (
     LANE_GAP,
@@ -56,6 +68,12 @@ from torchsoft.telemetry.waterfall import send_waterfall
 
 CURVES = {"best": (230, 90, 40), "median": (60, 120, 220), "age_zero": (90, 170, 90)}
 CURVE_NAMES = {"best": "best", "median": "median survivor", "age_zero": "age-0 mean"}
+# Treatment colours in treatments.rrd (trials of one treatment share it, lighter by trial).
+TREATMENT_RGB = [(230, 90, 40), (60, 120, 220), (90, 170, 90), (150, 90, 200),
+                 (200, 160, 30), (40, 170, 180)]
+TREATMENTS_FILE = "treatments"
+# Its own application: Rerun keeps one active blueprint per application id.
+TREATMENTS_APP = "torchsoft-treatments"
 
 # () -> each trial's fittest robot, [T] robots in seed order.
 Champions = Callable[[], ts.Robots]
@@ -92,20 +110,34 @@ class TrialRecordings:
         viewer: 'none', 'spawn' or 'web' (see :mod:`torchsoft.telemetry.viewer`).
         grid: R, the robots' voxels per side, and generations: the run's length; they
             frame the 3D cameras (see :func:`torchsoft.telemetry.layout.blueprint`).
-        names: [T] file stems and recording ids; default ``trial-<seed>``.
+        names: [T] file stems, recording ids and names; default ``trial-<seed>``.
+        treatments: [T] each trial's treatment label; with more than one label, the run
+            also gets ``treatments.rrd``.
     """
 
     def __init__(self, run_dir: str | os.PathLike, seeds: list[int] | tuple[int, ...],
                  sim: ts.SimConfig, settings: RecordingSettings | None = None,
                  viewer: str = "none", grid: int | None = None,
                  generations: int | None = None,
-                 names: list[str] | tuple[str, ...] | None = None) -> None:
+                 names: list[str] | tuple[str, ...] | None = None,
+                 treatments: list[str] | tuple[str, ...] | None = None) -> None:
         self.seeds = tuple(int(s) for s in seeds)
         names = [f"trial-{s}" for s in self.seeds] if names is None else list(names)
         self.sim, self.settings = sim, settings or RecordingSettings()
+        self._live = viewer != "none"
         paths = [Path(run_dir) / f"{name}.rrd" for name in names]
         self.streams = open_streams(paths, names, self._layout(grid, generations), viewer)
-        for stream in self.streams:
+        self.treatments = tuple(treatments or ())
+        labels = list(dict.fromkeys(self.treatments))  # in order of appearance
+        self.compare: rr.RecordingStream | None = None
+        if len(labels) > 1:
+            (self.compare,) = open_streams(
+                [Path(run_dir) / f"{TREATMENTS_FILE}.rrd"], [TREATMENTS_FILE],
+                treatments_blueprint(labels, generations), viewer, app_id=TREATMENTS_APP)
+            self.compare.send_recording_name(f"{TREATMENTS_FILE}: {', '.join(labels)}")
+            self._log_treatment_styles(labels)
+        for stream, name in zip(self.streams, names, strict=True):
+            stream.send_recording_name(name)
             for name, rgb in CURVES.items():
                 stream.log(f"fitness/{name}", rr.SeriesLines(names=CURVE_NAMES[name],
                                                              colors=rgb, widths=2.0),
@@ -118,7 +150,6 @@ class TrialRecordings:
                        static=True)
         self._buffer: list[dict[str, np.ndarray]] = []
         self._last_flush = time.monotonic()
-        self._live = viewer != "none"
         # Replayable events: best-morphology changes and gaits (kept for resume).
         self.best_ids = np.full(len(self.seeds), -1, dtype=np.int64)
         self.events: list[dict] = []
@@ -131,7 +162,20 @@ class TrialRecordings:
         every, lanes = self.settings.gait_every, 0
         if generations is not None and self.settings.gait_frames > 0:
             lanes = 1 if every <= 0 else generations // every + 1 + (generations % every > 0)
-        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles))
+        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles),
+                         generations)
+
+    def _log_treatment_styles(self, labels: list[str]) -> None:
+        for k, label in enumerate(labels):
+            rgb = np.array(TREATMENT_RGB[k % len(TREATMENT_RGB)], dtype=np.float64)
+            self.compare.log(f"median/{label}", rr.SeriesLines(
+                names=label, colors=rgb.astype(np.uint8), widths=2.5), static=True)
+            mine = [t for t, x in enumerate(self.treatments) if x == label]
+            for j, t in enumerate(mine):
+                light = rgb + (255 - rgb) * 0.55 * j / max(len(mine) - 1, 1)
+                self.compare.log(f"best/{label}/trial-{self.seeds[t]}", rr.SeriesLines(
+                    names=f"{label} trial {self.seeds[t]}", colors=light.astype(np.uint8),
+                    widths=1.5), static=True)
 
     # -- per generation ----------------------------------------------------------------
 
@@ -198,7 +242,9 @@ class TrialRecordings:
 
     def _send_event(self, e: dict) -> None:
         g = e["generation"]
-        index = [rr.TimeColumn("generation", sequence=[g])]
+        # Also at sim_time 0: on that timeline the latest best (the run's last) shows.
+        index = [rr.TimeColumn("generation", sequence=[g]),
+                 rr.TimeColumn("sim_time", duration=[0.0])]
         voxel = self.sim.voxel_size
         if e["kind"] == "best":
             centers, half_sizes, colors = morphology_boxes(e["material"], voxel)
@@ -222,6 +268,13 @@ class TrialRecordings:
             self._lane_top[t] = lane.top
             send_gait(stream, f"gait/gen-{g:06d}", gait, lane, voxel, generation=g,
                       label=f"generation {g}: fitness {float(res.fitness[t]):.2f}")
+            # How far it has come, on sim_time only (the generation timeline has the curves).
+            travel = (lane.place(gait.com)[:, 0] - lane.origin[0]) / voxel  # [F]
+            stream.log(f"fitness/gait-{g:06d}", rr.SeriesLines(
+                names=f"gait of generation {g}", widths=1.5), static=True)
+            stream.send_columns(f"fitness/gait-{g:06d}",
+                                indexes=[rr.TimeColumn("sim_time", duration=gait.time)],
+                                columns=rr.Scalars.columns(scalars=travel))
 
     # -- buffered per-generation columns ---------------------------------------------
 
@@ -231,12 +284,35 @@ class TrialRecordings:
         if not self._buffer:
             return
         gens = np.array([b["generation"] for b in self._buffer], dtype=np.int64)  # [G]
+        best = []  # T x [G]
         for t, stream in enumerate(self.streams):
-            self._send_curves(stream, gens, [{k: v[t] if k != "generation" else v
-                                              for k, v in b.items()} for b in self._buffer])
+            best.append(self._send_curves(stream, gens, [
+                {k: v[t] if k != "generation" else v for k, v in b.items()}
+                for b in self._buffer]))
+        if self.compare is not None:
+            self._send_treatments(gens, np.stack(best))
         self._buffer = []
 
-    def _send_curves(self, stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict]):
+    def _send_treatments(self, gens: np.ndarray, best: np.ndarray) -> None:
+        """Every trial's best curve and each treatment's median of them ([T, G] best)."""
+        for t, label in enumerate(self.treatments):
+            ok = np.isfinite(best[t])
+            if ok.any():
+                self.compare.send_columns(
+                    f"best/{label}/trial-{self.seeds[t]}",
+                    indexes=[rr.TimeColumn("generation", sequence=gens[ok])],
+                    columns=rr.Scalars.columns(scalars=best[t][ok]))
+        for label in dict.fromkeys(self.treatments):
+            mine = best[[t for t, x in enumerate(self.treatments) if x == label]]  # [K, G]
+            ok = np.isfinite(mine).all(axis=0)
+            if ok.any():
+                self.compare.send_columns(
+                    f"median/{label}", indexes=[rr.TimeColumn("generation", sequence=gens[ok])],
+                    columns=rr.Scalars.columns(scalars=np.median(mine[:, ok], axis=0)))
+
+    def _send_curves(self, stream: rr.RecordingStream, gens: np.ndarray,
+                     rows: list[dict]) -> np.ndarray:
+        """Send one trial's buffered generations; returns its [G] best fitness."""
         curves = {"best": [], "median": [], "age_zero": []}
         for r in rows:
             f, alive = r["fitness"], r["survived"]
@@ -255,12 +331,13 @@ class TrialRecordings:
         every = self.settings.waterfall_every
         snap = [i for i, g in enumerate(gens) if every > 0 and g % every == 0]
         if not snap:
-            return
+            return np.asarray(curves["best"], dtype=np.float64)
         survivors = [rows[i] for i in snap]
         send_waterfall(stream, gens[snap],
                        np.stack([r["fitness"][r["survived"]] for r in survivors]),  # [G, P]
                        np.stack([r["morph_id"][r["survived"]] for r in survivors]))
         pareto.send_pareto(stream, gens[snap], survivors)
+        return np.asarray(curves["best"], dtype=np.float64)
 
     # -- resume -----------------------------------------------------------------------
 
@@ -290,10 +367,10 @@ class TrialRecordings:
 
     def close(self) -> None:
         self.flush()
-        for stream in self.streams:
+        for stream in [*self.streams, *([self.compare] if self.compare is not None else [])]:
             stream.flush()
             stream.disconnect()
-        self.streams = []
+        self.streams, self.compare = [], None
 
 
 def _t(x: np.ndarray) -> torch.Tensor:

@@ -168,7 +168,7 @@ def check_viewer(viewer: str) -> str:
 
 def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blueprint,
                  viewer: str = "none", *, ports: tuple[int, int] = (GRPC_PORT, WEB_PORT),
-                 ) -> list[rr.RecordingStream]:
+                 app_id: str = "torchsoft") -> list[rr.RecordingStream]:
     """One stream per path, each saved there with ``blueprint`` as its default.
 
     Args:
@@ -177,6 +177,7 @@ def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blu
         blueprint: the stored layout.
         viewer: 'none', 'spawn' or 'web'.
         ports: (gRPC, HTTP) ports of the web viewer.
+        app_id: the application (the viewer keeps one active blueprint per application).
     """
     global _web
     check_viewer(viewer)
@@ -192,7 +193,7 @@ def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blu
         # Headless files are chunked only where we flush, never by the SDK's 200 ms tick,
         # so two runs of one seed write the same chunks (`rerun rrd compare` passes).
         batching = rr.ChunkBatcherConfig.NEVER() if viewer == "none" else None
-        stream = rr.RecordingStream("torchsoft", recording_id=rid, batcher_config=batching)
+        stream = rr.RecordingStream(app_id, recording_id=rid, batcher_config=batching)
         path.parent.mkdir(parents=True, exist_ok=True)
         if viewer == "none":
             stream.save(path, default_blueprint=blueprint)

@@ -6,10 +6,14 @@ Bodies are one ``Boxes3D`` per voxel in the material palette of
 current expansion) and the centre-of-mass trail so far.
 
 Each gait walks in its own **lane**: it is turned about the vertical so that its net
-travel points along +x, and lanes are stacked along +y, each as wide as its gait's
-sideways extent plus a two-voxel gap, so gaits never overlap whatever their direction. A
-lane has a floor outline and a label (generation, fitness), and its trail is drawn just
-above the floor in a bright colour, where the body does not hide it behind itself.
+travel points along +x, and lanes are stacked along +y. A lane's floor outline holds
+every corner of every box over the whole gait (turned boxes reach past their centres'
+half-voxel margin), and the next lane starts a two-voxel gap beyond it plus what the
+body's height covers behind it as the gait camera sees it, ``VIEW_ELEVATION`` degrees
+up (height / tan(elevation)): so neither bodies nor their images overlap, whatever
+their direction. A lane has a label (generation, fitness) to the left of its start,
+clear of the body, and its trail is drawn just above the floor in a bright colour,
+where the body does not hide it behind itself.
 
 A gait's rows carry two indexes, ``sim_time`` (its frames, to play it) and
 ``generation`` (all frames at the generation it was recorded), so on the ``generation``
@@ -38,6 +42,8 @@ from torchsoft.types import MUSCLE
 TRAIL_RGB = (255, 190, 0)
 LANE_RGB = (170, 170, 170)
 LANE_GAP = 2  # voxels between lanes
+VIEW_ELEVATION = 60.0  # degrees above the floor of the gait camera (layout.lanes_eye)
+LABEL_CHAR = 0.3  # voxels per character of a lane label, at the gait camera's distance
 
 
 def morphology_boxes(material: np.ndarray,
@@ -116,8 +122,9 @@ def read_gait(res: ts.SimResult, b: int, robots: ts.Robots, sim: ts.SimConfig) -
 @dataclasses.dataclass(frozen=True)
 class Lane:
     """Where a gait is drawn: turned by ``angle`` about +z around its start, then moved so
-    its start is at ``origin``; ``lo``/``hi`` bound it along y and ``x_end`` along x, in
-    lane coordinates relative to the start."""
+    its start is at ``origin``; ``lo``/``hi`` bound its boxes along y and ``x_lo``/``x_hi``
+    along x, in lane coordinates relative to the start, and ``behind`` (metres) is the
+    floor its height covers beyond ``hi`` in the gait camera's view."""
 
     angle: float
     start: np.ndarray  # [3] world start centre of mass (z 0)
@@ -126,10 +133,12 @@ class Lane:
     hi: float
     x_lo: float
     x_hi: float
+    behind: float = 0.0
 
     @property
     def top(self) -> float:
-        return float(self.origin[1] + self.hi)
+        """The lane's far edge along y, its body's image included: the next lane's floor."""
+        return float(self.origin[1] + self.hi + self.behind)
 
     def length_voxels(self, voxel_size: float) -> float:
         """The lane's extent along x, in voxel lengths."""
@@ -150,18 +159,38 @@ class Lane:
                         axis=-1)
 
 
+def box_corners(centers: np.ndarray, quaternions: np.ndarray | None,
+                half: float) -> np.ndarray:
+    """[F, V, 8, 3] corners of boxes of half side ``half`` at [F, V, 3] centres, turned by
+    [F, V, 4] (x, y, z, w) orientations (the beam model's), else axis-aligned."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+                     dtype=np.float64)  # [8, 3]
+    offsets = np.broadcast_to(half * signs, (*centers.shape[:2], 8, 3))  # [F, V, 8, 3]
+    if quaternions is not None:
+        q = quaternions[:, :, None]  # [F, V, 1, 4]
+        u, w = q[..., :3], q[..., 3:]
+        # v' = v + 2 w (u x v) + 2 u x (u x v), for a unit quaternion (u, w).
+        t = 2 * np.cross(u, offsets)
+        offsets = offsets + w * t + np.cross(u, t)
+    return centers[:, :, None] + offsets
+
+
 def lane_for(gait: Gait, below: float, voxel_size: float) -> Lane:
-    """The lane of a gait above the lane edge ``below`` (metres along y)."""
+    """The lane of a gait above the lane edge ``below`` (metres along y): bounded by its
+    boxes' corners, as drawn, over the whole gait (see the module docstring)."""
     com = gait.com
     travel = com[-1, :2] - com[0, :2]
     angle = -math.atan2(travel[1], travel[0]) if np.hypot(*travel) > 1e-9 else 0.0
     start = np.array([com[0, 0], com[0, 1], 0.0])
-    half = 0.5 * voxel_size
-    probe = Lane(angle, start, np.zeros(3), 0.0, 0.0, 0.0, 0.0).place(gait.centers)
-    lo, hi = probe[..., 1].min() - half, probe[..., 1].max() + half
-    x_lo, x_hi = probe[..., 0].min() - half, probe[..., 0].max() + half
+    probe = Lane(angle, start, np.zeros(3), 0.0, 0.0, 0.0, 0.0)
+    turned = None if gait.quaternions is None else probe.turn(gait.quaternions)
+    corners = box_corners(probe.place(gait.centers), turned, 0.5 * voxel_size)  # [F, V, 8, 3]
+    lo, hi = corners[..., 1].min(), corners[..., 1].max()
+    x_lo, x_hi = corners[..., 0].min(), corners[..., 0].max()
+    behind = max(float(corners[..., 2].max()), 0.0) / math.tan(math.radians(VIEW_ELEVATION))
     origin = np.array([0.0, below + LANE_GAP * voxel_size - lo, 0.0])
-    return Lane(angle, start, origin, float(lo), float(hi), float(x_lo), float(x_hi))
+    return Lane(angle, start, origin, float(lo), float(hi), float(x_lo), float(x_hi),
+                behind)
 
 
 def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
@@ -206,5 +235,12 @@ def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
         strips=[outline], colors=[LANE_RGB], radii=[0.04 * voxel_size]))
     if label:
         stream.send_columns(f"{entity}/label", indexes=first, columns=rr.Points3D.columns(
-            positions=[[x0 - 4 * voxel_size, 0.5 * (y0 + y1), 0.0]], labels=[label], radii=[0.0],
-            show_labels=[True]))
+            positions=[label_anchor(label, x0, 0.5 * (y0 + y1), voxel_size)], labels=[label],
+            radii=[0.0], show_labels=[True]))
+
+
+def label_anchor(label: str, x0: float, y: float, voxel_size: float) -> list[float]:
+    """Where a lane's label goes: centred on its text, so its right end stays a voxel left
+    of the lane's start (``x0``), where no body of the lane ever stands."""
+    width = LABEL_CHAR * max(len(line) for line in label.split("\n"))  # voxels
+    return [x0 - (1 + 0.5 * width) * voxel_size, y, 0.0]
