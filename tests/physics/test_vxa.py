@@ -100,13 +100,21 @@ def test_settings_follow_simconfig_and_the_robot(tmp_path):
     assert math.isclose(number(root, env + "Thermal/TempPeriod"), 1 / 8.0)
     assert number(root, "VXC/Lattice/Lattice_Dim") == 0.02
     muscle = root.find("VXC/Palette/Material[@ID='3']/Mechanical")
-    assert math.isclose(float(muscle.findtext("CTE")) * number(root, env + "Thermal/TempAmp"),
-                        0.2)
+    # VX1 runs a muscle at CTE (TempAmp - TempBase): the amplitude of the config
+    swing = number(root, env + "Thermal/TempAmp") - number(root, env + "Thermal/TempBase")
+    assert math.isclose(float(muscle.findtext("CTE")) * swing, 0.2)
     assert root.find("Environment/Fixed_Regions/NumFixed").text == "0"  # robot 1 has none
     off = parse(ts.save_vxa(tmp_path / "off.vxa", robots, cfg.replace(self_collision=False,
                                                                       floor=False), index=1))
     assert number(off, sim + "Collisions/SelfColEnabled") == 0
     assert number(off, env + "Gravity/FloorEnabled") == 0
+
+
+def test_the_papers_amplitude_is_written_as_the_authors_files_have_it(tmp_path):
+    # the authors' writer: TempAmp 39, TempBase 25, CTE 0.01, i.e. +-14% in VX1
+    root = parse(ts.save_vxa(tmp_path / "r.vxa", sample_robots(), ts.SimConfig(), index=1))
+    assert math.isclose(number(root, "Environment/Thermal/TempAmp"), 39.0)
+    assert number(root, "Environment/Thermal/TempBase") == 25.0
 
 
 def test_materials_carry_moduli_density_poisson_and_friction(tmp_path):

@@ -12,11 +12,14 @@ from torchsoft.physics.robots import resolve_device
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "eager", "native", "triton")
 MODELS = ("beam", "lattice")
+# Which Voxelyze the beam model follows (docs/physics.md): 'vx1', voxcad-code-2014, the
+# simulator the paper's numbers came from; 'vx2', the Voxelyze library (Hiller & Lipson 2014).
+VOXELYZES = ("vx1", "vx2")
 # The backends each model has; 'auto' picks the fastest that works on the device.
 MODEL_BACKENDS = {"beam": ("auto", "eager", "native"), "lattice": BACKENDS}
 # What a record of SimConfig fields (a robot file's "sim", a run's checkpoint) made before a
 # field existed ran with: its value then, not today's default.
-UNRECORDED = {"model": "lattice", "volumetric": False}
+UNRECORDED = {"model": "lattice", "volumetric": False, "voxelyze": "vx2"}
 
 
 def recorded_settings(sim: dict) -> dict:
@@ -46,6 +49,13 @@ class SimConfig:
         model: 'beam' (the default: Voxelyze's rigid voxels joined by beam elements, the
             paper's physics; docs/beam.md) or 'lattice' (the 8-corner-node spring
             lattice; docs/physics.md).
+        voxelyze: which Voxelyze the beam model follows. 'vx1' (the default): the paper's
+            own simulator, voxcad-code-2014: time step from E L / m (no E_hat), axial
+            strain over the original length, 10x rotational global damping, undamped
+            self-collision at 1.5 L with E L stiffness and 3-link exclusion, VX1's floor
+            friction, actuation lagging one step and a first-order orientation update.
+            'vx2': the Voxelyze library (SimConfig.voxelyze2() also turns on its
+            volumetric stress). docs/physics.md lists every difference.
         voxel_size: voxel edge L in metres.
         youngs_modulus: E of passive tissue and muscle, Pa.
         hard_modulus: E of the optional hard material, Pa.
@@ -59,9 +69,10 @@ class SimConfig:
         volumetric: the beam model's Poisson (volume) effects, as Voxelyze has them
             whenever nu != 0 (with nu = 0 it changes nothing): a link's axial stress
             E_hat ((1 - nu) eps + nu S) from the transverse strains S of its voxels, over
-            their Poisson-shrunk cross-section (docs/beam.md). False: E eps over L^2, the
-            model before 2026-12-17 (robot files and runs that do not record this field
-            were made with it; see UNRECORDED).
+            their Poisson-shrunk cross-section (docs/beam.md). False (the default, as
+            VX1, whose VXA files have no VolumeEffectsEnabled): E eps over L^2. Robot
+            files and runs that do not record this field were made without it
+            (UNRECORDED).
         self_collision: contacts between a robot's own voxels (beam model).
         dt_fraction: the time step as a fraction in (0, 1] of the explicit stability limit.
         dt: a fixed time step in seconds for every robot, overriding dt_fraction.
@@ -82,6 +93,7 @@ class SimConfig:
     """
 
     model: str = "beam"
+    voxelyze: str = "vx1"
     voxel_size: float = 0.01
     youngs_modulus: float = 5e6
     hard_modulus: float = 5e8
@@ -94,7 +106,7 @@ class SimConfig:
     global_damping: float = 0.01
     floor_damping: float = 0.8
     poisson_ratio: float = 0.35
-    volumetric: bool = True
+    volumetric: bool = False
     self_collision: bool = True
     dt_fraction: float = 0.9
     dt: float | None = None
@@ -141,6 +153,8 @@ class SimConfig:
             raise ValueError(f"dtype: must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
         if self.model not in MODELS:
             raise ValueError(f"model: must be one of {list(MODELS)}, got {self.model!r}")
+        if self.voxelyze not in VOXELYZES:
+            raise ValueError(f"voxelyze: must be one of {list(VOXELYZES)}, got {self.voxelyze!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: must be one of {list(BACKENDS)}, got {self.backend!r}")
         if self.backend not in MODEL_BACKENDS[self.model]:
@@ -154,11 +168,27 @@ class SimConfig:
         for name in ("volumetric", "self_collision"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
+        if self.volumetric and self.vx1 and self.model == "beam":
+            raise ValueError("volumetric: True is the Voxelyze library's stress (voxelyze='vx2'); "
+                             "VX1's volume effects are not modelled. Use "
+                             "SimConfig.voxelyze2() or volumetric=False")
         for name in ("check_every", "chunk_size"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name}: must be an int >= 1, got {value!r}")
         resolve_device(self.device)
+
+    @classmethod
+    def voxelyze2(cls, **overrides) -> SimConfig:
+        """The Voxelyze library's physics (VX2): its volumetric (Poisson) stress, E_hat time
+        step, collision (1.25 L, damped, 5-link exclusion) and floor friction; any field
+        may be overridden by keyword."""
+        return cls(**{"voxelyze": "vx2", "volumetric": True, **overrides})
+
+    @property
+    def vx1(self) -> bool:
+        """Whether the beam model follows VX1 (voxcad-code-2014, the paper's simulator)."""
+        return self.voxelyze == "vx1"
 
     @property
     def torch_dtype(self) -> torch.dtype:

@@ -78,7 +78,8 @@ class BeamBody:
         damping_rate: [X+1, Y+1, Z+1, B] sqrt(kg)/s, Voxelyze's link damping multiplier
             2 zeta_int sqrt(m) / dt of each voxel (0 where empty).
         global_c: [X+1, Y+1, Z+1, B] N s/m, zeta_g 2 sqrt(m E L) on the velocity.
-        global_c_rot: [X+1, Y+1, Z+1, B] N m s, zeta_g 2 sqrt(I E L^3) on the angular velocity.
+        global_c_rot: [X+1, Y+1, Z+1, B] N m s, zeta_g 2 sqrt(I E L^3) on the angular velocity
+            (VX1 applies 10x that to the angular momentum after the moments: step.py).
         floor_k: [X+1, Y+1, Z+1, B] N/m, the floor's penetration stiffness 2 E L (0 without).
         floor_c: [X+1, Y+1, Z+1, B] N s/m, zeta_c 2 sqrt(m E L) on the normal velocity.
         actuation: [X+1, Y+1, Z+1, B] muscle amplitude (0 elsewhere).
@@ -170,14 +171,16 @@ def e_hat(poisson_ratio: float) -> float:
 
 
 def recommended_dt(link_E: Tensor, cell_E: Tensor, mass: float, voxel_size: float,
-                   poisson_ratio: float) -> Tensor:
+                   stiffening: float) -> Tensor:
     """Voxelyze's recommended step per robot: one radian of its stiffest axial mode.
 
-    dt = 1 / (2 pi sqrt(k_max / m)), with k = E_hat L^2 / L the link's axial stiffness at
-    rest, E_hat = E / ((1 - 2 nu)(1 + nu)) the constrained (p-wave) modulus, and m the
-    smaller of the two voxel masses. A robot without links uses E L / m of its voxels.
-    At E = 5 MPa, nu = 0.35, L = 1 cm, m = 1 kg: E_hat = 12.35 MPa, k = 1.235e5 N/m,
-    dt = 4.53e-4 s, and 0.9 of that is 4.08e-4 s.
+    dt = 1 / (2 pi sqrt(k_max / m)), with k = stiffening E L the link's axial stiffness at
+    rest (E L^2 / L) and m the smaller of the two voxel masses. VX1 (CVX_Sim::CalcMaxDt
+    without volume effects) takes stiffening 1; VX2 takes E_hat / E = 1 / ((1 - 2 nu)
+    (1 + nu)), the constrained (p-wave) modulus. At E = 5 MPa, L = 1 cm, m = 1 kg that is
+    7.12e-4 s (0.9 of it 6.41e-4 s) for VX1, and with nu = 0.35 4.53e-4 s (4.08e-4 s) for
+    VX2. A robot without links uses E L / m of its voxels. Hard voxels (E 100x) set a
+    10x smaller step for their robot.
 
     Args:
         link_E: [3, X, Y, Z, B] Pa (0 where no link).
@@ -186,7 +189,7 @@ def recommended_dt(link_E: Tensor, cell_E: Tensor, mass: float, voxel_size: floa
     Returns:
         [B] seconds (1.0 for a robot without voxels).
     """
-    k_link = (link_E * e_hat(poisson_ratio) * voxel_size).flatten(0, 3).amax(0)  # [B]
+    k_link = (link_E * stiffening * voxel_size).flatten(0, 3).amax(0)  # [B]
     k_voxel = (cell_E * voxel_size).flatten(0, 2).amax(0)
     k = torch.where(k_link > 0, k_link, k_voxel)
     dt = 1.0 / (2.0 * math.pi * torch.sqrt(k / mass).clamp_min(1e-300))
@@ -218,7 +221,8 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
     if cfg.dt is not None:
         dt = torch.full((B,), cfg.dt, device=dev, dtype=dt_)
     else:
-        dt = cfg.dt_fraction * recommended_dt(link_E, cell_E, m, L, cfg.poisson_ratio)
+        stiffening = 1.0 if cfg.vx1 else e_hat(cfg.poisson_ratio)
+        dt = cfg.dt_fraction * recommended_dt(link_E, cell_E, m, L, stiffening)
     frequency = robots.frequency.to(dev, dt_)
     exists = present.flatten(0, 2).any(0)
     settle_steps, end_steps = evaluation_schedule(cfg, frequency, dt, exists)

@@ -47,6 +47,23 @@ from torchsoft.types import HARD, Tensor
 ENVELOPE = 0.625  # contact radius per unit base size (CVX_Collision::envelopeRadius)
 WATCH_RADIUS = 2.5  # voxel lengths: 2 * bounding radius 0.75 + watch distance 1.0
 LINK_DEPTH = 5  # int(2 * WATCH_RADIUS): lattice neighbourhood excluded from collisions
+# VX1 (voxcad-code-2014, CVXS_BondCollision and CVX_Sim::CalcL1Bonds): contact within
+# 0.75 (s_i + s_j) L, stiffness E L with E the pair's 2 E_i E_j / (E_i + E_j), no damping,
+# and voxels within int(1.5 * CollisionHorizon 2) = 3 links never collide. VX1 keeps the
+# pairs within 2 L and refreshes them after 0.5 L of motion, so it can miss a contact
+# between refreshes; here every pair that can touch is on the near list, as for VX2.
+ENVELOPE_VX1 = 0.75
+LINK_DEPTH_VX1 = 3
+
+
+def envelope(cfg: SimConfig) -> float:
+    """The contact radius per unit actuated size of cfg's Voxelyze."""
+    return ENVELOPE_VX1 if cfg.vx1 else ENVELOPE
+
+
+def link_depth(cfg: SimConfig) -> int:
+    """Pairs joined by at most this many links never collide (cfg's Voxelyze)."""
+    return LINK_DEPTH_VX1 if cfg.vx1 else LINK_DEPTH
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -114,7 +131,7 @@ def _dilate(reach: Tensor, present: Tensor) -> Tensor:
 
 
 def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
-    """Surface-voxel pairs farther apart than LINK_DEPTH links, per robot."""
+    """Surface-voxel pairs farther apart than link_depth(cfg) links, per robot."""
     dev = cfg.torch_device
     material = robots.material.to(dev).permute(1, 2, 3, 0)  # [X, Y, Z, B]
     X, Y, Z, B = material.shape
@@ -141,7 +158,7 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
         b = sub.shape[-1]
         reach = torch.zeros((N, X, Y, Z, b), dtype=torch.bool, device=dev)
         reach.view(N, N, b)[cells, cells] = sub.reshape(N, b)
-        for _ in range(LINK_DEPTH):
+        for _ in range(link_depth(cfg)):
             reach = _dilate(reach, sub.unsqueeze(0))
         surf = surface[..., start:start + per_batch].reshape(N, b)
         far = ~reach.view(N, N, b) & surf.view(N, 1, b) & surf.view(1, N, b) & upper[..., None]
@@ -170,6 +187,11 @@ def pair_terms(robots: Robots, cfg: SimConfig, first: Tensor, second: Tensor,
     cell_E = pad_high(torch.where(material == HARD, cfg.hard_modulus, cfg.youngs_modulus)
                       .to(dt_) * present).flatten(0, 2)  # [N1, B]
     e1, e2 = torch.gather(cell_E, 0, first), torch.gather(cell_E, 0, second)
+    if cfg.vx1:  # E L of the pair's series modulus, undamped (CVXS_BondCollision)
+        zero = torch.zeros_like(e1)
+        stiffness = torch.where(valid, 2 * e1 * e2 / (e1 + e2).clamp_min(1e-30) * L, zero)
+        return CollisionPairs(first=first, second=second, valid=valid, stiffness=stiffness,
+                              damping=zero)
     k1, k2 = 2 * e1 * L, 2 * e2 * L
     stiffness = torch.where(valid, 2 / (1 / k1.clamp_min(1e-30) + 1 / k2.clamp_min(1e-30)), 0.0)
     m = cfg.density * L**3
@@ -198,7 +220,7 @@ def near_margin(body: BeamBody, cfg: SimConfig) -> Tensor:
     L = cfg.voxel_size
     swing = body.actuation.abs() * (body.sin_phase.abs() + body.cos_phase.abs())
     s_max = 1 + swing.flatten(0, 2).amax(0)  # [B]
-    gap = WATCH_RADIUS * L - 2 * ENVELOPE * L * s_max
+    gap = WATCH_RADIUS * L - 2 * envelope(cfg) * L * s_max
     return torch.where(gap > 0, (0.98 * gap) ** 2, -1.0)
 
 
@@ -230,7 +252,7 @@ def contact_forces(near: NearList, x: Tensor, v: Tensor, size: Tensor,
     sa, sb = _ends(size.unsqueeze(0), near)
     d = xb - xa
     r = qt.sqrt(qt.dot(d, d))  # [K, B], as the kernel
-    overlap = ENVELOPE * cfg.voxel_size * (sa[0] + sb[0]) - r
+    overlap = envelope(cfg) * cfg.voxel_size * (sa[0] + sb[0]) - r
     unit = d / r.clamp_min(1e-30)
     approach = qt.dot(va - vb, unit)
     magnitude = near.stiffness * overlap + near.damping * approach

@@ -18,7 +18,8 @@ with the beam terms of body.py (chord offsets are zero in this frame):
     M_b = ( a2 (t1x - t2x),  -b3 (t1y + 2 t2y),  -b3 (t1z + 2 t2z) )
 
 (with SimConfig.volumetric the axial term is Voxelyze's E_hat ((1 - nu) e / L0 + nu S)
-over the voxels' Poisson-shrunk cross-section instead: volume.py)
+over the voxels' Poisson-shrunk cross-section instead: volume.py; VX1, voxcad-code-2014,
+takes the strain over the original length, E A e / L: CVXS_BondInternal::CalcLinForce)
 
 Damping (Voxelyze's "bond" damping) acts on the change of (e, t1, t2) since the last
 step, a finite-difference rate in the link's co-rotating frame, so rigid motion is never
@@ -123,8 +124,8 @@ def _axis_frames(like: Tensor) -> Tensor:
 
 
 def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Tensor,
-                history: LinkHistory, voxel_size: float, nu: float | None = None
-                ) -> tuple[Tensor, Tensor, Tensor, Tensor, LinkHistory, Tensor]:
+                history: LinkHistory, voxel_size: float, nu: float | None = None,
+                vx1: bool = False) -> tuple[Tensor, Tensor, Tensor, Tensor, LinkHistory, Tensor]:
     """World-frame forces and moments of every link on its two voxels.
 
     Args:
@@ -133,7 +134,8 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
         size: [X+1, Y+1, Z+1, B] each voxel's rest-size factor s(t).
         history: the links' deformation at the previous step.
         nu: Poisson's ratio for the volumetric stress (SimConfig.volumetric), or None
-            for E e / L0 over L^2.
+            for E e / L0 over L^2 (E e / L with ``vx1``).
+        vx1: VX1's axial strain, over the original length L rather than the rest length.
 
     Returns:
         F_a, M_a (on the -axis voxel), F_b, M_b (on the +axis voxel), each
@@ -162,7 +164,9 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     E, sE = body.link_E, body.link_sqrt_E
     b2, b3, a2 = E * terms.b2, E * terms.b3, E * terms.a2
     bend = t1 + t2  # [3, ...]
-    if nu is None:
+    if nu is None and vx1:
+        axial = E * voxel_size * e  # E L^2 e / L
+    elif nu is None:
         axial = E * terms.area * strain
     else:
         across, section = volume.transverse(history.voxel_strain, body.tension, nu)

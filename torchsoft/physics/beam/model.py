@@ -14,8 +14,15 @@ import warnings
 
 import torch
 
-from torchsoft.physics.beam import collision, native
+from torchsoft.physics.beam import collision, native, neural
 from torchsoft.physics.beam.body import BeamBody, build_body, link_pairs, own
+from torchsoft.physics.beam.neural import (
+    NeuralBody,
+    NeuralState,
+    build_neural,
+    neural_size,
+    rest_neural,
+)
 from torchsoft.physics.beam.step import BeamState, make_step, rest_state
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
@@ -40,6 +47,12 @@ def resolve_backend(cfg: SimConfig) -> str:
     return "eager"
 
 
+def actuation_lag(cfg: SimConfig) -> int:
+    """Steps by which a step's size factors lag its time: VX1 sets them at the end of the
+    step before (CVXS_Voxel::EulerStep), from that step's start time; VX2 at the step."""
+    return 1 if cfg.vx1 else 0
+
+
 @functools.lru_cache(maxsize=1)
 def _warn_fallback() -> None:
     warnings.warn("backend 'auto': the beam model's native CPU kernel did not build (no g++, "
@@ -53,8 +66,10 @@ class BeamModel:
     name = "beam"
 
     def __init__(self, body: BeamBody, cfg: SimConfig,
-                 pairs: collision.CollisionPairs | None, backend: str = "eager") -> None:
+                 pairs: collision.CollisionPairs | None, backend: str = "eager",
+                 neural: NeuralBody | None = None) -> None:
         self.body = body
+        self.neural = neural  # the closed-loop controller's fields; None for phase offsets
         self.cfg = cfg
         self.pairs = pairs
         self.backend = backend
@@ -72,7 +87,10 @@ class BeamModel:
         if cfg.self_collision:
             find = native.candidate_pairs if backend == "native" else collision.candidate_pairs
             pairs = find(robots, cfg)
-        return BeamModel(body, cfg, pairs, backend)
+        neural = None if robots.synapses is None else build_neural(robots, body)
+        if neural is not None and backend == "native" and not getattr(native, "NEURAL", False):
+            backend = "eager"
+        return BeamModel(body, cfg, pairs, backend, neural)
 
     # -- per-robot schedule ----------------------------------------------------------------
     @property
@@ -97,11 +115,15 @@ class BeamModel:
 
     def take(self, index: Tensor) -> BeamModel:
         pairs = None if self.pairs is None else self.pairs.take(index)
-        return BeamModel(self.body.take(index), self.cfg, pairs, self.backend)
+        return BeamModel(self.body.take(index), self.cfg, pairs, self.backend,
+                         None if self.neural is None else self.neural.take(index))
 
     # -- dynamics --------------------------------------------------------------------------
     def rest_state(self) -> BeamState:
-        return rest_state(self.body)
+        state = rest_state(self.body)
+        if self.neural is None:
+            return state
+        return dataclasses.replace(state, neural=rest_neural(self.neural))
 
     def advance(self, state: BeamState, frozen: Tensor, k0: int, n: int) -> BeamState:
         """Advance from step k0 by n steps; frozen robots ([B] bool) do not move."""
@@ -111,8 +133,9 @@ class BeamModel:
             return self._native.advance(state, frozen, k0, n)
         body, cfg = self.body, self.cfg
         dt64, f64 = body.dt.double(), body.frequency.double()
+        lag = actuation_lag(cfg)
         for k in range(k0, k0 + n):
-            t = k * dt64
+            t = (k - lag) * dt64  # the time the step's size factors are taken at
             running = (k < body.end_steps) & ~frozen
             angle = (2 * torch.pi) * torch.frac(f64 * t)
             actuating = (t >= cfg.settle_time - 1e-12).to(body.dt.dtype)
@@ -127,10 +150,25 @@ class BeamModel:
                 def contact(x, v, size, near=near):
                     return collision.contact_forces(near, x, v, size, cfg)
 
+            net = state.neural
+            size = None if net is None else neural_size(body, net)
             state = self._step(state, torch.sin(angle).to(body.dt.dtype),
                                torch.cos(angle).to(body.dt.dtype), actuating,
-                               body.dt * running, contact)
+                               body.dt * running, contact, size)
+            if net is not None:  # the networks update after the step (physics/beam/neural.py)
+                state = dataclasses.replace(state, neural=self._network(
+                    net, k * dt64, running, state.x, size))
         return state
+
+    def _network(self, net: NeuralState, t: Tensor, running: Tensor, x: Tensor,
+                 size: Tensor) -> NeuralState:
+        """The networks after the step starting at t ([B] s), updated where due."""
+        now = neural.due(self.neural, net, t, running)
+        if not bool(now.any()):
+            return net
+        angle = (2 * torch.pi) * torch.frac(self.body.frequency.double() * t)
+        return neural.update(self.neural, self.body, net, now, t, angle, x, size,
+                             self.cfg.voxel_size)
 
     # -- read-out --------------------------------------------------------------------------
     def center_of_mass(self, state: BeamState) -> Tensor:
@@ -175,13 +213,19 @@ class BeamModel:
             state.history, **{f.name: reset(getattr(state.history, f.name),
                                             getattr(rest.history, f.name))
                               for f in dataclasses.fields(state.history)})
+        net = None if state.neural is None else state.neural.reset(diverged, rest.neural)
         state = BeamState(x=reset(state.x, rest.x), v=reset(state.v, rest.v),
                           q=reset(state.q, rest.q), w=reset(state.w, rest.w),
-                          static=reset(state.static, rest.static), history=history)
+                          static=reset(state.static, rest.static), history=history,
+                          neural=net)
         return state, diverged
 
     def frame(self, state: BeamState) -> dict[str, Tensor]:
         """One trace frame: voxel centres [3, X, Y, Z, B] and orientations [4, X, Y, Z, B]."""
         grid = self.body.grid
-        return {"positions": own(state.x, grid).clone(),
-                "orientations": own(state.q, grid).clone()}
+        frame = {"positions": own(state.x, grid).clone(),
+                 "orientations": own(state.q, grid).clone()}
+        if state.neural is not None:  # the networks' outputs and touch sensors, [X, Y, Z, B]
+            frame["outputs"] = own(state.neural.output, grid)[None].clone()
+            frame["touch"] = own(state.neural.touch, grid)[None].clone()
+        return frame

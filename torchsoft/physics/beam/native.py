@@ -79,7 +79,7 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
     present = (material > 0).to(torch.uint8).contiguous()
     dims = (ctypes.c_int64 * 4)(X, Y, Z, B)
     fn = lib.torchsoft_beam_candidates
-    depth = collision.LINK_DEPTH
+    depth = collision.link_depth(cfg)
     counts = torch.zeros(B, dtype=torch.int64)
     spans = cpu_kernel.spans(B)  # robots split over the threads (ctypes drops the GIL)
     cpu_kernel.parallel(lambda lo, hi: fn(dims, present.data_ptr(), lo, hi, depth, 0,
@@ -140,10 +140,10 @@ class NativeStepper:
                       cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
                       (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 2.0) * L) ** 2,
-                      (1.96 * L) ** 2, collision.ENVELOPE * L,
+                      (1.96 * L) ** 2, collision.envelope(cfg) * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
                       0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
-                      t.e_hat]
+                      t.e_hat, 1.0 if cfg.vx1 else 0.0, 10.0 / (m * L * L / 6.0)]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:

@@ -81,6 +81,10 @@ struct Args {
   T watch2, far2, moved2, envelope;
   T nu, one_minus_nu, minus_nu, e_hat;  // the volumetric stress (volume.py)
   bool floor, collide, vol, fresh;  // fresh: build the near lists at the first step
+  // VX1 (voxcad-code-2014, step.py): its axial strain over L, floor friction, rotation
+  // (spin_decay = 10 / I) and one-step actuation lag
+  bool vx1;
+  T spin_decay;
 };
 
 // A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
@@ -569,7 +573,7 @@ struct Tile {
   // through `stage`: written as one loop, a link's long chain of dependent sqrt, div and
   // polynomial steps leaves the cores idle (it is latency-bound, not throughput-bound),
   // while the iterations of a short loop overlap. The arithmetic is the same either way.
-  template <int DAX, bool VOL>
+  template <int DAX, bool VOL, bool VX1>
   void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
     const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
     const int64_t lo = DAX * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
@@ -587,7 +591,7 @@ struct Tile {
     const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
     const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
             sq_b2 = a.sq_b2, sq_b3 = a.sq_b3;
-    const T nu = a.nu, one_minus_nu = a.one_minus_nu, e_hat = a.e_hat;
+    const T nu = a.nu, one_minus_nu = a.one_minus_nu, e_hat = a.e_hat, axial_L = a.L;
     // the volumetric terms of this axis (volume.link_ends), and the strains shared out
     const T *__restrict AC = VOL ? across.data() + DAX * CN : nullptr,
             *__restrict SC = VOL ? section.data() + DAX * CN : nullptr,
@@ -650,6 +654,8 @@ struct Tile {
         fa_x = Ee * area * (section_ * stress);
         VS[ib] += KN[ib] * strain;
         VS[ia] += KP[ia] * strain;
+      } else if (VX1) {
+        fa_x = Ee * axial_L * ex;  // E L^2 e / L
       } else {
         fa_x = Ee * area * strain;
       }
@@ -697,9 +703,10 @@ struct Tile {
   // The voxel update, one vector loop across the tile's robots per cell of the grid (the
   // padding cells never move); with self-collision it also tracks the box that bounds each
   // robot's voxel displacements since its near list was built (stale_near).
-  template <bool COLL, bool FLOOR>
+  template <bool COLL, bool FLOOR, bool VX1>
   void voxels() {
     const int64_t CN = C * nb;
+    const T spin_decay = a.spin_decay;
     const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
             halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
     const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
@@ -732,7 +739,28 @@ struct Tile {
           fz = (fz + gz) - gcv[e] * v2[e];
           const T sdt = hr[e] * mv[e];
           T vx = v0[e], vy = v1[e], vz = v2[e];
-          if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
+          if (FLOOR && VX1) {  // step.translate_vx1
+            const T depth = halfL * sz[e] - x2[e];
+            const bool touching = (depth > (T)0) & (pr[e] != 0);
+            const T normal = fkv[e] * depth;
+            fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
+            const bool at_rest = (vx == (T)0) & (vy == (T)0);
+            const T lim = mu_s * normal;
+            const bool held = touching & at_rest & (fx * fx + fy * fy < lim * lim);
+            const T speed = std::sqrt(vx * vx + vy * vy);
+            const T drag = mu_d * normal;
+            const bool stops = touching & !at_rest & !(drag * hr[e] < m * speed);
+            const bool sliding = touching & !at_rest & !stops;
+            const T kin = sliding ? drag / (speed > tiny ? speed : tiny) : (T)0;
+            const bool stat_now = held | stops;
+            fx = stat_now ? (T)0 : fx - kin * vx;
+            fy = stat_now ? (T)0 : fy - kin * vy;
+            const T ax = sdt / m;
+            vx = (stat_now ? (T)0 : vx) + ax * fx;
+            vy = (stat_now ? (T)0 : vy) + ax * fy;
+            vz = vz + ax * fz;
+            st[e] = stat_now;
+          } else if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
             const T depth = halfL * sz[e] - x2[e];
             const bool touching = (depth >= (T)0) & (pr[e] != 0);
             const T normal = fkv[e] * depth;
@@ -801,6 +829,21 @@ struct Tile {
         *__restrict tz = ty + RL;
 #pragma GCC ivdep
       for (int64_t e = 0; e < RL; ++e) {
+        if (VX1) {  // w <- (w + M dt / I)(1 - 10 c dt / I); q <- q + (dt/2)(0, w) q
+          const T rate = (hr[e] * mv[e]) / inertia;
+          const T decay = (T)1 - spin_decay * (gr[e] * hr[e]);
+          const T nx = (w0[e] + rate * m0[e]) * decay;
+          const T ny = (w1[e] + rate * m1[e]) * decay;
+          const T nz = (w2[e] + rate * m2[e]) * decay;
+          w0[e] = nx; w1[e] = ny; w2[e] = nz;
+          const T hh = (T)0.5 * hr[e];
+          const T hx = hh * nx, hy = hh * ny, hz = hh * nz;
+          const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
+          tw[e] = bw + ((T)0 * bw - ((hx * bx + hy * by) + hz * bz));  // as mul()
+          tx[e] = bx + (((T)0 * bx + bw * hx) + (hy * bz - hz * by));
+          ty[e] = by + (((T)0 * by + bw * hy) + (hz * bx - hx * bz));
+          tz[e] = bz + (((T)0 * bz + bw * hz) + (hx * by - hy * bx));
+        } else {
           const T rate = (hr[e] * mv[e]) / inertia;
           const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
           const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
@@ -810,9 +853,18 @@ struct Tile {
           const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
           const T sh = (T)0.5 * series(h2, kSinc);
           tw[e] = series(h2, kCos); tx[e] = rx * sh; ty[e] = ry * sh; tz[e] = rz * sh;
+        }
       }
 #pragma GCC ivdep
       for (int64_t e = 0; e < RL; ++e) {
+          if (VX1) {  // the first-order update, normalized
+            const T qw = tw[e], qx = tx[e], qy = ty[e], qz = tz[e];
+            T n2 = ((qw * qw + qx * qx) + qy * qy) + qz * qz;
+            n2 = n2 > tiny ? n2 : tiny;
+            const T inv = (T)1 / std::sqrt(n2);
+            q0[e] = qw * inv; q1[e] = qx * inv; q2[e] = qy * inv; q3[e] = qz * inv;
+            continue;
+          }
           const T aw = tw[e], ax = tx[e], ay = ty[e], az = tz[e];
           const T bw = q0[e], bx = q1[e], by = q2[e], bz = q3[e];
           const T qw = aw * bw - ((ax * bx + ay * by) + az * bz);  // as mul()
@@ -842,6 +894,11 @@ struct Tile {
         const int64_t g = b0 + b;
         robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sn,
                     cs, act, dt);
+        if (a.vx1) {  // the size factors of the step before (model.actuation_lag)
+          T unused;
+          robot_clock(step - 1, a.dt64[g], a.freq[g], a.settle, a.end_steps[g],
+                      a.frozen[g] != 0, sn, cs, act, unused);
+        }
       }
       for (int64_t f = 0; f < 4; ++f)
         for (int64_t k = 1; k < d.Z; ++k)
@@ -853,8 +910,10 @@ struct Tile {
                 *__restrict cv_ = cph.data() + e_lo, *__restrict ac = clk + RL,
                 *__restrict sn = clk + 2 * RL, *__restrict cs = clk + 3 * RL;
 #pragma omp simd
-        for (int64_t r = 0; r < RL; ++r)
-          out[r] = (T)1 + am[r] * ac[r] * (sv[r] * cs[r] + cv_[r] * sn[r]);
+        for (int64_t r = 0; r < RL; ++r) {
+          const T s_ = (T)1 + am[r] * ac[r] * (sv[r] * cs[r] + cv_[r] * sn[r]);
+          out[r] = s_ > (T)0.1 ? s_ : (T)0.1;  // step.MIN_SIZE
+        }
       }
       std::fill(force.begin(), force.end(), (T)0);
       std::fill(moment.begin(), moment.end(), (T)0);
@@ -864,13 +923,17 @@ struct Tile {
       for (const Run& r : runs) {
         const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
         if (a.vol) {
-          if (r.d == 0) links_row<0, true>(l0, ca, stride[0], r.k_lo, r.k_hi);
-          else if (r.d == 1) links_row<1, true>(l0, ca, stride[1], r.k_lo, r.k_hi);
-          else links_row<2, true>(l0, ca, stride[2], r.k_lo, r.k_hi);
+          if (r.d == 0) links_row<0, true, false>(l0, ca, stride[0], r.k_lo, r.k_hi);
+          else if (r.d == 1) links_row<1, true, false>(l0, ca, stride[1], r.k_lo, r.k_hi);
+          else links_row<2, true, false>(l0, ca, stride[2], r.k_lo, r.k_hi);
+        } else if (a.vx1) {
+          if (r.d == 0) links_row<0, false, true>(l0, ca, stride[0], r.k_lo, r.k_hi);
+          else if (r.d == 1) links_row<1, false, true>(l0, ca, stride[1], r.k_lo, r.k_hi);
+          else links_row<2, false, true>(l0, ca, stride[2], r.k_lo, r.k_hi);
         } else {
-          if (r.d == 0) links_row<0, false>(l0, ca, stride[0], r.k_lo, r.k_hi);
-          else if (r.d == 1) links_row<1, false>(l0, ca, stride[1], r.k_lo, r.k_hi);
-          else links_row<2, false>(l0, ca, stride[2], r.k_lo, r.k_hi);
+          if (r.d == 0) links_row<0, false, false>(l0, ca, stride[0], r.k_lo, r.k_hi);
+          else if (r.d == 1) links_row<1, false, false>(l0, ca, stride[1], r.k_lo, r.k_hi);
+          else links_row<2, false, false>(l0, ca, stride[2], r.k_lo, r.k_hi);
         }
       }
       STAGE_END(1)
@@ -881,10 +944,16 @@ struct Tile {
         STAGE_END(3)
       }
       const bool coll = collide;
-      if (a.floor) {
-        if (coll) voxels<true, true>(); else voxels<false, true>();
+      if (a.vx1) {
+        if (a.floor) {
+          if (coll) voxels<true, true, true>(); else voxels<false, true, true>();
+        } else {
+          if (coll) voxels<true, false, true>(); else voxels<false, false, true>();
+        }
+      } else if (a.floor) {
+        if (coll) voxels<true, true, false>(); else voxels<false, true, false>();
       } else {
-        if (coll) voxels<true, false>(); else voxels<false, false>();
+        if (coll) voxels<true, false, false>(); else voxels<false, false, false>();
       }
       STAGE_END(4)
     }
@@ -923,6 +992,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.vol = sc[j++] != 0.0;
   const double nu = sc[j++];  // (1 - nu) and -nu in double, then rounded, as Python's
   a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
+  a.vx1 = sc[j++] != 0.0; a.spin_decay = (T)sc[j++];
   a.fresh = sc[j++] != 0.0;
   STAGE_START
   Tile<T> tile(a, b0, nb);

@@ -14,6 +14,12 @@ The order of operations is Voxelyze's (CVoxelyze::doTimeStep, CVX_Voxel::timeSte
 5. per voxel, rotation: M = links - c_g,rot w; w += M dt / I;
    q <- quat(w dt) q, normalized.
 
+VX1 (voxcad-code-2014, SimConfig.voxelyze 'vx1', CVXS_Voxel::EulerStep) differs in three
+places of this step: the floor friction (``translate_vx1``), the rotation (w <- (w + M dt /
+I)(1 - 10 c_g,rot dt / I), then the first-order q <- q + (dt/2) (0, w) q, normalized), and
+the actuation, which it updates at the end of a step from that step's start time, so a
+step's links see the size factor of the step before (model.py shifts the clock).
+
 Every quantity is per voxel ([X+1, Y+1, Z+1, B] cells, batch innermost) or per link
 ([3, X, Y, Z, B]); nothing branches on the data, so each line maps to one loop of a
 fused kernel.
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import torch
 
@@ -45,6 +52,8 @@ class BeamState:
         w: [3, X+1, Y+1, Z+1, B] angular velocities, rad/s (world frame).
         static: [X+1, Y+1, Z+1, B] bool, voxels held by static floor friction.
         history: each link's deformation at the previous step (for its damping).
+        neural: the voxels' networks (physics/beam/neural.py NeuralState), or None for the
+            phase controller; BeamModel.advance carries it from step to step.
     """
 
     x: Tensor
@@ -53,6 +62,7 @@ class BeamState:
     w: Tensor
     static: Tensor
     history: LinkHistory
+    neural: Any = None
 
 
 def rest_state(body: BeamBody) -> BeamState:
@@ -64,16 +74,20 @@ def rest_state(body: BeamBody) -> BeamState:
                      history=rest_history(body))
 
 
+MIN_SIZE = 0.1  # the smallest size factor (Voxelyze's MIN_TEMP_FACTOR)
+
+
 def actuation_scale(body: BeamBody, sin_cycle: Tensor, cos_cycle: Tensor,
                     actuating: Tensor) -> Tensor:
-    """[X+1, Y+1, Z+1, B] rest-size factor s = 1 + a sin(2 pi (f t + phase)) per voxel.
+    """[X+1, Y+1, Z+1, B] rest-size factor s = 1 + a sin(2 pi (f t + phase)) per voxel,
+    at least MIN_SIZE.
 
     Args:
         sin_cycle, cos_cycle: [B] sin and cos of 2 pi f t.
         actuating: [B] 1.0 after the settle, 0.0 during it.
     """
     wave = body.sin_phase * cos_cycle + body.cos_phase * sin_cycle
-    return 1.0 + body.actuation * actuating * wave
+    return (1.0 + body.actuation * actuating * wave).clamp_min(MIN_SIZE)
 
 
 def gather_links(body: BeamBody, f_a: Tensor, m_a: Tensor, f_b: Tensor,
@@ -109,24 +123,71 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
     nu = volume.poisson_ratio(cfg)
     mu_s, mu_d = cfg.static_friction, cfg.kinetic_friction
     floor = cfg.floor
+    vx1 = cfg.vx1
+    spin_decay = 10.0 / inertia  # VX1's angular damping: 10 c_g,rot dt / I off w per step
     dev, dtype = body.rest_x.device, body.rest_x.dtype
     gravity = torch.tensor(cfg.gravity, dtype=dtype, device=dev).view(3, 1, 1, 1, 1) * m
 
     def step(state: BeamState, sin_cycle: Tensor, cos_cycle: Tensor, actuating: Tensor,
-             dt: Tensor, contact: Callable[[Tensor, Tensor, Tensor], Tensor] | None = None
-             ) -> BeamState:
-        size = actuation_scale(body, sin_cycle, cos_cycle, actuating)
+             dt: Tensor, contact: Callable[[Tensor, Tensor, Tensor], Tensor] | None = None,
+             size: Tensor | None = None) -> BeamState:
+        if size is None:  # the phase controller; the neural one passes its sizes
+            size = actuation_scale(body, sin_cycle, cos_cycle, actuating)
         f_a, m_a, f_b, m_b, history, _ = link_forces(body, terms, state.x, state.q, size,
-                                                     state.history, L, nu)
+                                                     state.history, L, nu, vx1)
         force, moment = gather_links(body, f_a, m_a, f_b, m_b)
         if contact is not None:
             force = force + contact(state.x, state.v, size)
         force = force + gravity - body.global_c * state.v
+        if vx1:
+            v, x, static = translate_vx1(body, state, force, size, dt)
+            w = (state.w + (dt * body.movable / inertia) * moment) * (
+                1.0 - spin_decay * (body.global_c_rot * dt))
+            half = (0.5 * dt) * w  # q + (dt/2) (0, w) q, as CQuat's product, then normalized
+            turn = qt.multiply(torch.cat([torch.zeros_like(half[:1]), half]), state.q)
+            return BeamState(x=x, v=v, q=qt.normalize(state.q + turn), w=w, static=static,
+                             history=history)
         v, x, static = translate(body, state, force, size, dt)
         moment = moment - body.global_c_rot * state.w
         w = state.w + (dt * body.movable / inertia) * moment
         q = qt.normalize(qt.multiply(qt.from_rotation_vector(w * dt), state.q))
         return BeamState(x=x, v=v, q=q, w=w, static=static, history=history)
+
+    def translate_vx1(body: BeamBody, state: BeamState, force: Tensor, size: Tensor,
+                      dt: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """VX1's floor and translational update (CVXS_Voxel::CalcFloorEffect, EulerStep).
+
+        A voxel in contact (penetration > 0) at exactly zero horizontal velocity is held
+        (no horizontal force) while |F_xy| < mu_s N, and otherwise feels no friction at
+        all; a moving one feels mu_d N against its velocity unless mu_d N dt >= m |v|,
+        when its horizontal momentum is zeroed and it is held.
+        """
+        fx, fy, fz = force.unbind(0)
+        vx, vy, vz = state.v.unbind(0)
+        step_dt = dt * body.movable
+        if not floor:
+            v = state.v + (step_dt / m) * force
+            return v, state.x + step_dt * v, state.static
+        depth = 0.5 * L * size - state.x[2]
+        touching = (depth > 0) & body.present
+        normal = body.floor_k * depth
+        fz = fz + torch.where(touching, normal - body.floor_c * vz, 0.0)
+        at_rest = (vx == 0) & (vy == 0)
+        lim = mu_s * normal
+        held = touching & at_rest & (fx * fx + fy * fy < lim * lim)
+        speed = qt.sqrt(vx * vx + vy * vy)
+        drag = mu_d * normal
+        stops = touching & ~at_rest & ~(drag * dt < m * speed)
+        sliding = touching & ~at_rest & ~stops
+        kinetic = torch.where(sliding, drag / speed.clamp_min(qt.TINY), 0.0)
+        static = held | stops
+        fx = torch.where(static, 0.0, fx - kinetic * vx)
+        fy = torch.where(static, 0.0, fy - kinetic * vy)
+        ax = step_dt / m
+        vx = torch.where(static, 0.0, vx) + ax * fx
+        vy = torch.where(static, 0.0, vy) + ax * fy
+        v = torch.stack([vx, vy, vz + ax * fz])
+        return v, state.x + step_dt * v, static
 
     def translate(body: BeamBody, state: BeamState, force: Tensor, size: Tensor,
                   dt: Tensor) -> tuple[Tensor, Tensor, Tensor]:
