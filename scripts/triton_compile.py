@@ -10,6 +10,7 @@ registers per thread and the bytes spilled to local memory (spills cost speed).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import re
@@ -21,6 +22,8 @@ from pathlib import Path
 
 if os.environ.get("TRITON_INTERPRET") == "1":
     sys.exit("triton_compile.py: unset TRITON_INTERPRET (the interpreter cannot compile)")
+if importlib.util.find_spec("triton") is None:
+    sys.exit("triton_compile.py: triton is not installed (pip install -e '.[gpu]')")
 
 import torch  # noqa: E402
 

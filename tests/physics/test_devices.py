@@ -3,6 +3,8 @@ the Triton kernel and the eager tensor ops)."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import pytest
 import torch
 
@@ -12,6 +14,9 @@ from torchsoft.physics.lattice.lattice import build_lattice
 from torchsoft.physics.lattice.model import _stepper
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+TRITON = pytest.param("triton", marks=pytest.mark.skipif(
+    importlib.util.find_spec("triton") is None,
+    reason="triton is not installed (pip install -e '.[gpu]')"))
 
 
 @pytest.mark.parametrize("dtype, torch_dtype", [("float32", torch.float32),
@@ -43,7 +48,7 @@ def test_eager_stepping_never_waits_for_the_device(monkeypatch):
 
 
 @cuda
-@pytest.mark.parametrize("backend", ["triton", "eager"])
+@pytest.mark.parametrize("backend", [TRITON, "eager"])
 def test_cuda_matches_the_cpu_kernel(backend):
     bots = random_robots(40, (5, 5, 5), seed=3)
     cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.2, dtype="float64")
@@ -56,7 +61,7 @@ def test_cuda_matches_the_cpu_kernel(backend):
 
 
 @cuda
-@pytest.mark.parametrize("backend", ["triton", "eager"])
+@pytest.mark.parametrize("backend", [TRITON, "eager"])
 def test_cuda_float32_batch_invariance_within_tolerance(backend):
     bots = random_robots(30, (4, 4, 4), seed=4)
     cfg = ts.SimConfig(model="lattice", cycles=2.0, settle_time=0.1, device="cuda", backend=backend)

@@ -23,7 +23,7 @@ from torchsoft.physics.lattice import model as lattice_model
 from torchsoft.physics.lattice.lattice import build_lattice
 from torchsoft.physics.lattice.model import _stepper
 
-pytest.importorskip("triton")
+pytest.importorskip("triton", reason="triton is not installed (pip install -e '.[gpu]')")
 DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
 
 
