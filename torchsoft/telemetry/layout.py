@@ -59,8 +59,8 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
             rrb.Horizontal(
                 rrb.TimeSeriesView(origin="/fitness", name=FITNESS,
                                    axis_x=generation_axis(generations),
-                                   # The curves rise to the right: the bottom right is free.
-                                   plot_legend=rrb.PlotLegend(corner="RightBottom",
+                                   # The curves start low and rise: the top left is free.
+                                   plot_legend=rrb.PlotLegend(corner="LeftTop",
                                                               visible=True)),
                 rrb.TimeSeriesView(origin="/waterfall", name=WATERFALL,
                                    axis_x=generation_axis(generations),
@@ -89,7 +89,7 @@ def treatments_blueprint(labels: list[str], generations: int | None = None) -> r
     (``/best/<label>``), side by side, above one view of each treatment's median
     (``/median``)."""
     axis = generation_axis(generations)
-    legend = rrb.PlotLegend(corner="RightBottom", visible=True)
+    legend = rrb.PlotLegend(corner="LeftTop", visible=True)
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(*[rrb.TimeSeriesView(origin=f"/best/{label}",

@@ -43,7 +43,7 @@ TRAIL_RGB = (255, 190, 0)
 LANE_RGB = (170, 170, 170)
 LANE_GAP = 2  # voxels between lanes
 VIEW_ELEVATION = 60.0  # degrees above the floor of the gait camera (layout.lanes_eye)
-LABEL_CHAR = 0.3  # voxels per character of a lane label, at the gait camera's distance
+LABEL_CHAR = 0.7  # voxels per character of a lane label at the gait camera's framing of ~3 lanes
 
 
 def morphology_boxes(material: np.ndarray,
