@@ -1,14 +1,24 @@
 #!/usr/bin/env bash
 # Build the paper-era command-line voxelyze (reads a VXA file, writes a fitness XML) from a
 # checkout of ncheney/morphological-innovation-protection, outside this repository.
-#   scripts/voxelyze/build_vx1.sh /path/to/morphological-innovation-protection [OUT_DIR]
-# Writes OUT_DIR/voxelyze (default: /tmp/torchsoft-voxelyze). Run: voxelyze -f FILE.vxa
+#   scripts/voxelyze/build_vx1.sh [--neural] /path/to/morphological-innovation-protection [OUT_DIR]
+# Writes OUT_DIR/voxelyze (default: /tmp/torchsoft-voxelyze, with --neural
+# /tmp/torchsoft-voxelyze-neural). Run: voxelyze -f FILE.vxa
+# --neural builds the closed-loop-controller variant, voxcad-code-2014_neuralNet (the paper's
+# side note; it reads the SynapseWeights that ts.save_vxa writes for controller=neural).
 set -euo pipefail
-REPO=${1:?usage: build_vx1.sh MIP_CHECKOUT [OUT_DIR]}
-OUT=${2:-/tmp/torchsoft-voxelyze}
-SRC="$REPO/voxcad-code-2014/Voxelyze"
-MAIN="$REPO/voxcad-code-2014/voxelyzeMain/main.cpp"
-[ -f "$SRC/VX_Sim.cpp" ] && [ -f "$MAIN" ] || { echo "error: $REPO lacks voxcad-code-2014/Voxelyze" >&2; exit 2; }
+TREE=voxcad-code-2014
+DEFAULT_OUT=/tmp/torchsoft-voxelyze
+if [ "${1:-}" = "--neural" ]; then
+  TREE=voxcad-code-2014_neuralNet
+  DEFAULT_OUT=/tmp/torchsoft-voxelyze-neural
+  shift
+fi
+REPO=${1:?usage: build_vx1.sh [--neural] MIP_CHECKOUT [OUT_DIR]}
+OUT=${2:-$DEFAULT_OUT}
+SRC="$REPO/$TREE/Voxelyze"
+MAIN="$REPO/$TREE/voxelyzeMain/main.cpp"
+[ -f "$SRC/VX_Sim.cpp" ] && [ -f "$MAIN" ] || { echo "error: $REPO lacks $TREE/Voxelyze" >&2; exit 2; }
 OBJ=$(mktemp -d)
 trap 'rm -rf "$OBJ"' EXIT
 FILES="VX_Benchmark VX_Bond VX_Environment VX_FEA VX_FRegion VX_MeshUtil VX_Object VX_Sim

@@ -227,24 +227,32 @@ def test_passive_voxels_compute_outputs_but_do_not_actuate():
     assert not torch.equal(muscle.trace.positions, silent.trace.positions)
 
 
-@pytest.mark.skipif(not getattr(native, "NEURAL", False), reason="needs the native kernel")
+@pytest.mark.skipif(not native.available(), reason="needs a C++ compiler")
 @pytest.mark.parametrize("world", ["floor", "no-collision", "vacuum"])
 def test_native_equals_eager_for_neural_robots(world):
     changes = {"floor": {}, "no-collision": {"self_collision": False},
                "vacuum": {"floor": False, "gravity": (0.0, 0.0, 0.0)}}[world]
     bots = random_neural(4, seed=23)
-    for dtype in ("float64", "float32"):
-        cfg = ts.SimConfig(settle_time=0.02, cycles=0.6, dtype=dtype, **changes)
-        eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=25)
-        fused = ts.simulate(bots, cfg.replace(backend="native"), record_every=25)
-        assert torch.equal(fused.trace.outputs, eager.trace.outputs), dtype
-        assert torch.equal(fused.trace.touch, eager.trace.touch), dtype
-        assert torch.equal(fused.fitness, eager.fitness), dtype
-        assert torch.equal(fused.trace.positions, eager.trace.positions), dtype
-        assert float(eager.trace.outputs.abs().max()) > 0.1
+    # float32: the same operations, bit for bit through the run (10 network updates)
+    cfg = ts.SimConfig(settle_time=0.02, cycles=2.0, **changes)
+    eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=25)
+    fused = ts.simulate(bots, cfg.replace(backend="native"), record_every=25)
+    for field in ("outputs", "touch", "positions", "orientations"):
+        assert torch.equal(getattr(fused.trace, field), getattr(eager.trace, field)), field
+    assert torch.equal(fused.fitness, eager.fitness)
+    assert float(eager.trace.outputs.abs().max()) > 0.1
+    assert bool((eager.trace.touch == 1).any()) == (world != "vacuum")
+    # float64: the physics agrees to rounding (test_beam_native), the networks exactly
+    cfg = cfg.replace(dtype="float64")
+    eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=25)
+    fused = ts.simulate(bots, cfg.replace(backend="native"), record_every=25)
+    torch.testing.assert_close(fused.trace.positions, eager.trace.positions, rtol=0,
+                               atol=1e-12 * L)
+    torch.testing.assert_close(fused.trace.outputs, eager.trace.outputs, rtol=0, atol=1e-12)
+    assert torch.equal(fused.trace.touch, eager.trace.touch)
 
 
-@pytest.mark.skipif(not getattr(native, "NEURAL", False), reason="needs the native kernel")
+@pytest.mark.skipif(not native.available(), reason="needs a C++ compiler")
 def test_native_neural_robot_is_bit_identical_alone_and_in_a_large_batch():
     crowd = random_neural(40, seed=24)  # more than one tile
     cfg = ts.SimConfig(settle_time=0.02, cycles=0.4, backend="native")

@@ -88,8 +88,6 @@ class BeamModel:
             find = native.candidate_pairs if backend == "native" else collision.candidate_pairs
             pairs = find(robots, cfg)
         neural = None if robots.synapses is None else build_neural(robots, body)
-        if neural is not None and backend == "native" and not getattr(native, "NEURAL", False):
-            backend = "eager"
         return BeamModel(body, cfg, pairs, backend, neural)
 
     # -- per-robot schedule ----------------------------------------------------------------
@@ -129,7 +127,8 @@ class BeamModel:
         """Advance from step k0 by n steps; frozen robots ([B] bool) do not move."""
         if self.backend == "native":
             if self._native is None:  # built once per chunk (it packs the candidate pairs)
-                self._native = native.NativeStepper(self.body, self.cfg, self.pairs)
+                self._native = native.NativeStepper(self.body, self.cfg, self.pairs,
+                                                    neural=self.neural)
             return self._native.advance(state, frozen, k0, n)
         body, cfg = self.body, self.cfg
         dt64, f64 = body.dt.double(), body.frequency.double()
@@ -168,7 +167,7 @@ class BeamModel:
             return net
         angle = (2 * torch.pi) * torch.frac(self.body.frequency.double() * t)
         return neural.update(self.neural, self.body, net, now, t, angle, x, size,
-                             self.cfg.voxel_size)
+                             self.cfg.voxel_size, self.cfg.floor)
 
     # -- read-out --------------------------------------------------------------------------
     def center_of_mass(self, state: BeamState) -> Tensor:

@@ -20,11 +20,13 @@ from torchsoft.physics import cpu_kernel
 from torchsoft.physics.beam import collision, volume
 from torchsoft.physics.beam.body import BeamBody
 from torchsoft.physics.beam.links import LinkTerms
+from torchsoft.physics.beam.neural import NeuralBody, NeuralState
 from torchsoft.physics.beam.step import BeamState
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 
 SOURCE = Path(__file__).with_name("native_step.cpp")
+NEURAL = True  # the kernel runs the closed-loop controller too (neural_step.h)
 
 
 PROFILE_ENV = "TORCHSOFT_PROFILE"  # =1: build the kernel with its stage timers
@@ -99,7 +101,8 @@ class NativeStepper:
     """Advances a chunk's BeamState in place, many steps per call, tile by tile."""
 
     def __init__(self, body: BeamBody, cfg: SimConfig,
-                 pairs: collision.CollisionPairs | None, tile: int = 32):
+                 pairs: collision.CollisionPairs | None, tile: int = 32,
+                 neural: NeuralBody | None = None):
         lib = library()
         if lib is None:
             raise RuntimeError("backend: 'native' needs a C++ compiler (g++); use 'eager'")
@@ -132,6 +135,8 @@ class NativeStepper:
             body.dt.double(), body.frequency.double(), body.end_steps.long())]
         self._volume = [body.strain_share.contiguous(), body.tension.to(dtype).contiguous()]
         self._by_robot = [t.contiguous() for t in by_robot]
+        self._neural = None if neural is None else [t.contiguous() for t in (
+            neural.synapses, neural.bonds, neural.bond_count, neural.interval)]
         self._dims = (ctypes.c_int64 * 5)(X, Y, Z, B, P)
         L = cfg.voxel_size
         m = cfg.density * L**3
@@ -143,7 +148,8 @@ class NativeStepper:
                       (1.96 * L) ** 2, collision.envelope(cfg) * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
                       0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
-                      t.e_hat, 1.0 if cfg.vx1 else 0.0, 10.0 / (m * L * L / 6.0)]
+                      t.e_hat, 1.0 if cfg.vx1 else 0.0, 10.0 / (m * L * L / 6.0),
+                      0.0 if neural is None else 1.0]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
@@ -152,15 +158,24 @@ class NativeStepper:
         s = [t.contiguous() for t in (state.x, state.v, state.q, state.w)]
         static = state.static.contiguous()
         hist = [t.contiguous() for t in (h.extension, h.rot_a, h.rot_b, h.voxel_strain)]
+        net = None
+        if self._neural is not None:
+            n_ = state.neural
+            net = NeuralState(*(t.contiguous() for t in (
+                n_.hidden1, n_.hidden2, n_.output, n_.touch, n_.last_update)))
         out = BeamState(x=s[0], v=s[1], q=s[2], w=s[3], static=static,
                         history=type(h)(extension=hist[0], rot_a=hist[1], rot_b=hist[2],
-                                        voxel_strain=hist[3]))
+                                        voxel_strain=hist[3]), neural=net)
         if n <= 0:
             return out
         frozen_u8 = frozen.to(torch.uint8).contiguous()
         tensors = [*s, static, *hist[:3], self._near, self._count, self._near_x, *self._keep,
                    frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume]
-        ptrs = (ctypes.c_void_p * len(tensors))(*[t.data_ptr() for t in tensors])
+        if net is not None:
+            tensors += [net.hidden1, net.hidden2, net.output, net.touch, net.last_update,
+                        *self._neural]
+        ptrs = (ctypes.c_void_p * (len(tensors) + 9 * (net is None)))(
+            *[t.data_ptr() for t in tensors])  # null network pointers for phase robots
         scal = (ctypes.c_double * (len(self._scal) + 1))(*self._scal,
                                                          1.0 if self._fresh else 0.0)
         self._fresh = False

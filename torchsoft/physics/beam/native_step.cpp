@@ -15,6 +15,7 @@
 // lands in (no fast-math, no FMA contraction; atan, sin and cos are polynomials evaluated
 // the same way in every lane), so its result does not depend on the rest of the batch.
 #include "../robot_clock.h"
+#include "neural_step.h"
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -85,6 +86,10 @@ struct Args {
   // (spin_decay = 10 / I) and one-step actuation lag
   bool vx1;
   T spin_decay;
+  // the closed-loop controller (neural_step.h): state [C][B] and [B], fields [16|6|1][C][B]
+  bool neural;
+  double *nh1, *nh2, *nout, *ntouch, *nlast;
+  const double *nsyn, *nbonds, *ncount, *ninterval;
 };
 
 // A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
@@ -307,6 +312,7 @@ struct Tile {
   // The element ranges [begin, end) of the grid's cells, one per (i, j) row: the padding
   // cells at the high end of each axis never move and are skipped by the voxel update.
   std::vector<std::pair<int64_t, int64_t>> cell_rows;
+  neural::Nets nets;  // the closed-loop controller's networks (a.neural)
 
   Tile(const Args<T>& args, int64_t b0_, int64_t real_)
       : a(args), b0(b0_), real(real_), nb((real_ + kVector<T> - 1) / kVector<T> * kVector<T>) {
@@ -342,6 +348,16 @@ struct Tile {
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
     clock_row.resize(4 * d.Z * nb); box_row.resize(6 * d.Z * nb);
+    if (a.neural) {
+      auto load64 = [&](std::vector<double>& dst, const double* src, int64_t rows) {
+        dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, real, nb);
+      };
+      load64(nets.h1, a.nh1, C); load64(nets.h2, a.nh2, C); load64(nets.out, a.nout, C);
+      load64(nets.touch, a.ntouch, C); load64(nets.last, a.nlast, 1);
+      load64(nets.syn, a.nsyn, 16 * C); load64(nets.bonds, a.nbonds, 6 * C);
+      load64(nets.count, a.ncount, C); load64(nets.interval, a.ninterval, 1);
+      nets.local.assign(C * nb, 0.0);
+    }
     if (a.vol) {
       load(vs, a.vs, 3 * C); load(kneg, a.share, 3 * C); load(kpos, a.share + 3 * C * B, 3 * C);
       load(tens, a.tension, 3 * C);
@@ -372,6 +388,13 @@ struct Tile {
     scatter(ext.data(), a.ext, 3 * NL, B, b0, real, nb);
     scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
     if (a.vol) scatter(vs.data(), a.vs, 3 * C, B, b0, real, nb);
+    if (a.neural) {
+      scatter(nets.h1.data(), a.nh1, C, B, b0, real, nb);
+      scatter(nets.h2.data(), a.nh2, C, B, b0, real, nb);
+      scatter(nets.out.data(), a.nout, C, B, b0, real, nb);
+      scatter(nets.touch.data(), a.ntouch, C, B, b0, real, nb);
+      scatter(nets.last.data(), a.nlast, 1, B, b0, real, nb);
+    }
     if (collide) {
       scatter(near.data(), a.near, longest(), B, b0, real, nb);
       scatter(xnear.data(), a.near_x, 3 * C, B, b0, real, nb);
@@ -904,7 +927,8 @@ struct Tile {
         for (int64_t k = 1; k < d.Z; ++k)
           std::memcpy(clk + f * RL + k * nb, clk + f * RL, sizeof(T) * nb);
       // the voxels' rest sizes (the padding cells keep 1 and are never read)
-      for (const auto& [e_lo, e_hi] : cell_rows) {
+      if (a.neural) neural_sizes();
+      else for (const auto& [e_lo, e_hi] : cell_rows) {
         T* __restrict out = size.data() + e_lo;
         const T *__restrict am = amp.data() + e_lo, *__restrict sv = sph.data() + e_lo,
                 *__restrict cv_ = cph.data() + e_lo, *__restrict ac = clk + RL,
@@ -955,7 +979,41 @@ struct Tile {
       } else {
         if (coll) voxels<true, false, false>(); else voxels<false, false, false>();
       }
+      if (a.neural) network_updates(step);
       STAGE_END(4)
+    }
+  }
+
+  // The closed-loop controller's sizes 1 + a out (beam/neural.neural_size), at least 0.1.
+  void neural_sizes() {
+    for (const auto& [e_lo, e_hi] : cell_rows) {
+      T* __restrict out = size.data() + e_lo;
+      const T* __restrict am = amp.data() + e_lo;
+      const double* __restrict o = nets.out.data() + e_lo;
+#pragma omp simd
+      for (int64_t r = 0; r < e_hi - e_lo; ++r) {
+        const T s_ = (T)1 + am[r] * (T)o[r];
+        out[r] = s_ > (T)0.1 ? s_ : (T)0.1;  // step.MIN_SIZE
+      }
+    }
+  }
+
+  // After the step that started at `step`: the networks of the robots that are due
+  // (t - t_last >= T / 5; beam/neural.due), with the CPG sin(2 pi frac(f t)) from the C
+  // library, as the eager path's math.sin.
+  void network_updates(int64_t step) {
+    const Dims& d = a.d;
+    const int64_t stride[3] = {d.CY() * d.CZ(), d.CZ(), 1};
+    const T half_L = (T)(0.5 * (double)a.L);
+    for (int64_t b = 0; b < real; ++b) {
+      const int64_t g = b0 + b;
+      const double t = (double)step * a.dt64[g];
+      const bool running = step < a.end_steps[g] && a.frozen[g] == 0;
+      if (!(running && t - nets.last[b] >= nets.interval[b])) continue;
+      const double cycles = a.freq[g] * t;
+      const double cpg = std::sin(2.0 * M_PI * (cycles - std::floor(cycles)));
+      neural::update<T>(nets, b, nb, C, stride, cell_rows, present.data(),
+                        x.data() + 2 * C * nb, size.data(), half_L, a.floor, t, cpg);
     }
   }
 };
@@ -982,6 +1040,10 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
   a.cand_count = (const int32_t*)p[i++];
   a.vs = (T*)p[i++]; a.share = (const T*)p[i++]; a.tension = (const T*)p[i++];
+  a.nh1 = (double*)p[i++]; a.nh2 = (double*)p[i++]; a.nout = (double*)p[i++];
+  a.ntouch = (double*)p[i++]; a.nlast = (double*)p[i++];
+  a.nsyn = (const double*)p[i++]; a.nbonds = (const double*)p[i++];
+  a.ncount = (const double*)p[i++]; a.ninterval = (const double*)p[i++];
   int j = 0;
   a.settle = sc[j++];
   a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
@@ -993,6 +1055,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   const double nu = sc[j++];  // (1 - nu) and -nu in double, then rounded, as Python's
   a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
   a.vx1 = sc[j++] != 0.0; a.spin_decay = (T)sc[j++];
+  a.neural = sc[j++] != 0.0;
   a.fresh = sc[j++] != 0.0;
   STAGE_START
   Tile<T> tile(a, b0, nb);

@@ -141,11 +141,14 @@ def local_output(nb: NeuralBody, output: Tensor) -> Tensor:
     return torch.where(nb.bond_count > 0, total / nb.bond_count.clamp_min(1.0), 0.0)
 
 
-def touch_sensor(body: BeamBody, x: Tensor, size: Tensor, voxel_size: float) -> Tensor:
+def touch_sensor(body: BeamBody, x: Tensor, size: Tensor, voxel_size: float,
+                 floor: bool = True) -> Tensor:
     """[X+1, Y+1, Z+1, B] float64 +1 where a voxel penetrates its floor envelope
-    (0.5 L s - z > 0, the floor force's test), -1 elsewhere; 0 in empty cells."""
+    (0.5 L s - z > 0, the floor force's test), -1 elsewhere (everywhere without a floor,
+    where VX1 would still read its height); 0 in empty cells."""
     depth = 0.5 * voxel_size * size - x[2]
-    return torch.where(body.present, torch.where(depth > 0, 1.0, -1.0), 0.0).double()
+    touching = (depth > 0) & floor
+    return torch.where(body.present, torch.where(touching, 1.0, -1.0), 0.0).double()
 
 
 def due(nb: NeuralBody, net: NeuralState, t: Tensor, running: Tensor) -> Tensor:
@@ -161,14 +164,15 @@ def cpg(angle: Tensor) -> Tensor:
 
 
 def update(nb: NeuralBody, body: BeamBody, net: NeuralState, now: Tensor, t: Tensor,
-           angle: Tensor, x: Tensor, size: Tensor, voxel_size: float) -> NeuralState:
+           angle: Tensor, x: Tensor, size: Tensor, voxel_size: float,
+           floor: bool = True) -> NeuralState:
     """The networks after the step starting at t: updated where ``now`` ([B] bool).
 
     Args:
         t: [B] float64 the step's start time; angle: [B] float64 2 pi frac(f t).
         x: [3, X+1, Y+1, Z+1, B] the voxel centres after the step; size: its size factors.
     """
-    touch = touch_sensor(body, x, size, voxel_size)
+    touch = touch_sensor(body, x, size, voxel_size, floor)
     h1, h2, out = network_step(nb.synapses, cpg(angle), touch, local_output(nb, net.output),
                                net.hidden1, net.hidden2, net.output)
     present = body.present
