@@ -155,9 +155,20 @@ class BeamModel:
                                torch.cos(angle).to(body.dt.dtype), actuating,
                                body.dt * running, contact, size)
             if net is not None:  # the networks update after the step (physics/beam/neural.py)
-                state = dataclasses.replace(state, neural=self._network(
-                    net, k * dt64, running, state.x, size))
+                state = self._after_step(state, net, k * dt64, running, size)
         return state
+
+    def _after_step(self, state: BeamState, net: NeuralState, t: Tensor, running: Tensor,
+                    size: Tensor) -> BeamState:
+        """The networks' update after the step starting at t ([B] s), then, under VX1, the
+        settle's equilibrium mode (physics/beam/neural.py)."""
+        net = self._network(net, t, running, state.x, size)
+        settling = running & (t < self.cfg.settle_time)
+        if not (self.cfg.vx1 and bool(settling.any())):
+            return dataclasses.replace(state, neural=net)
+        halves = neural.voxel_halves(self.cfg.voxel_size, self.cfg.density)
+        net, v, w = neural.settle_equilibrium(net, state.v, state.w, settling, *halves)
+        return dataclasses.replace(state, v=v, w=w, neural=net)
 
     def _network(self, net: NeuralState, t: Tensor, running: Tensor, x: Tensor,
                  size: Tensor) -> NeuralState:

@@ -20,7 +20,7 @@ from torchsoft.physics import cpu_kernel
 from torchsoft.physics.beam import collision, volume
 from torchsoft.physics.beam.body import BeamBody
 from torchsoft.physics.beam.links import LinkTerms
-from torchsoft.physics.beam.neural import NeuralBody, NeuralState
+from torchsoft.physics.beam.neural import NeuralBody, NeuralState, voxel_halves
 from torchsoft.physics.beam.step import BeamState
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
@@ -149,7 +149,8 @@ class NativeStepper:
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
                       0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
                       t.e_hat, 1.0 if cfg.vx1 else 0.0, 10.0 / (m * L * L / 6.0),
-                      0.0 if neural is None else 1.0]
+                      0.0 if neural is None else 1.0,
+                      *voxel_halves(cfg.voxel_size, cfg.density)]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
@@ -162,7 +163,7 @@ class NativeStepper:
         if self._neural is not None:
             n_ = state.neural
             net = NeuralState(*(t.contiguous() for t in (
-                n_.hidden1, n_.hidden2, n_.output, n_.touch, n_.last_update)))
+                n_.hidden1, n_.hidden2, n_.output, n_.touch, n_.last_update, n_.energy)))
         out = BeamState(x=s[0], v=s[1], q=s[2], w=s[3], static=static,
                         history=type(h)(extension=hist[0], rot_a=hist[1], rot_b=hist[2],
                                         voxel_strain=hist[3]), neural=net)
@@ -173,8 +174,8 @@ class NativeStepper:
                    frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume]
         if net is not None:
             tensors += [net.hidden1, net.hidden2, net.output, net.touch, net.last_update,
-                        *self._neural]
-        ptrs = (ctypes.c_void_p * (len(tensors) + 9 * (net is None)))(
+                        *self._neural, net.energy]
+        ptrs = (ctypes.c_void_p * (len(tensors) + 10 * (net is None)))(
             *[t.data_ptr() for t in tensors])  # null network pointers for phase robots
         scal = (ctypes.c_double * (len(self._scal) + 1))(*self._scal,
                                                          1.0 if self._fresh else 0.0)

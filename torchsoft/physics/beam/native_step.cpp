@@ -90,6 +90,8 @@ struct Args {
   bool neural;
   double *nh1, *nh2, *nout, *ntouch, *nlast;
   const double *nsyn, *nbonds, *ncount, *ninterval;
+  double* nenergy;         // [6][B] the settle's kinetic-energy history (VX1)
+  double half_m, half_i;   // m / 2, I / 2 in float64, for that energy
 };
 
 // A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
@@ -356,6 +358,7 @@ struct Tile {
       load64(nets.touch, a.ntouch, C); load64(nets.last, a.nlast, 1);
       load64(nets.syn, a.nsyn, 16 * C); load64(nets.bonds, a.nbonds, 6 * C);
       load64(nets.count, a.ncount, C); load64(nets.interval, a.ninterval, 1);
+      load64(nets.energy, a.nenergy, 6);
       nets.local.assign(C * nb, 0.0);
     }
     if (a.vol) {
@@ -394,6 +397,7 @@ struct Tile {
       scatter(nets.out.data(), a.nout, C, B, b0, real, nb);
       scatter(nets.touch.data(), a.ntouch, C, B, b0, real, nb);
       scatter(nets.last.data(), a.nlast, 1, B, b0, real, nb);
+      scatter(nets.energy.data(), a.nenergy, 6, B, b0, real, nb);
     }
     if (collide) {
       scatter(near.data(), a.near, longest(), B, b0, real, nb);
@@ -1015,6 +1019,14 @@ struct Tile {
       neural::update<T>(nets, b, nb, C, stride, cell_rows, present.data(),
                         x.data() + 2 * C * nb, size.data(), half_L, a.floor, t, cpg);
     }
+    if (!a.vx1) return;
+    for (int64_t b = 0; b < real; ++b) {  // the settle's equilibrium mode (beam/neural.py)
+      const int64_t g = b0 + b;
+      const bool running = step < a.end_steps[g] && a.frozen[g] == 0;
+      if (running && (double)step * a.dt64[g] < a.settle)
+        neural::settle_equilibrium<T>(nets, b, nb, C, cell_rows, v.data(), w.data(), a.half_m,
+                                      a.half_i);
+    }
   }
 };
 
@@ -1044,6 +1056,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.ntouch = (double*)p[i++]; a.nlast = (double*)p[i++];
   a.nsyn = (const double*)p[i++]; a.nbonds = (const double*)p[i++];
   a.ncount = (const double*)p[i++]; a.ninterval = (const double*)p[i++];
+  a.nenergy = (double*)p[i++];
   int j = 0;
   a.settle = sc[j++];
   a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
@@ -1055,7 +1068,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   const double nu = sc[j++];  // (1 - nu) and -nu in double, then rounded, as Python's
   a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
   a.vx1 = sc[j++] != 0.0; a.spin_decay = (T)sc[j++];
-  a.neural = sc[j++] != 0.0;
+  a.neural = sc[j++] != 0.0; a.half_m = sc[j++]; a.half_i = sc[j++];
   a.fresh = sc[j++] != 0.0;
   STAGE_START
   Tile<T> tile(a, b0, nb);

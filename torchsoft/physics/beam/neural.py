@@ -14,10 +14,18 @@ CVXS_Voxel::EulerStep of voxcad-code-2014_neuralNet):
    0.5 L s - z > 0, as the floor force tests it) and the mean of its bonded (face-linked)
    neighbours' outputs before this update; t_last <- t.
 
-So a voxel's output drives its size from the step after the update on, as VX1's
-actuation lags its clock by one step. The native kernel (native_step.cpp) repeats this
-in the same order with the same float64 operations (tanh by control.neural.tanh_exact,
-the CPG by the C library's sin, which Python's math.sin calls too).
+   So a voxel's output drives its size from the step after the update on, as VX1's
+   actuation lags its clock by one step.
+4. Under the VX1 preset (SimConfig.vx1), the settle runs in Voxelyze's equilibrium mode,
+   as the neural simulator's TimeStep turns it on while t < InitCmTime (the settle): after
+   a step whose robot's kinetic energy is decreasing (its last three steps' total below
+   the three before, CVX_Sim::KineticEDecreasing), all its voxels' velocities are zeroed
+   (ZeroAllMotion). The networks actuate from t = 0, so without this the robot would walk
+   during the settle; the phase simulator has no such rule (it does not actuate then).
+
+The native kernel (native_step.cpp, neural_step.h) repeats this in the same order with
+the same float64 operations (tanh by control.neural.tanh_exact, the CPG by the C
+library's sin, which Python's math.sin calls too).
 """
 
 from __future__ import annotations
@@ -45,6 +53,8 @@ class NeuralState:
         touch: [X+1, Y+1, Z+1, B] float64, the touch sensor at the last update (+1, -1;
             0 before the first and in empty cells).
         last_update: [B] float64 seconds, t_last (NEVER before the first update).
+        energy: [6, B] float64 joules, the robot's kinetic energy after each of its last
+            six settle steps, newest first (-1 before them, as Voxelyze's history).
     """
 
     hidden1: Tensor
@@ -52,6 +62,7 @@ class NeuralState:
     output: Tensor
     touch: Tensor
     last_update: Tensor
+    energy: Tensor
 
     def take(self, index: Tensor) -> NeuralState:
         return NeuralState(**{f.name: getattr(self, f.name)[..., index]
@@ -122,7 +133,9 @@ def rest_neural(nb: NeuralBody) -> NeuralState:
     zeros = torch.zeros_like(nb.bond_count)
     return NeuralState(hidden1=zeros, hidden2=zeros.clone(), output=zeros.clone(),
                        touch=zeros.clone(),
-                       last_update=torch.full_like(nb.interval, NEVER))
+                       last_update=torch.full_like(nb.interval, NEVER),
+                       energy=torch.full((6, *nb.interval.shape), -1.0, dtype=torch.float64,
+                                         device=nb.interval.device))
 
 
 def neural_size(body: BeamBody, net: NeuralState) -> Tensor:
@@ -181,7 +194,44 @@ def update(nb: NeuralBody, body: BeamBody, net: NeuralState, now: Tensor, t: Ten
                        hidden2=torch.where(fresh, h2, net.hidden2),
                        output=torch.where(fresh, out, net.output),
                        touch=torch.where(fresh, touch, net.touch),
-                       last_update=torch.where(now, t, net.last_update))
+                       last_update=torch.where(now, t, net.last_update), energy=net.energy)
+
+
+def voxel_halves(voxel_size: float, density: float) -> tuple[float, float]:
+    """m / 2 and I / 2 of a voxel (m = rho L^3, I = m L^2 / 6), as the kernel gets them."""
+    m = density * voxel_size**3
+    return 0.5 * m, 0.5 * (m * voxel_size * voxel_size / 6.0)
+
+
+def kinetic_energy(v: Tensor, w: Tensor, half_mass: float, half_inertia: float) -> Tensor:
+    """[B] float64 each robot's kinetic energy, summed over its cells in order (sequentially,
+    so that it does not depend on the rest of the batch).
+
+    Args:
+        v, w: [3, X+1, Y+1, Z+1, B] velocities and angular velocities (0 in empty cells).
+        half_mass, half_inertia: m / 2 and I / 2 of a voxel.
+    """
+    vx, vy, vz = v.double().unbind(0)
+    wx, wy, wz = w.double().unbind(0)
+    cell = half_mass * ((vx * vx + vy * vy) + vz * vz) + half_inertia * (
+        (wx * wx + wy * wy) + wz * wz)
+    return cell.flatten(0, 2).cumsum(0)[-1]
+
+
+def settle_equilibrium(net: NeuralState, v: Tensor, w: Tensor, settling: Tensor,
+                       half_mass: float, half_inertia: float
+                       ) -> tuple[NeuralState, Tensor, Tensor]:
+    """VX1's equilibrium mode after a settle step: robots ``settling`` ([B] bool) whose
+    kinetic energy is decreasing stop dead; each settling robot's energy after the step
+    (0 when stopped) enters its history. Returns the networks and the new v, w."""
+    h = net.energy
+    decreasing = (h[0] + h[1]) + h[2] < (h[3] + h[4]) + h[5]
+    stop = settling & decreasing
+    v = torch.where(stop, 0.0, v)
+    w = torch.where(stop, 0.0, w)
+    energy = kinetic_energy(v, w, half_mass, half_inertia)
+    history = torch.where(settling, torch.cat([energy[None], h[:5]]), h)
+    return dataclasses.replace(net, energy=history), v, w
 
 
 __all__ = ["N_SYNAPSES", "NeuralBody", "NeuralState", "build_neural", "due", "local_output",

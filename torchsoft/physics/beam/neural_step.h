@@ -42,7 +42,7 @@ inline double tanh_exact(double x) {
 // One tile's networks: state [C][nb] (hidden units, outputs, touch) and [nb] (t_last), the
 // fields [16][C][nb], [6][C][nb], [C][nb] and [nb], laid out as the tile's other rows.
 struct Nets {
-  std::vector<double> h1, h2, out, touch, last, syn, bonds, count, interval, local;
+  std::vector<double> h1, h2, out, touch, last, syn, bonds, count, interval, local, energy;
 };
 
 // Robot lane b's update after the step that started at t (physics/beam/neural.update):
@@ -94,6 +94,32 @@ void update(Nets& n, int64_t b, int64_t nb, int64_t C, const int64_t stride[3],
       n.touch[o] = touch;
     }
   n.last[b] = t;
+}
+
+// Robot lane b after a settle step under VX1 (beam/neural.settle_equilibrium): stopped dead
+// when its kinetic energy is decreasing; its energy after the step enters the history.
+template <typename T>
+void settle_equilibrium(Nets& n, int64_t b, int64_t nb, int64_t C,
+                        const std::vector<std::pair<int64_t, int64_t>>& cell_rows, T* v, T* w,
+                        double half_m, double half_i) {
+  const int64_t CN = C * nb;
+  double* h = n.energy.data();  // [6][nb], newest first
+  const bool stop = (h[b] + h[nb + b]) + h[2 * nb + b] < (h[3 * nb + b] + h[4 * nb + b]) + h[5 * nb + b];
+  double total = 0.0;
+  bool first = true;
+  for (const auto& [e_lo, e_hi] : cell_rows)
+    for (int64_t o = e_lo + b; o < e_hi; o += nb) {
+      if (stop)
+        for (int c = 0; c < 3; ++c) v[c * CN + o] = w[c * CN + o] = (T)0;
+      const double vx = v[o], vy = v[CN + o], vz = v[2 * CN + o];
+      const double wx = w[o], wy = w[CN + o], wz = w[2 * CN + o];
+      const double cell = half_m * ((vx * vx + vy * vy) + vz * vz)
+                          + half_i * ((wx * wx + wy * wy) + wz * wz);
+      total = first ? cell : total + cell;  // as cumsum: the first cell, then the others
+      first = false;
+    }
+  for (int i = 5; i > 0; --i) h[i * nb + b] = h[(i - 1) * nb + b];
+  h[b] = total;
 }
 
 }  // namespace neural
