@@ -260,3 +260,32 @@ def test_native_neural_robot_is_bit_identical_alone_and_in_a_large_batch():
     for b in (0, 37):
         alone = ts.simulate(crowd[b], cfg)
         assert torch.equal(alone.fitness, together.fitness[b:b + 1])
+
+
+def test_the_vx1_settle_stops_a_robot_whose_kinetic_energy_is_decreasing():
+    bots = random_neural(2, seed=25)
+    cfg = ts.SimConfig(settle_time=0.05, cycles=1.0, **EAGER)
+    model = BeamModel.build(bots, cfg)
+    half_m, half_i = beam_neural.voxel_halves(cfg.voxel_size, cfg.density)
+    frozen = torch.zeros(2, dtype=torch.bool)
+    state = model.rest_state()
+    settle_steps = int(math.ceil(cfg.settle_time / float(model.dt[0])))
+    stops = 0
+    for k in range(settle_steps + 30):
+        before = state.neural.energy.clone()
+        state = model.advance(state, frozen, k, 1)
+        settling = k * model.dt.double() < cfg.settle_time
+        decreasing = (before[0] + before[1]) + before[2] < (before[3] + before[4]) + before[5]
+        for b in range(2):
+            still = bool((state.v[..., b] == 0).all() and (state.w[..., b] == 0).all())
+            assert still == bool(settling[b] and decreasing[b]), (k, b)
+            stops += still
+        energy = beam_neural.kinetic_energy(state.v, state.w, half_m, half_i)
+        expect = torch.where(settling, energy, before[0])
+        assert torch.equal(state.neural.energy[0], expect)
+    assert stops > 5
+    # the Voxelyze library's preset has no such settle
+    vx2 = BeamModel.build(bots, ts.SimConfig.voxelyze2().replace(settle_time=0.05, **EAGER))
+    state = vx2.rest_state()
+    state = vx2.advance(state, frozen, 0, 40)
+    assert torch.equal(state.neural.energy, torch.full_like(state.neural.energy, -1.0))
