@@ -12,7 +12,9 @@ References (build them outside this repository):
   protection, voxcad-code-2014); build with ``scripts/voxelyze/build_vx1.sh CHECKOUT``. It runs
   the VXA file that ``ts.save_vxa`` writes, as the paper's runs did.
 
-Robots are ``--robots FILE.npz`` or N seeded random legged robots (torchsoft.body.legged).
+Robots are ``--robots FILE.npz`` or N seeded random legged robots (torchsoft.body.legged);
+``--controller neural`` gives them closed-loop networks whose synapses a random controller
+CPPN paints (torchsoft.control.neural), for ``--vx1`` built with ``build_vx1.sh --neural``.
 ``field=value`` sets SimConfig fields (e.g. ``model=beam self_collision=false``); the
 references get the same world, materials, damping, dt fraction, amplitude and duration.
 The JSON holds per-robot fitness pairs, Spearman and Pearson correlations, the median
@@ -52,6 +54,20 @@ BUILD_HINT = {
     "vx1": "build it with: scripts/voxelyze/build_vx1.sh "
            "/path/to/morphological-innovation-protection",
 }
+
+
+def neural_legged(n: int, resolution: int, seed: int) -> ts.Robots:
+    """N random legged bodies with the synapses of N random controller CPPNs (controller
+    'neural'), seeded."""
+    from torchsoft.body import express
+    from torchsoft.genome import GenomeConfig, init_population
+
+    bodies = legged_robots(n, resolution, generator=torch.Generator().manual_seed(seed))
+    cfg = GenomeConfig(controller="neural")
+    genomes = init_population([torch.Generator().manual_seed(seed)], n, resolution, cfg)
+    return ts.Robots(material=bodies.material, phase=torch.zeros(bodies.material.shape),
+                     frequency=torch.full((n,), 10.0), synapses=express(genomes, resolution,
+                                                                        cfg).synapses)
 
 
 def vx2_input(robots: ts.Robots, i: int, cfg: ts.SimConfig) -> str:
@@ -185,7 +201,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--robots", help="a robot file (.npz) instead of random legged robots")
     ap.add_argument("-n", type=int, default=100, help="random legged robots (default 100)")
     ap.add_argument("--resolution", type=int, default=5)
-    ap.add_argument("--controller", choices=CONTROLLERS, default="random")
+    ap.add_argument("--controller", choices=(*CONTROLLERS, "neural"), default="random")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2, help="parallel Voxelyze processes")
     ap.add_argument("-o", "--output", help="write the JSON here as well as to stdout")
@@ -205,6 +221,8 @@ def main(argv: list[str]) -> int:
         cfg = ts.SimConfig(**parse_overrides(args.overrides))
         if args.robots:
             robots = ts.load_robots(args.robots)
+        elif args.controller == "neural":
+            robots = neural_legged(args.n, args.resolution, args.seed)
         else:
             gen = torch.Generator().manual_seed(args.seed)
             robots = legged_robots(args.n, args.resolution, generator=gen,
