@@ -55,6 +55,7 @@ import torch
 import torchsoft as ts
 from torchsoft.telemetry import pareto
 from torchsoft.telemetry.layout import blueprint, treatments_blueprint
+from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
 from torchsoft.telemetry.voxels import (
     LANE_GAP,
@@ -218,8 +219,10 @@ class TrialRecordings:
         for t in np.flatnonzero(changed):
             mine = rows["id"][t] == best_ids[t]
             fitness = float(rows["fitness"][t][mine][0]) if mine.any() else float("nan")
+            touch = {} if robots.synapses is None else {"touch": floor_contacts(material[t])}
             self._event({"kind": "best", "generation": g, "trial": int(t),
-                         "id": int(best_ids[t]), "fitness": fitness, "material": material[t]})
+                         "id": int(best_ids[t]), "fitness": fitness, "material": material[t],
+                         **touch})
         self.best_ids = best_ids.copy()
         if gait:
             self.log_gait(g, robots)
@@ -229,7 +232,9 @@ class TrialRecordings:
         self._event({"kind": "gait", "generation": int(generation),
                      "material": robots.material.cpu().numpy().astype(np.uint8),
                      "phase": robots.phase.cpu().numpy(),
-                     "frequency": robots.frequency.cpu().numpy()})
+                     "frequency": robots.frequency.cpu().numpy(),
+                     **({} if robots.synapses is None
+                        else {"synapses": robots.synapses.cpu().numpy()})})
 
     def finish(self, generation: int, champions: Champions) -> None:
         """The final gait (unless one was logged at this generation)."""
@@ -253,6 +258,11 @@ class TrialRecordings:
                                 columns=rr.Boxes3D.columns(
                                     centers=centers, half_sizes=half_sizes, colors=colors,
                                 ).partition([len(centers)]))
+            if "touch" in e:  # controller 'neural': the voxels whose touch sensors read +1
+                pads = touch_pads(e["material"], voxel)
+                stream.send_columns("best/touch", indexes=index, columns=rr.Boxes3D.columns(
+                    centers=pads[0], half_sizes=pads[1], colors=pads[2],
+                ).partition([len(pads[0])]))
             x, y, z = e["material"].shape
             top = np.array([[0.5 * x * voxel, 0.5 * y * voxel, (z + 0.5 * max(x, y)) * voxel]])
             text = f"id {e['id']}, fitness {e.get('fitness', float('nan')):.2f}, generation {g}"
@@ -260,7 +270,8 @@ class TrialRecordings:
                 positions=top, labels=[text], radii=[0.0], show_labels=[True]))
             return
         robots = ts.Robots(material=_t(e["material"]).long(), phase=_t(e["phase"]),
-                           frequency=_t(e["frequency"]))
+                           frequency=_t(e["frequency"]),
+                           synapses=_t(e["synapses"]) if "synapses" in e else None)
         res = simulate_gaits(robots, self.sim, self.settings.gait_frames)
         for t, stream in enumerate(self.streams):
             gait = read_gait(res, t, robots, self.sim)

@@ -37,6 +37,7 @@ import rerun as rr
 import torchsoft as ts
 from torchsoft.palette import material_colors, muscle_shade
 from torchsoft.physics.model import evaluation_steps
+from torchsoft.telemetry.neural import output_shades
 from torchsoft.types import MUSCLE
 
 TRAIL_RGB = (255, 190, 0)
@@ -108,7 +109,10 @@ def read_gait(res: ts.SimResult, b: int, robots: ts.Robots, sim: ts.SimConfig) -
     material = robots.material[b].cpu().numpy()[present]  # [V]
     colors = np.broadcast_to(material_colors(material), centers.shape).copy()  # [F, V, 3]
     muscle = material == MUSCLE
-    if muscle.any():
+    if muscle.any() and trace.outputs is not None:  # controller 'neural': its networks
+        out = trace.outputs[:, b].cpu().numpy()[keep][:, present][:, muscle]  # [F, M]
+        colors[:, muscle] = output_shades(out, sim.amplitude)
+    elif muscle.any():
         phase = robots.phase[b].double().cpu().numpy()[present][muscle]
         s = expansion(time[keep], phase, float(robots.frequency[b]), sim)  # [F, M]
         colors[:, muscle] = muscle_shade(s, sim.amplitude)
