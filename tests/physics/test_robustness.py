@@ -36,6 +36,33 @@ def test_an_unstable_robot_is_marked_diverged_and_the_others_are_untouched(backe
     assert torch.equal(res.fitness[[0, 2]], alone.fitness)
 
 
+def mixed_body(seed: int, index: int, R: int = 8) -> ts.Robots:
+    """One of 8 random connected R^3 bodies, 60% full, 10% of it hard, the rest muscle or
+    passive, unactuated (largest component, as evolution's bodies)."""
+    from torchsoft.body import largest_component
+
+    g = torch.Generator().manual_seed(seed)
+    present = largest_component(torch.rand(8, R, R, R, generator=g) < 0.6)
+    kind = torch.rand(8, R, R, R, generator=g)
+    material = torch.where(kind < 0.1, 3, torch.where(kind < 0.55, 2, 1)) * present
+    return ts.Robots(material=material[index:index + 1], phase=torch.zeros(1, R, R, R),
+                     frequency=torch.full((1,), 8.0))
+
+
+@pytest.mark.parametrize("preset", ["vx1", "vx2"])
+def test_a_resting_body_of_hard_and_soft_voxels_does_not_diverge(preset):
+    # body 2 of seed 1 diverged within 0.5 s under VX2's volumetric stress before its
+    # strain split was capped (body.strain_weights), at any dt and in either dtype
+    body = mixed_body(1, 2)
+    assert bool((body.material == 3).any()) and bool((body.material == 1).any())
+    make = ts.SimConfig if preset == "vx1" else ts.SimConfig.voxelyze2
+    res = ts.simulate(body, make(amplitude=0.0, settle_time=0.5, cycles=0.0001,
+                                 dtype="float64"))
+    assert not bool(res.diverged.any())
+    rest = float(np.nanmax(np.abs(res.voxel_centers[..., 2].numpy() - 0)))  # still a body
+    assert rest > 0.01 * 2  # it did not collapse flat
+
+
 def test_every_robot_gets_a_stable_step_of_its_own():
     soft = random_robots(1, (3, 3, 3), seed=6, fill=0.9)
     hard = ts.Robots(material=torch.where(soft.material > 0, 3, 0), phase=soft.phase,
@@ -231,21 +258,30 @@ def test_simulate_script_uses_the_files_stored_settings_and_overrides_win(tmp_pa
 
 
 def test_a_file_that_predates_a_setting_replays_as_it_was_made(tmp_path):
-    # A champion saved before the volumetric stress existed records no "volumetric": it ran
-    # without it, and simulate.py must re-simulate it so (config.UNRECORDED), not with
-    # today's default.
+    # A champion saved before SimConfig.voxelyze existed records no "voxelyze": it ran the
+    # Voxelyze library's physics (VX2), and simulate.py must re-simulate it so
+    # (config.UNRECORDED), not with today's default (VX1). One saved before the volumetric
+    # stress existed records neither: VX2 without it.
     bots = random_robots(1, (3, 3, 3), seed=6)
-    made = ts.SimConfig(settle_time=0.05, cycles=1.0, volumetric=False)
-    recorded = float(ts.simulate(bots, made).fitness[0])
-    today = float(ts.simulate(bots, made.replace(volumetric=True)).fitness[0])
-    assert abs(today - recorded) > 1e-4 * abs(recorded)  # the setting matters here
-    sim = dataclasses.asdict(made)
-    del sim["volumetric"]
-    path = ts.save_robots(tmp_path / "old.npz", bots, metadata={"fitness": recorded, "sim": sim})
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path)],
-                         capture_output=True, text=True, check=True, cwd=ROOT)
-    assert json.loads(out.stdout)["fitness"] == pytest.approx(recorded, rel=1e-9)
-    assert "volumetric=False" in out.stderr
+    today = ts.SimConfig(settle_time=0.05, cycles=1.0)
+    default = float(ts.simulate(bots, today).fitness[0])
+    vx2 = ts.SimConfig.voxelyze2
+    eras = {"before voxelyze": (True, ("voxelyze",)),
+            "before volumetric": (False, ("voxelyze", "volumetric"))}
+    for era, (volumetric, unrecorded) in eras.items():
+        made = vx2(settle_time=0.05, cycles=1.0, volumetric=volumetric)
+        recorded = float(ts.simulate(bots, made).fitness[0])
+        assert abs(default - recorded) > 1e-4 * abs(recorded), era  # the settings matter
+        sim = dataclasses.asdict(made)
+        for name in unrecorded:
+            del sim[name]
+        path = ts.save_robots(tmp_path / "old.npz", bots,
+                              metadata={"fitness": recorded, "sim": sim})
+        out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path)],
+                             capture_output=True, text=True, check=True, cwd=ROOT)
+        assert json.loads(out.stdout)["fitness"] == pytest.approx(recorded, rel=1e-9), era
+        assert "voxelyze=vx2" in out.stderr, era
+        assert ("volumetric=True" in out.stderr) == made.volumetric, era
 
 
 def test_simulate_script_reports_bad_input_without_a_traceback(tmp_path):

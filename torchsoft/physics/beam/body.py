@@ -158,6 +158,12 @@ def strain_weights(cells_E: Tensor, link_E: Tensor, fixed: Tensor) -> tuple[Tens
         ratio = e_pos / torch.where(exists, e_neg, 1.0)  # CVX_Link::strainRatio
         neighbour(share[0, d], d, grid)[:] = torch.where(exists, 2 * ratio / (1 + ratio), 0.0)
         own(share[1, d], grid)[:] = torch.where(exists, 2 / (1 + ratio), 0.0)
+    # A voxel takes at most the whole of a link's strain (Voxelyze's split gives a soft
+    # voxel up to 2x next to a hard one): the volumetric stress reads these strains one
+    # step late, and with that doubling its feedback through the transverse strains has a
+    # loop gain above 1, so a resting body of mixed hard and soft voxels diverged at any
+    # dt (as Voxelyze does: it stops on a NaN). Bodies of one material are unchanged.
+    share = share.clamp_max(1.0)
     bonds = (share > 0).sum(0)  # [3, ...] links per axis
     share = torch.where(bonds == 2, 0.5 * share, share)
     tension = (bonds == 2) | (fixed & (bonds == 1))
