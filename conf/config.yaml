@@ -6,6 +6,7 @@ defaults:
   - _self_
   - protection: morph      # none | morph | control
   - controller: phase      # phase | neural (closed-loop networks, docs/neural.md)
+  - physics: vx1           # vx1 (the paper's simulator) | vx2 (the Voxelyze library)
 
 threshold: 0.0             # fraction of R^3 cells a body mutation must change to reset age
 treatments: []             # several in one batch, replacing protection: [none,morph,control]

@@ -107,3 +107,16 @@ def test_one_paper_high_treatment_can_be_run_alone(treatment):
     assert s.protection == treatment.split("_")[0]
     if treatment.startswith("morph"):
         assert s.threshold == float(treatment.removeprefix("morph_t"))
+
+
+@pytest.mark.parametrize("group, preset", [(None, "vx1"), ("vx1", "vx1"), ("vx2", "vx2")])
+def test_the_physics_group_picks_the_beam_models_voxelyze(group, preset):
+    import torchsoft as ts
+
+    s, _ = _settings([] if group is None else [f"physics={group}"])
+    sim = ts.SimConfig(**{k: v for k, v in s.sim.items() if v is not None})
+    want = ts.SimConfig() if preset == "vx1" else ts.SimConfig.voxelyze2()
+    assert (sim.voxelyze, sim.volumetric) == (want.voxelyze, want.volumetric)
+    # a field set on the command line still wins over the group
+    s, _ = _settings(["physics=vx2", "sim.volumetric=false"])
+    assert (s.sim["voxelyze"], s.sim["volumetric"]) == ("vx2", False)
