@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Build the paper-era command-line voxelyze (reads a VXA file, writes a fitness XML) from a
-# checkout of ncheney/morphological-innovation-protection, outside this repository.
+# checkout (or a bare git mirror) of ncheney/morphological-innovation-protection, outside
+# this repository.
 #   scripts/voxelyze/build_vx1.sh [--neural] /path/to/morphological-innovation-protection [OUT_DIR]
 # Writes OUT_DIR/voxelyze (default: /tmp/torchsoft-voxelyze, with --neural
 # /tmp/torchsoft-voxelyze-neural). Run: voxelyze -f FILE.vxa
@@ -16,11 +17,19 @@ if [ "${1:-}" = "--neural" ]; then
 fi
 REPO=${1:?usage: build_vx1.sh [--neural] MIP_CHECKOUT [OUT_DIR]}
 OUT=${2:-$DEFAULT_OUT}
+OBJ=$(mktemp -d)
+trap 'rm -rf "$OBJ"' EXIT
+# A bare git directory (a mirror, e.g. .../morphological-innovation-protection.git) works
+# too: only the two source folders are taken from it (its release/ binaries are not needed).
+if [ ! -d "$REPO/$TREE" ] && git --git-dir="$REPO" rev-parse -q --verify HEAD >/dev/null 2>&1; then
+  mkdir "$OBJ/src"
+  git --git-dir="$REPO" archive HEAD "$TREE/Voxelyze" "$TREE/voxelyzeMain" | tar -x -C "$OBJ/src"
+  REPO="$OBJ/src"
+fi
 SRC="$REPO/$TREE/Voxelyze"
 MAIN="$REPO/$TREE/voxelyzeMain/main.cpp"
 [ -f "$SRC/VX_Sim.cpp" ] && [ -f "$MAIN" ] || { echo "error: $REPO lacks $TREE/Voxelyze" >&2; exit 2; }
-OBJ=$(mktemp -d)
-trap 'rm -rf "$OBJ"' EXIT
+command -v g++ >/dev/null || { echo "error: build_vx1.sh needs g++ (apt install g++)" >&2; exit 2; }
 FILES="VX_Benchmark VX_Bond VX_Environment VX_FEA VX_FRegion VX_MeshUtil VX_Object VX_Sim
   VX_SimGA VX_Voxel VXS_BondCollision VXS_Bond VXS_BondInternal VXS_Voxel Utils/Array3D
   Utils/MarchCube Utils/Mesh Utils/XML_Rip Utils/tinyxml Utils/tinyxmlerror Utils/tinyxmlparser"
