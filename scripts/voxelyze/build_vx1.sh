@@ -23,7 +23,9 @@ trap 'rm -rf "$OBJ"' EXIT
 # too: only the two source folders are taken from it (its release/ binaries are not needed).
 if [ ! -d "$REPO/$TREE" ] && git --git-dir="$REPO" rev-parse -q --verify HEAD >/dev/null 2>&1; then
   mkdir "$OBJ/src"
-  git --git-dir="$REPO" archive HEAD "$TREE/Voxelyze" "$TREE/voxelyzeMain" | tar -x -C "$OBJ/src"
+  # (a mirror may lack blobs outside these folders, which git archive reports and skips)
+  git --git-dir="$REPO" archive HEAD "$TREE/Voxelyze" "$TREE/voxelyzeMain" 2>/dev/null \
+    | tar -x -C "$OBJ/src" || true
   REPO="$OBJ/src"
 fi
 SRC="$REPO/$TREE/Voxelyze"
