@@ -2,16 +2,18 @@
 """Where the beam model's native kernel spends its time, printed as JSON.
 
     python scripts/profile_beam.py [--cases 5x750,10x25] [--threads N] [--cycles C]
+        [--voxelyze vx1|vx2]
 
 Builds the kernel with its stage timers (TORCHSOFT_PROFILE=1: a separate cached build,
 the same arithmetic), simulates the bench's random CPPN bodies (scripts/bench.py) for
-0.5 s settle + C cycles, and reports per case the wall time and each stage's share: the
-actuation clock and rest sizes, the link rows, near-list upkeep, contacts, the voxel
-update, each call's copies of its tiles into the kernel's buffers and back, and the
-volumetric stress's per-voxel terms ("volume", with SimConfig.volumetric), as shares
-of the wall time and as thread-nanoseconds per robot-step; "outside" is the wall time the
-kernel's threads spent in none of them (Python between calls, building the model,
-divergence checks, threads waiting for each other).
+0.5 s settle + C cycles under the default physics (VX1) or, with ``--voxelyze vx2``, the
+Voxelyze library's (SimConfig.voxelyze2, with its volumetric stress), and reports per case
+the wall time and each stage's share: the actuation clock and rest sizes, the link rows,
+near-list upkeep, contacts, the voxel update, each call's copies of its tiles into the
+kernel's buffers and back, and the volumetric stress's per-voxel terms ("volume", VX2
+only), as shares of the wall time and as thread-nanoseconds per robot-step; "outside" is
+the wall time the kernel's threads spent in none of them (Python between calls, building
+the model, divergence checks, threads waiting for each other).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from bench import random_bodies  # noqa: E402
 
 import torchsoft as ts  # noqa: E402
 from torchsoft.physics.beam import native  # noqa: E402
+from torchsoft.physics.config import VOXELYZES  # noqa: E402
 
 
 def profile_case(resolution: int, count: int, cfg: ts.SimConfig, threads: int) -> dict:
@@ -67,13 +70,17 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=torch.get_num_threads())
     ap.add_argument("--cycles", type=float, default=20.0,
                     help="actuation cycles after the 0.5 s settle (the paper: 20)")
+    ap.add_argument("--voxelyze", choices=VOXELYZES, default="vx1",
+                    help="vx1: the default physics (the paper's simulator); vx2: the Voxelyze "
+                         "library's (SimConfig.voxelyze2)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     if not native.available():
         sys.exit("error: the beam kernel did not build (needs g++); nothing to profile")
-    cfg = ts.SimConfig(model="beam", cycles=args.cycles)
+    preset = ts.SimConfig.voxelyze2 if args.voxelyze == "vx2" else ts.SimConfig
+    cfg = preset(model="beam", cycles=args.cycles)
     cases = [tuple(int(v) for v in case.split("x")) for case in args.cases.split(",")]
-    out = {"threads": args.threads, "cycles": args.cycles,
+    out = {"threads": args.threads, "cycles": args.cycles, "voxelyze": args.voxelyze,
            "cases": [profile_case(r, b, cfg, args.threads) for r, b in cases]}
     print(json.dumps(out, indent=2))
 

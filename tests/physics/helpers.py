@@ -7,6 +7,9 @@ import torch
 import torchsoft as ts
 
 L = 0.01
+# The beam model's two physics: VX1 (voxcad-code-2014, the paper's simulator; the default)
+# and VX2 (the Voxelyze library). Tests of behaviour both must have run under each.
+PRESETS = {"vx1": ts.SimConfig, "vx2": ts.SimConfig.voxelyze2}
 
 
 def robots(material, phase=None, frequency=1.0, fixed=None) -> ts.Robots:
@@ -26,12 +29,13 @@ def block(x: int, y: int, z: int, code: int = 1) -> torch.Tensor:
     return torch.full((x, y, z), code, dtype=torch.long)
 
 
-def vacuum(**changes) -> ts.SimConfig:
-    """No floor, no gravity, no damping, float64, eager: a world for textbook checks."""
+def vacuum(preset: str = "vx1", **changes) -> ts.SimConfig:
+    """No floor, no gravity, no damping, float64, eager: a world for textbook checks, under
+    one of PRESETS."""
     base = dict(floor=False, gravity=(0.0, 0.0, 0.0), internal_damping=0.0, global_damping=0.0,
                 floor_damping=0.0, dtype="float64", backend="eager")
     base.update(changes)
-    return ts.SimConfig(**base)
+    return PRESETS[preset](**base)
 
 
 def random_robots(n: int, grid=(4, 4, 4), seed: int = 0, fill: float = 0.7) -> ts.Robots:

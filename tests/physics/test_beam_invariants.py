@@ -9,14 +9,15 @@ import pytest
 import torch
 
 import torchsoft as ts
-from tests.physics.helpers import L, block, random_robots, robots, vacuum
+from tests.physics.helpers import PRESETS, L, block, random_robots, robots, vacuum
 from torchsoft.physics.beam.energy import energy
 from torchsoft.physics.beam.model import BeamModel
 
 
-def test_a_robot_gives_the_same_result_alone_and_in_a_batch_bit_for_bit():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_a_robot_gives_the_same_result_alone_and_in_a_batch_bit_for_bit(preset):
     bots = random_robots(4, (3, 3, 3), seed=2, fill=0.8)
-    cfg = ts.SimConfig(model="beam", settle_time=0.05, cycles=1.0)
+    cfg = PRESETS[preset](model="beam", settle_time=0.05, cycles=1.0)
     together = ts.simulate(bots, cfg)
     assert not together.diverged.any()
     assert len(set(together.steps.tolist())) > 1  # each robot's own frequency sets its end
@@ -27,10 +28,11 @@ def test_a_robot_gives_the_same_result_alone_and_in_a_batch_bit_for_bit():
                            .nan_to_num())
 
 
-def test_actuated_robot_in_vacuum_does_not_self_propel():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_actuated_robot_in_vacuum_does_not_self_propel(preset):
     bots = random_robots(2, (3, 3, 3), seed=3, fill=0.9)
-    cfg = ts.SimConfig(model="beam", floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64",
-                       settle_time=0.02, cycles=2.0)
+    cfg = PRESETS[preset](model="beam", floor=False, gravity=(0.0, 0.0, 0.0), dtype="float64",
+                          settle_time=0.02, cycles=2.0)
     res = ts.simulate(bots, cfg, record_every=25)
     assert not res.diverged.any()
     centers = res.trace.voxel_centers()
@@ -38,15 +40,24 @@ def test_actuated_robot_in_vacuum_does_not_self_propel():
     assert float(res.displacement.abs().max()) < 1e-9  # its centre of mass does not
 
 
+# (preset, step): each physics at the VX2 step, and VX1 at its own, 1.57x longer one.
+ENERGY_RUNS = [("vx2", "vx2"), ("vx1", "vx2"), ("vx1", "vx1")]
+
+
 @pytest.mark.parametrize("floor", [False, True])
-def test_energy_is_conserved_without_damping(floor):
+@pytest.mark.parametrize(("preset", "step"), ENERGY_RUNS)
+def test_energy_is_conserved_without_damping(floor, preset, step):
     bots = random_robots(2, (3, 3, 2), seed=5, fill=0.9)
     # The beam elements' energy (energy.py); Voxelyze's volumetric stress, which reads
     # the previous step's transverse strains, is no energy's gradient, so it is off.
-    cfg = vacuum(model="beam", self_collision=False, volumetric=False, floor=floor,
+    world = dict(model="beam", self_collision=False, volumetric=False, floor=floor,
                  static_friction=0.0, kinetic_friction=0.0,
                  gravity=(0.0, 0.0, -9.81 if floor else 0.0),
                  dt_fraction=0.5 if floor else 0.9, settle_time=1.0, cycles=0.0)
+    dt_vx2 = float(BeamModel.build(bots, vacuum("vx2", **world)).dt[0])
+    cfg = vacuum(preset, **world)
+    if step != preset:
+        cfg = cfg.replace(dt=dt_vx2)
     model = BeamModel.build(bots, cfg)
     state = model.rest_state()
     g = torch.Generator().manual_seed(0)
@@ -64,17 +75,24 @@ def test_energy_is_conserved_without_damping(floor):
         series.append(energy(model.body, state, cfg))
     e = torch.stack(series)
     # The link forces are the gradient of this energy to first order in the chord angles
-    # (b2 against 3 b3 / |d|), so it swings by a few per cent, independent of dt; what
-    # must not happen is a drift.
+    # (b2 against 3 b3 / |d|), so it swings by a few per cent; what must not happen is a
+    # drift. Symplectic Euler conserves a shadow energy H + O(dt), so the bounds scale with
+    # the step: at the VX2 step both physics swing alike (without the floor 0.044 of e0,
+    # drift 0.011; with it 0.007 and 0.006), VX1 at its own step 1.57x longer by 1.6x
+    # (0.072 and 0.018; 0.014 and 0.010).
+    scale = float(model.dt[0]) / dt_vx2
+    # VX1's step is longer by sqrt(E_hat / E) = 1 / sqrt((1 - 2 nu)(1 + nu))
+    assert scale == pytest.approx(1.0 if step == "vx2" else (0.3 * 1.35) ** -0.5, rel=1e-9)
     drift = (e[-30:].mean(0) - e[:30].mean(0)).abs() / e0
-    assert float(drift.max()) < 0.02
-    assert float(((e - e0).abs().amax(0) / e0).max()) < 0.06
+    assert float(drift.max()) < 0.02 * scale
+    assert float(((e - e0).abs().amax(0) / e0).max()) < 0.06 * scale
 
 
-def test_momentum_of_a_free_body_is_conserved_with_internal_damping():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_momentum_of_a_free_body_is_conserved_with_internal_damping(preset):
     bots = random_robots(1, (3, 3, 3), seed=8, fill=0.9)
-    cfg = ts.SimConfig(model="beam", floor=False, gravity=(0.0, 0.0, 0.0), global_damping=0.0,
-                       dtype="float64", settle_time=1.0, cycles=0.0)
+    cfg = PRESETS[preset](model="beam", floor=False, gravity=(0.0, 0.0, 0.0),
+                          global_damping=0.0, dtype="float64", settle_time=1.0, cycles=0.0)
     model = BeamModel.build(bots, cfg)
     g = torch.Generator().manual_seed(1)
     state = model.rest_state()
@@ -86,36 +104,78 @@ def test_momentum_of_a_free_body_is_conserved_with_internal_damping():
     assert torch.allclose(state.v.flatten(1, 3).sum(1), p0, atol=1e-12)
 
 
-def slope(angle_deg: float, **changes) -> ts.SimConfig:
+def slope(angle_deg: float, preset: str = "vx1", **changes) -> ts.SimConfig:
     """Gravity tilted by ``angle`` about y: the floor becomes a slope down +x."""
     a = math.radians(angle_deg)
     base = dict(model="beam", gravity=(9.81 * math.sin(a), 0.0, -9.81 * math.cos(a)),
                 global_damping=0.0, dtype="float64", fitness="x", settle_time=0.0)
     base.update(changes)
-    return ts.SimConfig(**base)
+    return PRESETS[preset](**base)
 
 
-def test_coulomb_incline_sticks_below_mu_s_and_slides_with_mu_k():
+def sunk(model: BeamModel, state, angle_deg: float):
+    """The state lowered by the floor's equilibrium depth m g cos / k_floor."""
+    depth = 1.0 * 9.81 * math.cos(math.radians(angle_deg)) / (2 * 5e6 * L)
+    return dataclasses.replace(state, x=state.x - torch.tensor([0.0, 0.0, depth],
+                                                               dtype=torch.float64)
+                               .view(3, 1, 1, 1, 1))
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_a_block_on_a_30_degree_slope_holds_once_the_floor_bears_it(preset):
+    # tan 30 = 0.577 lies between mu_k = 0.5 and mu_s = 1: static friction holds a 3x3x1
+    # block for 0.2 s, not a voxel moving (the default damping, the paper's friction).
+    cfg = PRESETS[preset](gravity=(9.81 * 0.5, 0.0, -9.81 * math.cos(math.radians(30))),
+                          static_friction=1.0, kinetic_friction=0.5, dtype="float64",
+                          settle_time=0.2, cycles=0.0)
+    model = BeamModel.build(robots(block(3, 3, 1)), cfg)
+    state = sunk(model, model.rest_state(), 30)
+    x0 = state.x.clone()
+    steps = round(0.2 / float(model.dt[0]))
+    state = model.advance(state, torch.zeros(1, dtype=torch.bool), 0, steps)
+    present = model.body.present
+    assert float((state.x - x0)[:, present].abs().max()) < 1e-9 * L  # measured: 0.0
+    assert bool(state.static[present].all())
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_a_block_set_down_at_zero_penetration_on_that_slope_slides_as_in_voxelyze(preset):
+    # Both Voxelyzes start a body just touching the floor (penetration 0), where it bears
+    # no load: VX1 (CVXS_Voxel::CalcFloorEffect) applies friction only at penetration > 0,
+    # VX2 breaks static friction when |F_xy| > mu_s N = 0. The first step slides, and from
+    # then on only kinetic friction acts (mu_k < tan 30), which stops a voxel only when
+    # mu_k N dt >= m |v|: the block slides down, 1.20 L in 0.2 s under VX1, 1.19 L under
+    # VX2, about the kinetic 1/2 g (sin - mu_k cos) t^2 = 1.31 L less the global damping.
+    cfg = PRESETS[preset](gravity=(9.81 * 0.5, 0.0, -9.81 * math.cos(math.radians(30))),
+                          static_friction=1.0, kinetic_friction=0.5, dtype="float64",
+                          settle_time=0.2, cycles=0.0)
+    model = BeamModel.build(robots(block(3, 3, 1)), cfg)
+    state = model.rest_state()
+    x0 = state.x.clone()
+    state = model.advance(state, torch.zeros(1, dtype=torch.bool), 0,
+                          round(0.2 / float(model.dt[0])))
+    slid = (state.x - x0)[0, model.body.present]
+    assert 1.0 * L < float(slid.min()) <= float(slid.max()) < 1.31 * L
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_coulomb_incline_sticks_below_mu_s_and_slides_with_mu_k(preset):
     # tan = 0.6 lies between mu_d = 0.5 and mu_s = 1: only static friction can hold the
     # block. It starts sunk to its equilibrium depth m g cos / k_floor, so that the floor
     # already bears it (from depth 0, as Voxelyze starts a robot, the first steps have no
     # normal force, static friction breaks at once, and mu_d < tan cannot stop it).
     a = math.atan(0.6)
-    cfg = slope(math.degrees(a), cycles=0.5)
+    cfg = slope(math.degrees(a), preset, cycles=0.5)
     model = BeamModel.build(robots(block(2, 2, 1), frequency=2.0), cfg)
-    state = model.rest_state()
-    depth = 1.0 * 9.81 * math.cos(a) / (2 * 5e6 * L)
-    state = dataclasses.replace(state, x=state.x - torch.tensor([0.0, 0.0, depth],
-                                                                dtype=torch.float64)
-                                .view(3, 1, 1, 1, 1))
+    state = sunk(model, model.rest_state(), math.degrees(a))
     x0 = state.x.clone()
     state = model.advance(state, torch.zeros(1, dtype=torch.bool), 0, 500)
     assert float((state.x - x0)[0].abs().max()) < 1e-9 * L
     assert bool(state.static[:2, :2, :1].all())
     # tan = 1.5 > mu_s: it slides with a = g (sin - mu_k cos).
     a = math.atan(1.5)
-    res = ts.simulate(robots(block(2, 2, 1), frequency=2.0), slope(math.degrees(a), cycles=0.6),
-                      record_every=10)
+    res = ts.simulate(robots(block(2, 2, 1), frequency=2.0),
+                      slope(math.degrees(a), preset, cycles=0.6), record_every=10)
     com_x = res.trace.voxel_centers()[:, 0, ..., 0].flatten(1).mean(1)
     t = res.trace.time[:, 0]
     late = t > 0.05

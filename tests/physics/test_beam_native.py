@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import torchsoft as ts
-from tests.physics.helpers import L, random_robots
+from tests.physics.helpers import PRESETS, L, random_robots
 from torchsoft.physics.beam import collision, native
 from torchsoft.physics.beam import model as beam_model
 from torchsoft.physics.beam.model import BeamModel
@@ -49,19 +49,27 @@ WORLDS = {
 }
 
 
+# Cycles that end the robots (at 6-10 Hz) inside the last call of CALLS at either step
+# (VX1's is 1.57x longer).
+CALLS = [1, 30, 97, 250]
+CYCLES = {"vx1": 1.0, "vx2": 0.6}
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
 @pytest.mark.parametrize("world", list(WORLDS))
-def test_native_equals_eager_in_float64(world):
+def test_native_equals_eager_in_float64(world, preset):
     changes = dict(WORLDS[world])
     bots = random_robots(4, (3, 3, 3), seed=11, fill=0.8)
     if changes.pop("fixed", False):
         bots = with_fixed(bots)
     # short settle, high frequency: the actuation starts within the run, and the robots'
-    # own ends (2 of them) fall inside a call
-    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.02, cycles=0.6,
-                       **changes)
-    ends = BeamModel.build(bots, cfg).end_steps
-    assert int(ends.min()) < 300 < int(ends.max()) + 60
-    for eager, fused in run_both(bots, cfg, [1, 30, 97, 250]):
+    # own ends fall inside a call, at different steps
+    cfg = PRESETS[preset](model="beam", dtype="float64", settle_time=0.02,
+                          cycles=CYCLES[preset], **changes)
+    ends = BeamModel.build(bots, cfg).end_steps.tolist()
+    last = sum(CALLS[:-1])
+    assert all(last < e < last + CALLS[-1] for e in ends) and len(set(ends)) > 2, ends
+    for eager, fused in run_both(bots, cfg, CALLS):
         for f in FIELDS:
             a, b = getattr(eager, f), getattr(fused, f)
             scale = float(a.abs().max()) + 1e-30
@@ -70,9 +78,32 @@ def test_native_equals_eager_in_float64(world):
     assert float(moved) > 1e-3 * L  # the comparison saw motion
 
 
-def test_native_follows_eager_in_float32():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_native_equals_eager_with_size_factors_at_their_floor(preset):
+    # amplitude 0.95: a voxel's size 1 + a sin(...) dips to 0.05 and is held at
+    # step.MIN_SIZE = 0.1 by both backends
+    bots = random_robots(2, (3, 3, 2), seed=21, fill=0.9)
+    cfg = PRESETS[preset](model="beam", dtype="float64", settle_time=0.0, cycles=1.0,
+                          amplitude=0.95, floor=False, gravity=(0.0, 0.0, 0.0),
+                          internal_damping=1.0, global_damping=0.05)
+    model = BeamModel.build(bots, cfg)
+    body = model.body
+    angle = (2 * torch.pi * torch.arange(-1, 200, dtype=torch.float64)[:, None] * body.dt
+             * body.frequency).view(-1, 1, 1, 1, bots.batch_size)  # [steps, 1, 1, 1, B]
+    raw = 1 + body.actuation * (body.sin_phase * angle.cos() + body.cos_phase * angle.sin())
+    assert float(raw.min()) < 0.06  # sizes the clamp holds at 0.1 occur in the run
+    for eager, fused in run_both(bots, cfg, [1, 60, 139]):
+        for f in FIELDS:
+            a, b = getattr(eager, f), getattr(fused, f)
+            assert bool(torch.isfinite(a).all()), f
+            scale = float(a.abs().max()) + 1e-30
+            assert float((a - b).abs().max()) <= 1e-10 * scale, f
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_native_follows_eager_in_float32(preset):
     bots = random_robots(4, (3, 3, 3), seed=12, fill=0.8)
-    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.6)
+    cfg = PRESETS[preset](model="beam", settle_time=0.02, cycles=0.6)
     for call, (eager, fused) in enumerate(run_both(bots, cfg, [5, 45, 250])):
         assert fused.x.dtype == torch.float32
         if call == 0:  # the same float32 operations: equal bit for bit at first
@@ -83,10 +114,11 @@ def test_native_follows_eager_in_float32():
         torch.testing.assert_close(fused.x, eager.x, rtol=0, atol=1e-2 * L)
 
 
-def test_simulate_native_equals_eager_with_events():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_simulate_native_equals_eager_with_events(preset):
     bots = random_robots(3, (3, 3, 2), seed=13, fill=0.9)
-    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.03, cycles=1.0,
-                       check_every=100)
+    cfg = PRESETS[preset](model="beam", dtype="float64", settle_time=0.03, cycles=1.0,
+                          check_every=100)
     eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=70)
     fused = ts.simulate(bots, cfg.replace(backend="native"), record_every=70)
     assert len(set(fused.steps.tolist())) == 3
@@ -97,9 +129,10 @@ def test_simulate_native_equals_eager_with_events():
                                atol=1e-9)
 
 
-def test_a_robot_is_bit_identical_alone_and_in_a_large_batch():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_a_robot_is_bit_identical_alone_and_in_a_large_batch(preset):
     crowd = random_robots(70, (3, 3, 3), seed=14, fill=0.8)  # more than two tiles
-    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.3)
+    cfg = PRESETS[preset](model="beam", settle_time=0.02, cycles=0.3)
     for dtype in ("float32", "float64"):
         together = ts.simulate(crowd, cfg.replace(dtype=dtype, backend="native"))
         for b in (0, 41, 69):
@@ -119,9 +152,10 @@ def hairpins() -> ts.Robots:
                      frequency=torch.tensor([2.0, 3.0], dtype=torch.float64))
 
 
-def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypatch):
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypatch, preset):
     bots = hairpins()
-    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.4, cycles=0.0)
+    cfg = PRESETS[preset](model="beam", dtype="float64", settle_time=0.4, cycles=0.0)
     builds = []
     near_list = collision.near_list
 
@@ -159,7 +193,7 @@ def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypat
         return torch.gather(flat, 1, index.unsqueeze(0).expand(3, *index.shape))
 
     gap = (ends(pairs.second) - ends(pairs.first)).norm(dim=0)  # [P, B]
-    touching = pairs.valid & (gap < 2 * collision.ENVELOPE * L)
+    touching = pairs.valid & (gap < 2 * collision.envelope(cfg) * L)
     assert bool(touching.any(0).all())
 
 
@@ -176,19 +210,21 @@ def test_auto_falls_back_to_eager_with_a_warning_when_the_kernel_does_not_build(
     beam_model._warn_fallback.cache_clear()
 
 
-def test_the_kernel_finds_the_same_candidate_pairs_as_the_tensor_search():
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_the_kernel_finds_the_same_candidate_pairs_as_the_tensor_search(preset):
     bots = ts.Robots.cat([random_robots(5, (4, 3, 3), seed=16, fill=0.7),
                           random_robots(1, (4, 3, 3), seed=17, fill=0.0)])  # one empty
-    cfg = ts.SimConfig(model="beam")
+    cfg = PRESETS[preset](model="beam")
     ours, reference = native.candidate_pairs(bots, cfg), collision.candidate_pairs(bots, cfg)
     assert int(reference.valid.sum()) > 0
     for f in dataclasses.fields(reference):
         assert torch.equal(getattr(ours, f.name), getattr(reference, f.name)), f.name
 
 
-def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch):
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch, preset):
     bots = random_robots(3, (4, 4, 3), seed=5, fill=0.9)
-    cfg = ts.SimConfig(model="beam", settle_time=0.02, cycles=0.5)
+    cfg = PRESETS[preset](model="beam", settle_time=0.02, cycles=0.5)
     plain = ts.simulate(bots, cfg)
     monkeypatch.setenv(native.PROFILE_ENV, "1")
     native.library.cache_clear()
@@ -202,5 +238,10 @@ def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch
     assert torch.equal(timed.fitness, plain.fitness)
     assert list(stages) == list(native.STAGES)
     assert all(t > 0 for t in stages.values()), stages  # self-collision stages included
-    assert stages["links"] == max(stages.values())
+    if preset == "vx2":
+        assert stages["links"] == max(stages.values())
+    else:  # VX1 excludes only pairs within 3 links: these bodies keep ~100 pairs each
+        # (VX2: none) on their near lists against 77 links, and contacts cost about as
+        # much as the links
+        assert stages["links"] + stages["contacts"] > 0.6 * sum(stages.values()), stages
     assert native.stage_seconds() is None  # the plain build has no timers

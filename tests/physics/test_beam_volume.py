@@ -104,18 +104,24 @@ def test_pow_neg_is_a_few_ulp_from_the_power_and_exact_at_one():
 
 
 def test_without_poisson_the_volumetric_stress_is_the_plain_one():
-    # nu = 0: E_hat = E, and every transverse term vanishes, as in Voxelyze
+    # nu = 0: E_hat = E, and every transverse term vanishes, as in Voxelyze (VX2, the only
+    # physics with the volumetric stress)
     bots = random_robots(3, (3, 3, 3), seed=8, fill=0.8)
+    vx2 = ts.SimConfig.voxelyze2
     base = dict(model="beam", dtype="float64", cycles=1.0, settle_time=0.05, poisson_ratio=0.0)
-    on = ts.simulate(bots, ts.SimConfig(volumetric=True, **base)).fitness
-    off = ts.simulate(bots, ts.SimConfig(volumetric=False, **base)).fitness
+    on = ts.simulate(bots, vx2(volumetric=True, **base)).fitness
+    off = ts.simulate(bots, vx2(volumetric=False, **base)).fitness
     torch.testing.assert_close(on, off, rtol=1e-9, atol=1e-12)
-    with_nu = ts.simulate(bots, ts.SimConfig(volumetric=True, **{**base, "poisson_ratio": NU}))
-    without = ts.simulate(bots, ts.SimConfig(volumetric=False, **{**base, "poisson_ratio": NU}))
+    with_nu = ts.simulate(bots, vx2(volumetric=True, **{**base, "poisson_ratio": NU}))
+    without = ts.simulate(bots, vx2(volumetric=False, **{**base, "poisson_ratio": NU}))
     assert not torch.allclose(with_nu.fitness, without.fitness, rtol=1e-3)
     assert math.isfinite(float(with_nu.fitness.sum()))
 
 
-def test_volumetric_must_be_a_bool():
+def test_volumetric_must_be_a_bool_and_is_vx2s():
     with pytest.raises(ValueError, match="volumetric: must be True or False"):
         ts.SimConfig(volumetric="yes")
+    with pytest.raises(ValueError, match="^volumetric: True is the Voxelyze library's"):
+        ts.SimConfig(volumetric=True)  # VX1 (the default) has no volumetric stress
+    assert ts.SimConfig.voxelyze2().volumetric and not ts.SimConfig().volumetric
+    assert ts.SimConfig(model="lattice", volumetric=True).volumetric

@@ -26,15 +26,22 @@ def test_bench_prints_consistent_json(model):
     assert 2.5 <= case["steps_per_evaluation"] * case["dt_s"] <= 4.5 + 1e-3
 
 
-def test_profile_beam_prints_every_stage_and_shares_of_the_wall_time():
+@pytest.mark.parametrize("voxelyze", ["vx1", "vx2"])
+def test_profile_beam_prints_every_stage_and_shares_of_the_wall_time(voxelyze):
     script = SCRIPT.with_name("profile_beam.py")
     out = subprocess.run([sys.executable, str(script), "--cases", "4x4", "--threads", "1",
-                          "--cycles", "1"], capture_output=True, text=True, check=True).stdout
-    (case,) = json.loads(out)["cases"]
+                          "--cycles", "1", "--voxelyze", voxelyze],
+                         capture_output=True, text=True, check=True).stdout
+    report = json.loads(out)
+    assert report["voxelyze"] == voxelyze
+    (case,) = report["cases"]
     assert (case["R"], case["B"]) == (4, 4) and case["robot_steps"] > 0
     share = case["stage_share"]
     assert set(share) == {"clock", "links", "near_lists", "contacts", "voxels", "tile_copies",
                           "volume", "outside"}
-    assert share["volume"] > 0  # the default has the volumetric stress
+    if voxelyze == "vx2":
+        assert share["volume"] > 0.01  # the volumetric stress's per-voxel terms
+    else:  # VX1 has none: its timer only opens and closes
+        assert share["volume"] < 0.01
     assert sum(share.values()) == pytest.approx(1.0, abs=0.02)  # one thread: stages + rest
     assert share["links"] > 0 and case["stage_ns_per_robot_step"]["links"] > 0

@@ -46,8 +46,9 @@ def test_reports_per_robot_pairs_and_agreement_against_a_reference(tmp_path):
     driver.write_text(FAKE_DRIVER.format(python=sys.executable))
     driver.chmod(0o755)
     out = tmp_path / "report.json"
+    # the Voxelyze library's physics (SimConfig.voxelyze2) against its driver
     proc = run("--vx2", str(driver), "-n", "4", "--workers", "2", "-o", str(out), "cycles=0.5",
-               "settle_time=0.05")
+               "settle_time=0.05", "voxelyze=vx2", "volumetric=true")
     assert proc.returncode == 0, proc.stderr
     report = json.loads(out.read_text())
     from torchsoft.body.legged import legged_robots
@@ -57,17 +58,18 @@ def test_reports_per_robot_pairs_and_agreement_against_a_reference(tmp_path):
     assert len(report["torchsoft"]["fitness"]) == 4
     assert report["vx2"]["agreement"]["robots_compared"] == 4
     assert report["sim"]["cycles"] == 0.5
+    assert report["sim"]["voxelyze"] == "vx2" and report["sim"]["volumetric"] is True
     assert report["vx2"]["evaluations_per_s_2_processes"] > 0
     assert "note:" not in proc.stderr  # nothing the reference cannot follow
 
 
 def test_it_notes_a_setting_voxelyze_cannot_follow():
-    cfg = ts.SimConfig()
+    cfg = ts.SimConfig.voxelyze2()
     assert caveats("vx2", cfg) == [] and caveats("vx2", cfg.replace(model="lattice")) == []
     (note,) = caveats("vx2", cfg.replace(volumetric=False))
     assert note.startswith("volumetric=false has no Voxelyze counterpart") and "0.35" in note
     assert caveats("vx2", cfg.replace(volumetric=False, poisson_ratio=0.0)) == []
-    assert caveats("vx1", cfg.replace(volumetric=False)) == []
+    assert caveats("vx1", ts.SimConfig()) == []  # the default is VX1's physics
 
 
 def test_agreement_statistics():
