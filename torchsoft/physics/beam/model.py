@@ -151,10 +151,15 @@ class BeamModel:
 
             net = state.neural
             size = None if net is None else neural_size(body, net)
+            before = state.x
             state = self._step(state, torch.sin(angle).to(body.dt.dtype),
                                torch.cos(angle).to(body.dt.dtype), actuating,
                                body.dt * running, contact, size)
             if net is not None:  # the networks update after the step (physics/beam/neural.py)
+                if cfg.vx1 and cfg.floor:  # the neural simulator's floor holds what it touches
+                    x, v = neural.floor_grip(body, before, state.x, state.v, size,
+                                             cfg.voxel_size)
+                    state = dataclasses.replace(state, x=x, v=v)
                 state = self._after_step(state, net, k * dt64, running, size)
         return state
 

@@ -972,6 +972,10 @@ struct Tile {
         STAGE_END(3)
       }
       const bool coll = collide;
+      const bool grip = a.neural && a.vx1 && a.floor;  // neural_step.h, floor_grip
+      if (grip)
+        neural::grip_before<T>(nets, nb, C, cell_rows, present.data(), x.data(), size.data(),
+                               (T)(0.5 * (double)a.L));
       if (a.vx1) {
         if (a.floor) {
           if (coll) voxels<true, true, true>(); else voxels<false, true, true>();
@@ -983,6 +987,7 @@ struct Tile {
       } else {
         if (coll) voxels<true, false, false>(); else voxels<false, false, false>();
       }
+      if (grip) neural::grip_after<T>(nets, nb, C, cell_rows, x.data(), v.data());
       if (a.neural) network_updates(step);
       STAGE_END(4)
     }

@@ -22,6 +22,12 @@ CVXS_Voxel::EulerStep of voxcad-code-2014_neuralNet):
    the three before, CVX_Sim::KineticEDecreasing), all its voxels' velocities are zeroed
    (ZeroAllMotion). The networks actuate from t = 0, so without this the robot would walk
    during the settle; the phase simulator has no such rule (it does not actuate then).
+5. Under the VX1 preset with a floor, a voxel that penetrates the floor at the start of a
+   step does not move along it in that step, and ends it with no horizontal velocity: the
+   neural simulator's CVXS_Voxel::CalcFloorEffect ends by setting the static-friction flag
+   and zeroing the horizontal momentum of every voxel in contact, whatever the friction
+   coefficients (infinite friction; the phase simulator applies mu_s and mu_d). This runs
+   after the step (``floor_grip``), before the networks' update.
 
 The native kernel (native_step.cpp, neural_step.h) repeats this in the same order with
 the same float64 operations (tanh by control.neural.tanh_exact, the CPG by the C
@@ -162,6 +168,22 @@ def touch_sensor(body: BeamBody, x: Tensor, size: Tensor, voxel_size: float,
     depth = 0.5 * voxel_size * size - x[2]
     touching = (depth > 0) & floor
     return torch.where(body.present, torch.where(touching, 1.0, -1.0), 0.0).double()
+
+
+def floor_grip(body: BeamBody, before: Tensor, x: Tensor, v: Tensor, size: Tensor,
+               voxel_size: float) -> tuple[Tensor, Tensor]:
+    """The voxel centres and velocities after a step with the neural simulator's floor:
+    voxels that penetrated their floor envelope at the step's start (``before``, at the
+    step's ``size``) keep their horizontal place and lose their horizontal velocity.
+
+    Args:
+        before, x, v: [3, X+1, Y+1, Z+1, B] centres before and after the step, velocities
+            after it; size: [X+1, Y+1, Z+1, B] the step's size factors.
+    """
+    held = (0.5 * voxel_size * size - before[2] > 0) & body.present
+    x = torch.cat([torch.where(held, before[:2], x[:2]), x[2:]])
+    v = torch.cat([torch.where(held, 0.0, v[:2]), v[2:]])
+    return x, v
 
 
 def due(nb: NeuralBody, net: NeuralState, t: Tensor, running: Tensor) -> Tensor:

@@ -43,6 +43,8 @@ inline double tanh_exact(double x) {
 // fields [16][C][nb], [6][C][nb], [C][nb] and [nb], laid out as the tile's other rows.
 struct Nets {
   std::vector<double> h1, h2, out, touch, last, syn, bonds, count, interval, local, energy;
+  std::vector<uint8_t> held;    // floor_grip: in contact at the step's start (VX1)
+  std::vector<double> x0, y0;   // and the horizontal place it keeps
 };
 
 // Robot lane b's update after the step that started at t (physics/beam/neural.update):
@@ -94,6 +96,34 @@ void update(Nets& n, int64_t b, int64_t nb, int64_t C, const int64_t stride[3],
       n.touch[o] = touch;
     }
   n.last[b] = t;
+}
+
+// The neural simulator's floor (beam/neural.floor_grip): before the voxel update, which
+// voxels penetrate their floor envelope and where they are; after it, those keep their
+// horizontal place and lose their horizontal velocity. Every lane of every cell row.
+template <typename T>
+void grip_before(Nets& n, int64_t nb, int64_t C,
+                 const std::vector<std::pair<int64_t, int64_t>>& cell_rows,
+                 const uint8_t* present, const T* x, const T* size, T half_L) {
+  const int64_t CN = C * nb;
+  n.held.resize(CN); n.x0.resize(CN); n.y0.resize(CN);
+  for (const auto& [e_lo, e_hi] : cell_rows)
+    for (int64_t o = e_lo; o < e_hi; ++o) {
+      n.held[o] = present[o] != 0 && half_L * size[o] - x[2 * CN + o] > (T)0;
+      n.x0[o] = x[o];
+      n.y0[o] = x[CN + o];
+    }
+}
+template <typename T>
+void grip_after(const Nets& n, int64_t nb, int64_t C,
+                const std::vector<std::pair<int64_t, int64_t>>& cell_rows, T* x, T* v) {
+  const int64_t CN = C * nb;
+  for (const auto& [e_lo, e_hi] : cell_rows)
+    for (int64_t o = e_lo; o < e_hi; ++o) {
+      if (!n.held[o]) continue;
+      x[o] = (T)n.x0[o]; x[CN + o] = (T)n.y0[o];
+      v[o] = (T)0; v[CN + o] = (T)0;
+    }
 }
 
 // Robot lane b after a settle step under VX1 (beam/neural.settle_equilibrium): stopped dead
