@@ -5,8 +5,11 @@ Interface 15: 20170937). The measures are described in the README's "Analysis" s
     python scripts/analyze.py multirun/2026-12-13/10-00-00 [more run or multirun dirs]
         [--out DIR] [--generations 1000 -1] [--within 1000 -1] [--waterfall-trial SEED]
         [--morph-generations ...] [--top 10] [--resamples 2000] [--ci-points 300]
+    python scripts/analyze.py --from-csv batch1/generations.csv.gz [batch2/... ...] -o DIR
+        [--generations 100,250,500,750,1000] [--within ...] [--resamples ...] ...
 
-Writes to --out (default ``<first path>/analysis``):
+Writes to --out / -o (default ``<first path>/analysis``; with --from-csv, ``analysis/``
+beside the first CSV):
 
     results.md            the results tables (treatments; p-values between and within)
     results.csv           one row per treatment at the last --generations entry: best
@@ -14,6 +17,11 @@ Writes to --out (default ``<first path>/analysis``):
                           morphologies and the age-0 trend, each counted up to that generation
     trials.csv            one row per trial at that generation: the values behind
                           results.csv, for pooling batches analysed apart
+    generations.csv.gz    one row per treatment, seed and generation: best fitness, the
+                          best's age and morphological age, cumulative overtakes and
+                          best-so-far morphologies, and the age-0 fitness groups (count,
+                          mean, squared deviations); all that the tables and fitness.png
+                          need (columns: torchsoft/analysis/generations.py)
     pvalues.csv           rank-sum p-values, between treatments and within each
     best_fitness.csv      mean best fitness per generation and treatment, with CI columns
     fitness.png           mean best fitness over generations, CI bands, per treatment
@@ -21,7 +29,15 @@ Writes to --out (default ``<first path>/analysis``):
     morphologies_<t>.png  best bodies of the top trials at --morph-generations (needs
                           champions/*.npz in the run directories)
 
-Generations may be negative: -1 is each treatment's last recorded generation.
+Generations may be negative: -1 is each treatment's last recorded generation; a list may
+also be comma-separated (100,250,500). A generation some treatment did not record is an error.
+
+--from-csv pools generations.csv(.gz) files (batches of different seeds; a treatment and
+seed in two files is an error) and writes the same tables, trials.csv, best_fitness.csv,
+fitness.png and the pooled generations.csv.gz from them alone, with the numbers the run
+directories give. It cannot draw the waterfall or the morphology grid: those need every
+individual's rows (history.parquet) and the champion files, which the compact CSV does not
+hold; --waterfall-trial, --morph-generations and --top are ignored there.
 """
 
 from __future__ import annotations
@@ -31,11 +47,14 @@ import re
 import sys
 import time
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from torchsoft.analysis import (
+    Treatment,
+    TreatmentSummary,
     champion_at,
     find_run_dirs,
     fitness_curve,
@@ -44,6 +63,7 @@ from torchsoft.analysis import (
     plot_morphology_grid,
     plot_waterfall,
     read_champions,
+    read_generations_csv,
     read_run_infos,
     results_markdown,
     results_rows,
@@ -51,16 +71,21 @@ from torchsoft.analysis import (
     trial_rows,
     within_rows,
     write_csv,
+    write_generations_csv,
 )
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("paths", nargs="+", type=Path, help="run directories or multirun directories")
-    p.add_argument("--out", type=Path, default=None, help="output directory")
-    p.add_argument("--generations", type=int, nargs="+", default=[-1],
-                   help="generations for the between-treatment tests; the last one is the "
-                        "table's generation (default: -1, the last)")
+    p.add_argument("paths", nargs="*", type=Path, help="run directories or multirun directories")
+    p.add_argument("--from-csv", nargs="+", type=Path, default=None, metavar="FILE",
+                   help="analyse generations.csv(.gz) files (pooled) instead of run "
+                        "directories; no waterfall or morphology grid (see above)")
+    p.add_argument("-o", "--out", type=Path, default=None, help="output directory")
+    p.add_argument("--generations", type=_generation_list, nargs="+", default=[[-1]],
+                   help="generations for the between-treatment tests, space- or "
+                        "comma-separated; the last one is the table's generation "
+                        "(default: -1, the last)")
     p.add_argument("--within", type=int, nargs=2, metavar=("G1", "G2"), default=None,
                    help="within-treatment test from G1 to G2 (default: 20%% of the run to "
                         "the end, i.e. 1000 -> 5000 for the paper)")
@@ -74,7 +99,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ci-points", type=int, default=300,
                    help="generations at which the fitness curve's CI is bootstrapped")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    args.generations = [g for part in args.generations for g in part]
+    return args
+
+
+def _generation_list(text: str) -> list[int]:
+    """``"100,250,-1"`` -> [100, 250, -1]."""
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a generation or list of them: {text!r}") from None
 
 
 def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
@@ -91,15 +126,29 @@ def main(argv: list[str] | None = None) -> int:
 
 def analyze(args: argparse.Namespace) -> int:
     start = time.perf_counter()
-    try:  # nothing is written before the paths are read
-        runs = [info for d in find_run_dirs(args.paths) for info in read_run_infos(d)]
+    from_csv = args.from_csv is not None
+    if from_csv == bool(args.paths):
+        print("error: give run directories, or --from-csv FILE..., not both"
+              if from_csv else "error: give run directories, or --from-csv FILE...",
+              file=sys.stderr)
+        return 2
+    try:  # nothing is written before the inputs are read and the generations checked
+        if from_csv:
+            summaries = read_generations_csv(args.from_csv)
+            source = f"{len(args.from_csv)} CSV file(s)"
+        else:
+            runs = [info for d in find_run_dirs(args.paths) for info in read_run_infos(d)]
+            summaries = summarize_runs(runs, waterfall_seed=args.waterfall_trial)
+            source = f"{len(runs)} run(s)"
+        check_generations(summaries, args.generations, "--generations")
+        if args.within:
+            check_generations(summaries, args.within, "--within")
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out = args.out or args.paths[0] / "analysis"
+    out = args.out or (args.from_csv[0].parent if from_csv else args.paths[0]) / "analysis"
     out.mkdir(parents=True, exist_ok=True)
-    summaries = summarize_runs(runs, waterfall_seed=args.waterfall_trial)
-    print(f"read {len(runs)} run(s), {sum(len(s.seeds) for s in summaries.values())} trial(s) "
+    print(f"read {source}, {sum(len(s.seeds) for s in summaries.values())} trial(s) "
           f"in {time.perf_counter() - start:.1f} s")
     for t, s in summaries.items():
         if len(s.seeds) < 2:
@@ -114,6 +163,7 @@ def analyze(args: argparse.Namespace) -> int:
     write_csv(results, out / "results.csv")
     write_csv(trial_rows(summaries, args.generations[-1]), out / "trials.csv")
     write_csv(pvalues, out / "pvalues.csv")
+    write_generations_csv(summaries, out / "generations.csv.gz")
     (out / "results.md").write_text(results_markdown(results, pvalues))
 
     curves, curve_rows = {}, []
@@ -128,7 +178,35 @@ def analyze(args: argparse.Namespace) -> int:
                                "ci_low": lo, "ci_high": hi, "trials": len(s.seeds)})
     write_csv(curve_rows, out / "best_fitness.csv")
     plot_fitness_curves(curves, out / "fitness.png", title="best fitness (mean, 95% CI)")
+    if from_csv:
+        print("from --from-csv: no waterfall or morphology grid (they need every "
+              "individual's rows and the champions of the run directories)", file=sys.stderr)
+    else:
+        draw_run_figures(summaries, args, out)
+    print((out / "results.md").read_text())
+    print(f"wrote {out} in {time.perf_counter() - start:.1f} s")
+    return 0
 
+
+def check_generations(
+    summaries: Mapping[Treatment, TreatmentSummary], generations: list[int], option: str
+) -> None:
+    """Raise ValueError, naming ``option``, for a generation some treatment did not record."""
+    for g in generations:
+        for s in summaries.values():
+            try:
+                s.generation_index(g)
+            except ValueError:
+                first, last = int(s.generations[0]), int(s.generations[-1])
+                raise ValueError(
+                    f"{option} {g}: {s.treatment.label} has no generation {s.resolve(g)} "
+                    f"(it recorded {first} to {last})") from None
+
+
+def draw_run_figures(
+    summaries: Mapping[Treatment, TreatmentSummary], args: argparse.Namespace, out: Path
+) -> None:
+    """The waterfalls and morphology grids, which need the run directories."""
     for t, s in summaries.items():
         w = s.waterfall
         if w is None:
@@ -170,10 +248,6 @@ def analyze(args: argparse.Namespace) -> int:
                                  title=f"{t.label}: best bodies of the top trials")
         else:
             print(f"{t.label}: no champion at the chosen generations", file=sys.stderr)
-
-    print((out / "results.md").read_text())
-    print(f"wrote {out} in {time.perf_counter() - start:.1f} s")
-    return 0
 
 
 def slug(label: str) -> str:

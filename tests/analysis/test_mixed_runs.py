@@ -60,6 +60,8 @@ def test_summaries_of_a_mixed_run_equal_those_of_its_runs_alone(runs):
         assert a.seeds.tolist() == b.seeds.tolist() == [3, 4]
         assert np.array_equal(a.best, b.best)
         assert np.array_equal(a.turnover, b.turnover)
-        assert np.array_equal(a.age_zero_fitness, b.age_zero_fitness)
-    assert not np.array_equal(mixed[EXPECTED[1]].age_zero_fitness,
-                              mixed[EXPECTED[2]].age_zero_fitness)
+        assert np.array_equal(a.age0_n, b.age0_n)
+        assert np.array_equal(a.age0_mean, b.age0_mean, equal_nan=True)
+        assert np.array_equal(a.best_morph_age, b.best_morph_age, equal_nan=True)
+    assert not np.array_equal(mixed[EXPECTED[1]].age0_mean, mixed[EXPECTED[2]].age0_mean,
+                              equal_nan=True)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from torchsoft.analysis import linear_trend, mean_ci, rank_sum_p
+from torchsoft.analysis import grouped_linear_trend, linear_trend, mean_ci, rank_sum_p
 
 
 def test_mean_ci_equals_scipy_bootstrap_per_column():
@@ -72,3 +72,24 @@ def test_a_p_value_that_underflows_reads_as_a_bound():
     assert _p(0.0) == "p<1e-300"
     assert _p(0.013) == "p=0.013"
     assert _p(float("nan")) == "p n/a"
+
+
+@pytest.mark.parametrize("slope", [0.05, 0.0])
+def test_the_trend_of_groups_equals_linregress_of_their_points(slope):
+    """Counts, means and squared deviations per x are enough for the line and its p."""
+    rng = np.random.default_rng(3)
+    x = rng.integers(0, 40, size=200)
+    y = slope * x + rng.normal(size=200)
+    gens = np.arange(45)  # some with no points: n = 0, NaN mean and m2
+    n = np.array([(x == g).sum() for g in gens])
+    mean = np.array([y[x == g].mean() if k else np.nan for g, k in zip(gens, n, strict=True)])
+    m2 = np.array([((y[x == g] - y[x == g].mean()) ** 2).sum() if k else np.nan
+                   for g, k in zip(gens, n, strict=True)])
+    ref = stats.linregress(x, y)
+    t = grouped_linear_trend(gens, n, mean, m2)
+    assert (t.slope, t.intercept, t.p, t.r) == pytest.approx(
+        (ref.slope, ref.intercept, ref.pvalue, ref.rvalue), rel=1e-9)
+    assert t.n == 200
+    # One x only (e.g. every age-0 point at generation 0), or fewer than 3 points: no trend.
+    assert math.isnan(grouped_linear_trend([0, 0], [3, 4], [1.0, 2.0], [0.5, 0.5]).slope)
+    assert math.isnan(grouped_linear_trend([0, 1], [1, 1], [1.0, 2.0], [0.0, 0.0]).p)

@@ -5,6 +5,7 @@ Reads only the files a run writes (torchsoft/evolution/run.py): ``history.parque
 
     runs (find, treatment) -> history (columns) -> measures, overtakes (per trial)
     -> summary (per treatment) -> statistics -> report (tables), figures (PNG)
+                                 <-> generations (the per-trial, per-generation CSV)
 
 ``scripts/analyze.py`` is the command line over these functions.
 """
@@ -16,12 +17,16 @@ from torchsoft.analysis.figures import (
     plot_morphology_grid,
     plot_waterfall,
 )
+from torchsoft.analysis.generations import read_generations_csv, write_generations_csv
 from torchsoft.analysis.history import History, read_history
 from torchsoft.analysis.measures import (
+    age_zero_groups,
     age_zero_points,
     best_per_generation,
+    best_rows,
     best_so_far_holders,
     best_so_far_turnover,
+    morphological_age,
     turnover_generations,
 )
 from torchsoft.analysis.overtakes import (
@@ -46,11 +51,19 @@ from torchsoft.analysis.runs import (
     read_run_info,
     read_run_infos,
 )
-from torchsoft.analysis.statistics import MeanCI, Trend, linear_trend, mean_ci, rank_sum_p
+from torchsoft.analysis.statistics import (
+    MeanCI,
+    Trend,
+    grouped_linear_trend,
+    linear_trend,
+    mean_ci,
+    rank_sum_p,
+)
 from torchsoft.analysis.summary import (
     TreatmentSummary,
     TrialSummary,
     Waterfall,
+    combine_trials,
     summarize_runs,
     summarize_trial,
 )
@@ -66,18 +79,23 @@ __all__ = [
     "TrialSummary",
     "Trend",
     "Waterfall",
+    "age_zero_groups",
     "age_zero_points",
     "best_per_generation",
+    "best_rows",
     "best_so_far_holders",
     "best_so_far_turnover",
     "champion_at",
+    "combine_trials",
     "controller_overtakes",
     "find_run_dirs",
     "fitness_curve",
+    "grouped_linear_trend",
     "lineage_overtakes",
     "linear_trend",
     "mean_ci",
     "morph_colors",
+    "morphological_age",
     "morphological_overtakes",
     "pairwise_rows",
     "plot_fitness_curves",
@@ -86,6 +104,7 @@ __all__ = [
     "rank_sum_p",
     "read_champion_file",
     "read_champions",
+    "read_generations_csv",
     "read_history",
     "read_run_info",
     "read_run_infos",
@@ -97,4 +116,5 @@ __all__ = [
     "turnover_generations",
     "within_rows",
     "write_csv",
+    "write_generations_csv",
 ]

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from torchsoft.analysis.runs import Treatment
-from torchsoft.analysis.statistics import linear_trend, mean_ci, rank_sum_p
+from torchsoft.analysis.statistics import mean_ci, rank_sum_p
 from torchsoft.analysis.summary import TreatmentSummary
 
 Row = dict[str, Any]
@@ -58,7 +58,7 @@ def results_rows(
         best = _maybe_ci(s, generation, **ci)
         over, ctrl, turn = (_count_ci(s, name, generation, **ci)
                             for name in ("morph_overtakes", "controller_overtakes", "turnover"))
-        trend = linear_trend(*s.age_zero_until(generation))
+        trend = s.age_zero_trend(generation)
         rows.append({
             "treatment": t.label,
             "protection": t.protection,

@@ -3,7 +3,9 @@
 - the mean over trials with a bootstrap confidence interval
   (:func:`scipy.stats.bootstrap`, BCa by default);
 - the Wilcoxon rank-sum test between two samples (:func:`scipy.stats.ranksums`);
-- the least-squares trend of a scatter (:func:`scipy.stats.linregress`).
+- the least-squares trend of a scatter (:func:`scipy.stats.linregress`), also from
+  groups of points that share x (:func:`grouped_linear_trend`: counts, means and sums
+  of squared deviations are sufficient statistics for the line and its p-value).
 
 They return NaN where the statistic is undefined (too few trials, constant x) instead
 of raising, so that a table can say "n/a" for one cell and still be written.
@@ -11,6 +13,7 @@ of raising, so that a table can say "n/a" for one cell and still be written.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -124,3 +127,44 @@ def linear_trend(x: np.ndarray, y: np.ndarray) -> Trend:
     res = stats.linregress(x, y)
     return Trend(float(res.slope), float(res.intercept), float(res.pvalue), float(res.rvalue),
                  len(x))
+
+
+def grouped_linear_trend(
+    x: np.ndarray, n: np.ndarray, mean: np.ndarray, m2: np.ndarray
+) -> Trend:
+    """:func:`linear_trend` of points given as groups that share an x, without the points.
+
+    Args:
+        x: [K] each group's x (e.g. a generation).
+        n: [K] its number of points; groups with n = 0 are ignored.
+        mean: [K] the mean y of its points.
+        m2: [K] the sum of squared deviations of its points' y from that mean.
+
+    The sums of squares follow from the groups (between-group plus within-group terms),
+    and the p-value is linregress's two-sided t-test on n - 2 degrees of freedom, so the
+    result equals ``linear_trend`` of the points to rounding.
+    """
+    keep = np.asarray(n) > 0
+    x = np.asarray(x, dtype=np.float64)[keep]
+    w = np.asarray(n, dtype=np.float64)[keep]
+    mean = np.asarray(mean, dtype=np.float64)[keep]
+    m2 = np.asarray(m2, dtype=np.float64)[keep]
+    total = int(np.asarray(n)[keep].sum())
+    if total < 3 or np.ptp(x) == 0:  # fewer than 3 points, or every x the same
+        nan = float("nan")
+        return Trend(nan, nan, nan, nan, total)
+    x_mean = float((w * x).sum() / total)
+    y_mean = float((w * mean).sum() / total)
+    sxx = float((w * (x - x_mean) ** 2).sum())
+    sxy = float((w * (x - x_mean) * (mean - y_mean)).sum())
+    syy = float((m2 + w * (mean - y_mean) ** 2).sum())
+    if syy == 0.0:  # as linregress: no spread in y
+        r = math.nan if sxy == 0.0 else 0.0
+    else:
+        r = min(1.0, max(-1.0, sxy / math.sqrt(sxx * syy)))
+    slope = sxy / sxx
+    df = total - 2
+    tiny = 1.0e-20  # linregress's guard against r = +-1
+    t = r * math.sqrt(df / ((1.0 - r + tiny) * (1.0 + r + tiny)))
+    p = float(2.0 * stats.t.sf(abs(t), df))
+    return Trend(slope, y_mean - slope * x_mean, p, r, total)

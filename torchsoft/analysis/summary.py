@@ -6,9 +6,14 @@ bounded by the largest run directory, not by the whole experiment. Trials are gr
 treatment into a :class:`TreatmentSummary`, whose arrays the statistics, tables and
 figures read.
 
-Counted measures (best-so-far turnover, morphological and controller overtakes) keep the
-generation of each event, so a treatment's count "at generation g" is that of its
-histories cut at g, like its best fitness at g.
+Every measure is kept per trial and generation: the best fitness and the best
+individual's ages; the counted measures (best-so-far turnover, morphological and
+controller overtakes) as counts up to and including each generation, so a treatment's
+count "at generation g" is that of its histories cut at g; and the age-zero points as
+per-generation groups (count, mean, sum of squared deviations), enough for the age-0
+regression up to any generation. These [T, G] arrays are all the tables and the fitness
+figure read, so :mod:`torchsoft.analysis.generations` can store them as one compact CSV
+and rebuild the same summaries from it.
 """
 
 from __future__ import annotations
@@ -21,45 +26,55 @@ from pathlib import Path
 import numpy as np
 
 from torchsoft.analysis.history import History, read_history
-from torchsoft.analysis.measures import age_zero_points, best_per_generation, turnover_generations
+from torchsoft.analysis.measures import (
+    age_zero_groups,
+    best_rows,
+    morphological_age,
+    turnover_generations,
+)
 from torchsoft.analysis.overtakes import controller_overtakes, morphological_overtakes
 from torchsoft.analysis.runs import RunInfo, Treatment
+from torchsoft.analysis.statistics import Trend, grouped_linear_trend
 
-# Counted measures of a treatment, and the TrialSummary field of their event generations.
-COUNTED = {
-    "turnover": "turnover_generations",
-    "morph_overtakes": "morph_overtake_generations",
-    "controller_overtakes": "controller_overtake_generations",
-}
+# Counted measures: cumulative counts per trial and generation.
+COUNTED = ("turnover", "morph_overtakes", "controller_overtakes")
+# Every per-generation field of a TrialSummary, stacked to [T, G] in a TreatmentSummary.
+PER_GENERATION = ("best", "best_age", "best_morph_age", *COUNTED,
+                  "age0_n", "age0_mean", "age0_m2")
 
 
 @dataclass(frozen=True, slots=True)
 class TrialSummary:
-    """One trial reduced to the paper's measures.
+    """One trial reduced to the paper's measures, per generation it recorded.
 
     Fields:
         seed: the trial's seed.
-        generations: [G] int, the generations it recorded.
-        best: [G] float, the best fitness of each generation.
-        turnover_generations: [M] int, the generation at which each distinct
-            best-so-far morphology first held the best-so-far.
-        morph_overtake_generations: [K] int, the generation at which each overtaking
-            body child's side first led its parent's (lineage overtakes, README "Analysis").
-        controller_overtake_generations: [K'] int, the same for controller children.
-        age_zero_generation: [A] int, generation of each age-zero row.
-        age_zero_fitness: [A] float, its fitness.
-
-    All event generations are sorted ascending.
+        generations: [G] int64, ascending.
+        best: [G] float64, the best fitness of each generation (-inf if all diverged).
+        best_age: [G] float64, the recorded age of that generation's best individual
+            (the fittest, a tie to the smallest id); NaN where the best is -inf.
+        best_morph_age: [G] float64, its morphological age (generations since its body
+            was made, :func:`~torchsoft.analysis.measures.morphological_age`); NaN likewise.
+        turnover: [G] int64, distinct best-so-far morphologies up to each generation.
+        morph_overtakes: [G] int64, body children whose controller-readapted side has
+            led their parent's by each generation (lineage overtakes, README "Analysis").
+        controller_overtakes: [G] int64, the same for controller children.
+        age0_n: [G] int64, rows of age 0 with finite fitness in each generation.
+        age0_mean: [G] float64, their mean fitness (NaN where age0_n is 0).
+        age0_m2: [G] float64, their sum of squared deviations from it (NaN likewise).
     """
 
     seed: int
     generations: np.ndarray
     best: np.ndarray
-    turnover_generations: np.ndarray
-    morph_overtake_generations: np.ndarray
-    controller_overtake_generations: np.ndarray
-    age_zero_generation: np.ndarray
-    age_zero_fitness: np.ndarray
+    best_age: np.ndarray
+    best_morph_age: np.ndarray
+    turnover: np.ndarray
+    morph_overtakes: np.ndarray
+    controller_overtakes: np.ndarray
+    age0_n: np.ndarray
+    age0_mean: np.ndarray
+    age0_m2: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,10 +97,12 @@ class TreatmentSummary:
         seeds: [T] int, ascending.
         generations: [G] int, the generations every trial recorded.
         best: [T, G] float, best fitness per trial and generation.
+        best_age, best_morph_age: [T, G] float, the ages of each generation's best.
         turnover, morph_overtakes, controller_overtakes: [T, G] int, each trial's count
-            up to and including each generation (see :class:`TrialSummary`).
-        age_zero_generation, age_zero_fitness: [A] pooled over trials.
-        run_dirs: the run directories the trials came from.
+            up to and including each generation.
+        age0_n, age0_mean, age0_m2: [T, G], each trial's age-zero groups.
+        (All as in :class:`TrialSummary`.)
+        run_dirs: the run directories the trials came from (none when read from CSV).
         waterfall: the rows of the waterfall trial, if it belongs to this treatment.
     """
 
@@ -93,11 +110,14 @@ class TreatmentSummary:
     seeds: np.ndarray
     generations: np.ndarray
     best: np.ndarray
+    best_age: np.ndarray
+    best_morph_age: np.ndarray
     turnover: np.ndarray
     morph_overtakes: np.ndarray
     controller_overtakes: np.ndarray
-    age_zero_generation: np.ndarray
-    age_zero_fitness: np.ndarray
+    age0_n: np.ndarray
+    age0_mean: np.ndarray
+    age0_m2: np.ndarray
     run_dirs: tuple[Path, ...] = field(default=())
     waterfall: Waterfall | None = None
 
@@ -116,10 +136,14 @@ class TreatmentSummary:
                              f"got {measure!r}")
         return getattr(self, measure)[:, self.generation_index(generation)]
 
-    def age_zero_until(self, generation: int) -> tuple[np.ndarray, np.ndarray]:
-        """The pooled age-zero (generation [A], fitness [A]) up to ``generation``."""
-        keep = self.age_zero_generation <= self.resolve(generation)
-        return self.age_zero_generation[keep], self.age_zero_fitness[keep]
+    def age_zero_trend(self, generation: int) -> Trend:
+        """The linear trend of age-zero fitness against generation, over every trial's
+        age-zero rows of generations 0 to ``generation``."""
+        keep = self.generations <= self.resolve(generation)  # [G]
+        x = np.broadcast_to(self.generations[keep], self.age0_n[:, keep].shape)  # [T, G']
+        return grouped_linear_trend(x.ravel(), self.age0_n[:, keep].ravel(),
+                                    self.age0_mean[:, keep].ravel(),
+                                    self.age0_m2[:, keep].ravel())
 
     def generation_index(self, generation: int) -> int:
         g = self.resolve(generation)
@@ -137,17 +161,28 @@ class TreatmentSummary:
 
 def summarize_trial(h: History, seed: int) -> TrialSummary:
     """Reduce one trial's rows (sorted by generation) to its :class:`TrialSummary`."""
-    gens, best = best_per_generation(h)
-    a0_gen, a0_fit = age_zero_points(h)
+    gens, best, holder = best_rows(h)
+    gens = gens.astype(np.int64)
+    none = ~np.isfinite(best)  # every row diverged: no best individual
+    best_age = np.where(none, np.nan, h.age[holder])
+    best_morph_age = np.where(none, np.nan, morphological_age(h)[holder])
+    _, n, mean, m2 = age_zero_groups(h)
+
+    def upto(events: np.ndarray) -> np.ndarray:  # [G] events at or before each generation
+        return np.searchsorted(np.sort(events), gens, side="right").astype(np.int64)
+
     return TrialSummary(
         seed=seed,
         generations=gens,
         best=best,
-        turnover_generations=turnover_generations(h),
-        morph_overtake_generations=np.sort(morphological_overtakes(h).generation),
-        controller_overtake_generations=np.sort(controller_overtakes(h).generation),
-        age_zero_generation=a0_gen.copy(),
-        age_zero_fitness=a0_fit.copy(),
+        best_age=best_age.astype(np.float64),
+        best_morph_age=best_morph_age.astype(np.float64),
+        turnover=upto(turnover_generations(h)),
+        morph_overtakes=upto(morphological_overtakes(h).generation),
+        controller_overtakes=upto(controller_overtakes(h).generation),
+        age0_n=n,
+        age0_mean=mean,
+        age0_m2=m2,
     )
 
 
@@ -193,16 +228,17 @@ def summarize_runs(
                 )
         del history
     return {
-        t: _combine(t, trials[t], tuple(dirs[t]), falls.get(t)) for t in sorted(trials)
+        t: combine_trials(t, trials[t], tuple(dirs[t]), falls.get(t)) for t in sorted(trials)
     }
 
 
-def _combine(
+def combine_trials(
     treatment: Treatment,
     trials: dict[int, TrialSummary],
-    run_dirs: tuple[Path, ...],
-    waterfall: Waterfall | None,
+    run_dirs: tuple[Path, ...] = (),
+    waterfall: Waterfall | None = None,
 ) -> TreatmentSummary:
+    """The :class:`TreatmentSummary` of ``{seed: trial}``, on the generations all share."""
     seeds = np.array(sorted(trials), dtype=np.int64)
     summaries = [trials[int(s)] for s in seeds]
     common = summaries[0].generations
@@ -214,19 +250,13 @@ def _combine(
             f"{len(common)} they share",
             stacklevel=3,
         )
-    best = np.stack(
-        [s.best[np.searchsorted(s.generations, common)] for s in summaries]
-    )  # [T, G]
+    at = [np.searchsorted(s.generations, common) for s in summaries]
     return TreatmentSummary(
         treatment=treatment,
         seeds=seeds,
         generations=common,
-        best=best,
-        **{name: np.stack([np.searchsorted(getattr(s, events), common, side="right")
-                           for s in summaries])
-           for name, events in COUNTED.items()},  # each [T, G]
-        age_zero_generation=np.concatenate([s.age_zero_generation for s in summaries]),
-        age_zero_fitness=np.concatenate([s.age_zero_fitness for s in summaries]),
+        **{name: np.stack([getattr(s, name)[i] for s, i in zip(summaries, at, strict=True)])
+           for name in PER_GENERATION},  # each [T, G]
         run_dirs=run_dirs,
         waterfall=waterfall,
     )
