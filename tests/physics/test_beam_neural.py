@@ -289,3 +289,35 @@ def test_the_vx1_settle_stops_a_robot_whose_kinetic_energy_is_decreasing():
     state = vx2.rest_state()
     state = vx2.advance(state, frozen, 0, 40)
     assert torch.equal(state.neural.energy, torch.full_like(state.neural.energy, -1.0))
+
+
+def test_under_vx1_a_voxel_on_the_floor_does_not_slide():
+    # the neural simulator's CalcFloorEffect: every voxel in contact is held in place
+    bots = random_neural(2, seed=26)
+    cfg = ts.SimConfig(settle_time=0.0, cycles=1.0, **EAGER)
+    model = BeamModel.build(bots, cfg)
+    frozen = torch.zeros(2, dtype=torch.bool)
+    state = model.rest_state()
+    held_seen = moved_seen = 0
+    for k in range(120):
+        size = beam_neural.neural_size(model.body, state.neural)
+        held = (0.5 * L * size - state.x[2] > 0) & model.body.present
+        before = state.x
+        state = model.advance(state, frozen, k, 1)
+        assert torch.equal(state.x[:2][:, held], before[:2][:, held])
+        assert bool((state.v[:2][:, held] == 0).all())
+        free = model.body.present & ~held
+        held_seen += int(held.sum())
+        moved_seen += int((state.x[:2][:, free] != before[:2][:, free]).any(0).sum())
+    assert held_seen > 100 and moved_seen > 100
+    # the Voxelyze library's preset applies mu_s and mu_d instead: contacts may slide
+    vx2 = BeamModel.build(bots, ts.SimConfig.voxelyze2().replace(settle_time=0.0, **EAGER))
+    state = vx2.rest_state()
+    slid = False
+    for k in range(120):
+        size = beam_neural.neural_size(vx2.body, state.neural)
+        held = (0.5 * L * size - state.x[2] > 0) & vx2.body.present
+        before = state.x
+        state = vx2.advance(state, frozen, k, 1)
+        slid = slid or bool((state.x[:2][:, held] != before[:2][:, held]).any())
+    assert slid
