@@ -148,6 +148,11 @@ def agreement(ours: list[float | None], ref: list[float | None]) -> dict:
 def caveats(kind: str, cfg: ts.SimConfig) -> list[str]:
     """Settings of ``cfg`` that the reference ``kind`` cannot follow."""
     notes = []
+    if cfg.model == "beam" and cfg.voxelyze != kind:
+        # the comparison is allowed (it is how the presets' disagreement was measured)
+        notes.append(f"comparing voxelyze={cfg.voxelyze} with {kind.upper()}; give "
+                     + ("voxelyze=vx2 volumetric=true" if kind == "vx2" else "voxelyze=vx1")
+                     + f" to run {kind.upper()}'s physics")
     if kind == "vx2" and cfg.model == "beam" and not cfg.volumetric and cfg.poisson_ratio:
         # Voxelyze has no such switch: its volume effects follow the Poisson ratio
         notes.append("volumetric=false has no Voxelyze counterpart; VX2 keeps its volume "

@@ -70,6 +70,12 @@ def test_it_notes_a_setting_voxelyze_cannot_follow():
     assert note.startswith("volumetric=false has no Voxelyze counterpart") and "0.35" in note
     assert caveats("vx2", cfg.replace(volumetric=False, poisson_ratio=0.0)) == []
     assert caveats("vx1", ts.SimConfig()) == []  # the default is VX1's physics
+    # the default against the library: another Voxelyze, and without its volume effects
+    mismatch, volume = caveats("vx2", ts.SimConfig())
+    assert mismatch.startswith("comparing voxelyze=vx1 with VX2") and "voxelyze=vx2" in mismatch
+    assert volume.startswith("volumetric=false")
+    (note,) = caveats("vx1", ts.SimConfig.voxelyze2())
+    assert note.startswith("comparing voxelyze=vx2 with VX1")
 
 
 def test_agreement_statistics():
