@@ -28,8 +28,8 @@ import torch
 import torch.nn.functional as F
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.model import actuation_fields, evaluation_schedule
 from torchsoft.physics.robots import Robots
+from torchsoft.physics.schedule import actuation_fields, evaluation_schedule
 from torchsoft.types import HARD, Tensor
 
 
