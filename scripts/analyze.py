@@ -99,6 +99,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ci-points", type=int, default=300,
                    help="generations at which the fitness curve's CI is bootstrapped")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    p.add_argument("--paper-points", action="store_true",
+                   help="mark the paper's R=5 mean best distances (generations 1000 and "
+                        "5000) on fitness.png, for none, control and morph without threshold")
     args = p.parse_args(argv)
     args.generations = [g for part in args.generations for g in part]
     return args
@@ -115,6 +118,12 @@ def _generation_list(text: str) -> list[int]:
 def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
     """Show a warning as one ``analyze: warning: ...`` line (no category, no source line)."""
     print(f"analyze: warning: {message}", file=sys.stderr if file is None else file)
+
+
+# The paper's mean best distances at R=5 (Cheney et al. 2018, 30 trials): generation 1000
+# (morph 25.93, none 20.99) and 5000 (morph 31.95, none 21.72, control 22.05).
+PAPER_R5 = {"morph": ((1000, 25.93), (5000, 31.95)), "none": ((1000, 20.99), (5000, 21.72)),
+            "control": ((5000, 22.05),)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,7 +186,11 @@ def analyze(args: argparse.Namespace) -> int:
             curve_rows.append({"treatment": t.label, "generation": g, "mean": m,
                                "ci_low": lo, "ci_high": hi, "trials": len(s.seeds)})
     write_csv(curve_rows, out / "best_fitness.csv")
-    plot_fitness_curves(curves, out / "fitness.png", title="best fitness (mean, 95% CI)")
+    refs = ({t.label: PAPER_R5.get(t.protection, ()) for t in summaries
+             if t.resolution == 5 and (t.protection != "morph" or not t.threshold)}
+            if args.paper_points else None)
+    plot_fitness_curves(curves, out / "fitness.png", title="best fitness (mean, 95% CI)",
+                        references=refs)
     if from_csv:
         print("from --from-csv: no waterfall or morphology grid (they need every "
               "individual's rows and the champions of the run directories)", file=sys.stderr)

@@ -46,12 +46,16 @@ def plot_fitness_curves(
     *,
     ylabel: str = "best fitness (voxel lengths)",
     title: str | None = None,
+    references: Mapping[str, Sequence[tuple[int, float]]] | None = None,
 ) -> Path:
     """Mean best fitness over generations, one line and CI band per treatment.
 
     Args:
         curves: {label: (generations [G], mean [G], ci_generations [C], low [C], high [C])}.
         path: the PNG to write.
+        references: {label: [(generation, value), ...]}: published points drawn as open
+            diamonds in the colour of the curve of that label (those past the curves'
+            last generation are left out).
     """
     fig, ax = plt.subplots(figsize=(8, 5), dpi=130)
     last = 0
@@ -63,6 +67,12 @@ def plot_fitness_curves(
         ok = np.isfinite(low) & np.isfinite(high)
         if ok.any():
             ax.fill_between(ci_gens[ok], low[ok], high[ok], color=color, alpha=0.25, lw=0)
+    for i, label in enumerate(curves):
+        points = [(g, v) for g, v in (references or {}).get(label, ()) if g <= last]
+        if points:
+            g, v = zip(*points, strict=True)
+            ax.plot(g, v, linestyle="none", marker="D", mfc="none", mec=f"C{i % 10}", ms=8,
+                    mew=1.5, label=f"{label}: paper")
     ax.set_xlim(0, max(last, 1))
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("generation")
