@@ -43,6 +43,7 @@ from torchsoft.evolution.settings import (
     treatments_of,
 )
 from torchsoft.evolution.stops import Interrupted, RunFailed
+from torchsoft.physics.config import SimConfig
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
 ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
@@ -233,8 +234,10 @@ def main(cfg: DictConfig) -> float:
     torch.set_num_threads(_threads(cfg))
     try:
         treatments = ", ".join(t.label for t in treatments_of(settings))
-        log.info("run dir %s, treatments %s, seeds %d..%d each, torch threads %d", run_dir,
-                 treatments, cfg.seed, cfg.seed + cfg.trials - 1, torch.get_num_threads())
+        physics = SimConfig(**{k: v for k, v in settings.sim.items() if v is not None}).physics
+        log.info("run dir %s, treatments %s, seeds %d..%d each, physics %s, torch threads %d",
+                 run_dir, treatments, cfg.seed, cfg.seed + cfg.trials - 1, physics,
+                 torch.get_num_threads())
         if note := ignored_threshold(settings):
             log.warning(note)
         summary = run_evolution(settings, run_dir)

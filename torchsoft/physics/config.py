@@ -186,6 +186,15 @@ class SimConfig:
         return cls(**{"voxelyze": "vx2", "volumetric": True, **overrides})
 
     @property
+    def physics(self) -> str:
+        """A short name of the physics: 'beam/vx1' (the default), 'beam/vx2' ('beam/vx2-no-
+        volume' without its volumetric stress) or 'lattice'."""
+        if self.model == "lattice":
+            return "lattice"
+        plain = self.voxelyze == "vx2" and not self.volumetric
+        return f"beam/{self.voxelyze}{'-no-volume' if plain else ''}"
+
+    @property
     def vx1(self) -> bool:
         """Whether the beam model follows VX1 (voxcad-code-2014, the paper's simulator)."""
         return self.voxelyze == "vx1"
