@@ -55,7 +55,7 @@ def test_bad_input_exits_nonzero_with_one_clear_message(tmp_path, override, expe
     ("sim.dtt=0.001", "sim.dtt: unknown key; did you mean sim.dt?"),
     ("+sim.settle=0.1", "sim.settle: unknown key; did you mean sim.settle_time?"),
     ("log.progres=bar", "log.progres: unknown key; did you mean log.progress?"),
-    ("zzz=1", "zzz: unknown key; the keys are checkpoint_every, device,"),
+    ("zzz=1", "zzz: unknown key; the keys are checkpoint_every, controller, device,"),
 ])
 def test_a_misspelt_key_is_one_line_naming_the_closest_key(tmp_path, override, message):
     run_dir = tmp_path / "run"
@@ -162,6 +162,7 @@ def test_run_writes_every_output(tmp_path):
     assert (tmp_path / "trial-7.rrd").is_file()
     assert (tmp_path / ".hydra" / "config.yaml").is_file()
     assert "generation 2/2" in res.stdout + res.stderr  # plain progress lines off a TTY
+    assert "physics beam/vx1" in res.stdout + res.stderr  # which physics the run used
 
 
 def _files(folder):
