@@ -3,7 +3,7 @@
 # morphological protection with no threshold, controller protection and none (seeds
 # 1..30 in one batch per treatment, 5000 generations). Run with:
 #   python scripts/evolve.py -m +experiment=paper_high
-# The four treatments of SPEC section 5 are not a grid of protection x threshold (the
+# The four treatments of the paper at R=10 are not a grid of protection x threshold (the
 # threshold only matters to morph), so the sweep is over the config group
 # experiment/high_treatment: morph_t0.2, morph_t0, control, none. One of them alone:
 #   python scripts/evolve.py +experiment=paper_high +experiment/high_treatment=morph_t0

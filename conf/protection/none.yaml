@@ -1,3 +1,3 @@
 # @package _global_
-# Protection "none" (SPEC section 4); the group sets the top-level key `protection`.
+# Protection "none" (Cheney et al. 2018; docs/design.md); the group sets the top-level key `protection`.
 protection: none

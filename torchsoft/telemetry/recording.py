@@ -1,4 +1,4 @@
-"""Rerun recordings: one headless ``trial-<seed>.rrd`` per trial (SPEC section 6).
+"""Rerun recordings: one headless recording per trial (README, "Watching a run").
 
 Each recording is named after its trial (``morph-t0-trial-3`` in a run of several
 treatments), stores a blueprint and logs, on the ``generation`` timeline,
