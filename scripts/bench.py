@@ -33,10 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torchsoft as ts  # noqa: E402
 from torchsoft.body import express  # noqa: E402
-from torchsoft.genome import GenomeConfig, init_population  # noqa: E402
+from torchsoft.genome import GenomeConfig  # noqa: E402
 from torchsoft.physics.lattice.lattice import build_lattice  # noqa: E402
 from torchsoft.physics.model import evaluation_steps  # noqa: E402
 from torchsoft.physics.simulate import resolve_backend  # noqa: E402
+from torchsoft.variation import init_population  # noqa: E402
 
 CASES = ((5, 25), (5, 750), (10, 25))
 

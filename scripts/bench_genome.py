@@ -16,7 +16,8 @@ import torchsoft.openmp  # noqa: F401  (before torch: idle OpenMP workers sleep)
 import torch
 
 from torchsoft.body import express
-from torchsoft.genome import GenomeConfig, init_population, mutate
+from torchsoft.genome import GenomeConfig
+from torchsoft.variation import init_population, mutate
 
 
 def bench_genome(resolutions: tuple[int, ...] = (5, 10), children: int = 750,

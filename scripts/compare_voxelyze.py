@@ -60,7 +60,8 @@ def neural_legged(n: int, resolution: int, seed: int) -> ts.Robots:
     """N random legged bodies with the synapses of N random controller CPPNs (controller
     'neural'), seeded."""
     from torchsoft.body import express
-    from torchsoft.genome import GenomeConfig, init_population
+    from torchsoft.genome import GenomeConfig
+    from torchsoft.variation import init_population
 
     bodies = legged_robots(n, resolution, generator=torch.Generator().manual_seed(seed))
     cfg = GenomeConfig(controller="neural")

@@ -10,8 +10,9 @@ from torchsoft.body import (
     material_from_outputs,
     morph_id,
 )
-from torchsoft.genome import GenomeConfig, init_population
+from torchsoft.genome import GenomeConfig
 from torchsoft.types import EMPTY, HARD, MUSCLE, PASSIVE
+from torchsoft.variation import init_population
 
 
 def grid_with(filled: int, muscle: int, r: int = 5) -> torch.Tensor:

@@ -21,8 +21,9 @@ from torchsoft.evolution.ages import (
 )
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings, validate
-from torchsoft.genome import GenomeConfig, init_population, mutate
-from torchsoft.genome.mutation import KIND_CONTROL as MUTATION_CONTROL
+from torchsoft.genome import GenomeConfig
+from torchsoft.variation import KIND_CONTROL as MUTATION_CONTROL
+from torchsoft.variation import init_population, mutate
 
 NEURAL = GenomeConfig(controller="neural")
 

@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from tests.genome.genome_reference import generators, reference_outputs
-from torchsoft.genome import CPPN, GenomeConfig, Genomes, evaluate, grid_inputs, init_population
-from torchsoft.genome.mutation import _Rows, random_network
+from torchsoft.genome import CPPN, GenomeConfig, Genomes, evaluate, grid_inputs
+from torchsoft.genome.draws import draw_networks, random_network
 from torchsoft.genome.operators import OPERATORS
+from torchsoft.genome.rows import HostRows
 
 CFG = GenomeConfig(node_capacity=32, edge_capacity=96)
 
@@ -28,8 +29,17 @@ def random_nets(seed: int, count: int, n_outputs: int, extra_ops: int = 40) -> l
     return nets
 
 
-def pack(nets: list, n_outputs: int) -> CPPN:
-    return _Rows.from_nets(nets, CFG, n_outputs).to_cppn("cpu")
+def pack(nets: list, n_outputs: int, cfg: GenomeConfig = CFG) -> CPPN:
+    return HostRows.from_nets(nets, cfg, n_outputs).to_cppn("cpu")
+
+
+def drawn_genomes(seeds: list[int], per_trial: int) -> Genomes:
+    """Initial networks as `draws` gives them, with no viability redraws."""
+    cfg, rows = GenomeConfig(), list(range(len(seeds) * per_trial))
+    body = draw_networks(rows, per_trial, generators(seeds), cfg.n_body_outputs, cfg)
+    control = draw_networks(rows, per_trial, generators(seeds), cfg.n_control_outputs, cfg)
+    return Genomes(pack([body[i] for i in rows], cfg.n_body_outputs, cfg),
+                   pack([control[i] for i in rows], cfg.n_control_outputs, cfg))
 
 
 @pytest.mark.parametrize("n_outputs", [2, 3])
@@ -91,7 +101,7 @@ def test_a_cycle_is_reported():
 
 
 def test_genomes_index_cat_and_state_dict_round_trip_exactly():
-    g = init_population(generators([1, 2]), 3, 5, GenomeConfig())
+    g = drawn_genomes([1, 2], 3)
     assert len(g) == 6
     idx = torch.tensor([5, 0, 0, 3])
     sub = g[idx]
@@ -114,12 +124,3 @@ def test_the_cuda_summation_path_gives_the_same_outputs(monkeypatch):
     serial = evaluate(nets, grid_inputs(5), 3)
     monkeypatch.setattr(cppn, "FORCE_PADDED", True)
     assert torch.equal(evaluate(nets, grid_inputs(5), 3), serial)
-
-
-@pytest.mark.parametrize("first", ["torchsoft.body", "torchsoft.genome"])
-def test_either_package_imports_first(first):
-    import subprocess
-    import sys
-
-    code = f"import {first}; from torchsoft.body import express; from torchsoft.genome import *"
-    subprocess.run([sys.executable, "-c", code], check=True)

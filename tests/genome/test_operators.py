@@ -7,7 +7,7 @@ import pytest
 from tests.genome.genome_reference import has_cycle
 from torchsoft.genome import GenomeConfig
 from torchsoft.genome.cppn import EMPTY_SLOT, INPUT_SLOT, N_FUNCTIONS, SIGMOID
-from torchsoft.genome.mutation import random_network
+from torchsoft.genome.draws import random_network
 from torchsoft.genome.operators import (
     ADD_LINK,
     ADD_NODE,

@@ -32,8 +32,9 @@ from torchsoft.evolution.ages import (
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.selection import select_survivors
 from torchsoft.evolution.streams import TrialStreams
-from torchsoft.genome import GenomeConfig, Genomes, init_population, mutate
+from torchsoft.genome import GenomeConfig, Genomes
 from torchsoft.types import Tensor
+from torchsoft.variation import init_population, mutate
 
 # Evaluate a batch of robots: (fitness [B], diverged [B] bool).
 Evaluator = Callable[[ts.Robots], tuple[Tensor, Tensor]]

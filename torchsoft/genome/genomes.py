@@ -21,7 +21,7 @@ STATE_VERSION = 1
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class Genomes:
-    """N individuals' genomes, trial-major when they come from `init_population`.
+    """N individuals' genomes, trial-major when they come from `variation.init_population`.
 
     Attributes:
         body: N body networks; outputs presence, muscle (and hard).

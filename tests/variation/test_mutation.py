@@ -7,18 +7,9 @@ import torch
 
 from tests.genome.genome_reference import generators
 from torchsoft.body import develop, express, is_viable
-from torchsoft.genome import (
-    KIND_BODY,
-    KIND_CONTROL,
-    OPERATOR_NAMES,
-    GenomeConfig,
-    Genomes,
-    evaluate,
-    grid_inputs,
-    init_population,
-    mutate,
-)
+from torchsoft.genome import OPERATOR_NAMES, GenomeConfig, Genomes, evaluate, grid_inputs
 from torchsoft.types import HARD, MUSCLE
+from torchsoft.variation import KIND_BODY, KIND_CONTROL, init_population, mutate
 
 CFG = GenomeConfig()
 R = 5
