@@ -156,7 +156,7 @@ def test_run_writes_every_output(tmp_path):
     h = pq.read_table(tmp_path / "history.parquet")
     assert h.column_names == ["trial", "generation", "id", "parent_id", "morph_id", "mutation",
                               "voxels_changed", "age", "fitness", "diverged", "survived",
-                              "protection", "threshold"]
+                              "protection", "threshold", "synapses_changed"]
     assert h.num_rows == 3 + 2 * 6
     assert (tmp_path / "champions" / "trial-7-final.npz").is_file()
     assert (tmp_path / "trial-7.rrd").is_file()

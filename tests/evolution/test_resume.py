@@ -194,24 +194,31 @@ def test_run_json_records_every_genome_and_sim_setting(tmp_path, settings, toy):
     assert "cycles" in run["sim"] and "volumetric" in run["sim"]
 
 
+@pytest.mark.parametrize("missing", [("voxelyze",), ("voxelyze", "volumetric")])
 def test_a_checkpoint_that_predates_a_setting_resumes_only_as_it_was_made(tmp_path, settings,
-                                                                         toy):
-    # A run checkpointed before SimConfig.volumetric existed ran without the volumetric
-    # stress: resuming it with today's default is refused, naming the key and the value it
-    # was made with; with that value it resumes.
+                                                                         toy, missing):
+    # A run checkpointed before SimConfig.voxelyze (2026-12-18) ran the Voxelyze library's
+    # physics, and one from before SimConfig.volumetric (2026-12-17) also ran without its
+    # volumetric stress: resuming either with today's default (VX1) is refused, naming the
+    # key and the value it was made with; with those values it resumes.
     from torchsoft.evolution.checkpoint import save_checkpoint
 
-    run_evolution(settings(generations=2, sim={"volumetric": False}), tmp_path, evaluate=toy)
+    made = {"voxelyze": "vx2", "volumetric": False}
+    run_evolution(settings(generations=2, sim=made), tmp_path, evaluate=toy)
     ckpt = load_checkpoint(tmp_path)
     identity = json.loads(ckpt["identity"])
-    del identity["sim"]["volumetric"]
+    for key in missing:
+        del identity["sim"][key]
     save_checkpoint(tmp_path, {**{k: v for k, v in ckpt.items()
                                   if k not in ("format", "version")},
                                "identity": json.dumps(identity)})
-    with pytest.raises(ValueError, match="^sim.volumetric: the checkpoint .* "
-                                         "sim.volumetric=False, not True"):
+    with pytest.raises(ValueError, match="^sim.voxelyze: the checkpoint .* "
+                                         "sim.voxelyze='vx2', not 'vx1'"):
         run_evolution(settings(generations=4), tmp_path, evaluate=toy)
-    run_evolution(settings(generations=4, sim={"volumetric": False}), tmp_path, evaluate=toy)
+    with pytest.raises(ValueError, match="^sim.volumetric: .* sim.volumetric=False, not True"):
+        run_evolution(settings(generations=4, sim={"voxelyze": "vx2", "volumetric": True}),
+                      tmp_path, evaluate=toy)
+    run_evolution(settings(generations=4, sim=made), tmp_path, evaluate=toy)
     assert load_checkpoint(tmp_path)["generation"] == 4
 
 
