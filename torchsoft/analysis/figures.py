@@ -72,15 +72,18 @@ def plot_fitness_curves(
         if points:
             g, v = zip(*points, strict=True)
             ax.plot(g, v, linestyle="none", marker="D", mfc="none", mec=f"C{i % 10}", ms=8,
-                    mew=1.5, label=f"{label}: paper")
+                    mew=1.5, label=f"{label}: paper", clip_on=False, zorder=5)
     ax.set_xlim(0, max(last, 1))
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("generation")
     ax.set_ylabel(ylabel)
+    entries = len(ax.get_legend_handles_labels()[1])
+    ncol = min(max(entries, 1), 4 if entries <= 4 else 3)
+    rows = -(-entries // ncol)
     if title:
-        ax.set_title(title, pad=28)
-    ax.legend(frameon=False, loc="lower left", bbox_to_anchor=(0.0, 1.0),
-              ncol=min(len(curves), 4), borderaxespad=0.2)
+        ax.set_title(title, pad=12 + 16 * rows)  # above the legend's rows
+    ax.legend(frameon=False, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=ncol,
+              borderaxespad=0.2)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
