@@ -7,7 +7,11 @@
 #   python scripts/analyze.py outputs/repro_full
 # generations: 300 is a placeholder; size it from a measured generation time (a few
 # generations of this config, e.g. generations=4 hydra.run.dir=/tmp/probe) and the
-# wall-clock budget.
+# wall-clock budget. The 1000-generation reproduction runs in batches of seeds that each
+# finish inside a working session (a trial is bit-identical in any batch), e.g.
+#   python scripts/evolve.py +experiment=repro_full generations=1000 trials=1 seed=2 \
+#       hydra.run.dir=outputs/repro_1000/seed2
+# and pools them through each batch's analysis/generations.csv.gz (REPRODUCTION.md).
 treatments: [none, morph, control]
 resolution: low
 threshold: 0.0
