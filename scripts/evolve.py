@@ -43,7 +43,6 @@ from torchsoft.evolution.settings import (
     treatments_of,
 )
 from torchsoft.evolution.stops import Interrupted, RunFailed
-from torchsoft.physics.config import SimConfig
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
 ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
@@ -225,7 +224,7 @@ def main(cfg: DictConfig) -> float:
     job_name = HydraConfig.get().job.name
     try:  # a refused launch leaves the run directory as it was, and says so before any log
         settings = to_settings(cfg)
-        check_launch(settings, run_dir)
+        sim = check_launch(settings, run_dir)
     except ValueError as err:
         remove_unused_run_dir(run_dir, job_name)
         print(f"error: {err}", file=sys.stderr)
@@ -234,9 +233,8 @@ def main(cfg: DictConfig) -> float:
     torch.set_num_threads(_threads(cfg))
     try:
         treatments = ", ".join(t.label for t in treatments_of(settings))
-        physics = SimConfig(**{k: v for k, v in settings.sim.items() if v is not None}).physics
         log.info("run dir %s, treatments %s, seeds %d..%d each, physics %s, torch threads %d",
-                 run_dir, treatments, cfg.seed, cfg.seed + cfg.trials - 1, physics,
+                 run_dir, treatments, cfg.seed, cfg.seed + cfg.trials - 1, sim.physics,
                  torch.get_num_threads())
         if note := ignored_threshold(settings):
             log.warning(note)

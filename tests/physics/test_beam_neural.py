@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import torchsoft as ts
+from tests.control.test_neural import reference as reference_network
 from tests.physics.helpers import L, random_robots
 from torchsoft.control.neural import FREQUENCY, UPDATES_PER_CYCLE
 from torchsoft.physics.beam import native
@@ -47,15 +48,6 @@ def weights(**entries: float) -> list[float]:
     for name, value in entries.items():
         w[int(name[1:])] = value
     return w
-
-
-def reference_network(w, n1, n2, n3, h1, h2, out):
-    """The authors' CVXS_Voxel network (VXS_Voxel.cpp) in plain Python floats."""
-    n = (1.0, n1, n2, n3)
-    in1 = sum(n[i] * w[i] for i in range(4)) + h2 * w[8] + h1 * w[10] + out * w[12]
-    in2 = sum(n[i] * w[4 + i] for i in range(4)) + h1 * w[9] + h2 * w[11] + out * w[13]
-    h1, h2 = math.tanh(in1), math.tanh(in2)
-    return h1, h2, math.tanh(h1 * w[14] + h2 * w[15])
 
 
 def update_steps(dt: float, steps: int, frequency: float = FREQUENCY) -> list[int]:

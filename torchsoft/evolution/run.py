@@ -232,13 +232,15 @@ def _resumable(s: EvolveSettings, identity: dict, run_dir: Path) -> dict | None:
     return ckpt
 
 
-def check_launch(settings: EvolveSettings, run_dir: str | os.PathLike) -> None:
+def check_launch(settings: EvolveSettings, run_dir: str | os.PathLike) -> ts.SimConfig:
     """Raise the ValueError that ``run_evolution(settings, run_dir)`` would raise before
     its first step (a bad setting, a checkpoint of another run) without writing anything,
-    so that a caller can leave a refused run directory as it was."""
+    so that a caller can leave a refused run directory as it was; returns the run's
+    physics settings."""
     s = validate(settings)
     rules, sim = _build(s)
     _resumable(s, _identity(s, rules, sim), Path(run_dir))
+    return sim
 
 
 def run_evolution(
