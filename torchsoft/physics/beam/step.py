@@ -139,19 +139,26 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         if contact is not None:
             force = force + contact(state.x, state.v, size)
         force = force + gravity - body.global_c * state.v
+        move = free_flight if not floor else translate_vx1 if vx1 else translate
+        v, x, static = move(body, state, force, size, dt)
         if vx1:
-            v, x, static = translate_vx1(body, state, force, size, dt)
             w = (state.w + (dt * body.movable / inertia) * moment) * (
                 1.0 - spin_decay * (body.global_c_rot * dt))
             half = (0.5 * dt) * w  # q + (dt/2) (0, w) q, as CQuat's product, then normalized
             turn = qt.multiply(torch.cat([torch.zeros_like(half[:1]), half]), state.q)
             return BeamState(x=x, v=v, q=qt.normalize(state.q + turn), w=w, static=static,
                              history=history)
-        v, x, static = translate(body, state, force, size, dt)
         moment = moment - body.global_c_rot * state.w
         w = state.w + (dt * body.movable / inertia) * moment
         q = qt.normalize(qt.multiply(qt.from_rotation_vector(w * dt), state.q))
         return BeamState(x=x, v=v, q=q, w=w, static=static, history=history)
+
+    def free_flight(body: BeamBody, state: BeamState, force: Tensor, size: Tensor,
+                    dt: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The translational update without a floor (either Voxelyze)."""
+        step_dt = dt * body.movable  # [X+1, Y+1, Z+1, B]; 0 for clamped and empty voxels
+        v = state.v + (step_dt / m) * force
+        return v, state.x + step_dt * v, state.static
 
     def translate_vx1(body: BeamBody, state: BeamState, force: Tensor, size: Tensor,
                       dt: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -165,9 +172,6 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         fx, fy, fz = force.unbind(0)
         vx, vy, vz = state.v.unbind(0)
         step_dt = dt * body.movable
-        if not floor:
-            v = state.v + (step_dt / m) * force
-            return v, state.x + step_dt * v, state.static
         depth = 0.5 * L * size - state.x[2]
         touching = (depth > 0) & body.present
         normal = body.floor_k * depth
@@ -196,9 +200,6 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         fx, fy, fz = force.unbind(0)
         vx, vy, vz = state.v.unbind(0)
         step_dt = dt * body.movable  # [X+1, Y+1, Z+1, B]; 0 for clamped and empty voxels
-        if not floor:
-            v = state.v + (step_dt / m) * force
-            return v, state.x + step_dt * v, state.static
         depth = 0.5 * L * size - state.x[2]  # penetration of the voxel's floor envelope
         touching = (depth >= 0) & body.present
         normal = body.floor_k * depth
