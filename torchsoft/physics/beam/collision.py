@@ -211,16 +211,22 @@ def _ends(field: Tensor, pairs: CollisionPairs) -> tuple[Tensor, Tensor]:
     return a, b
 
 
+def contact_reach(body: BeamBody, cfg: SimConfig) -> Tensor:
+    """[B] the farthest two of a robot's voxels can be apart and touch (m): twice the
+    largest contact radius its actuation reaches (every size factor is at most
+    1 + |a| (|sin phase| + |cos phase|), and a closed-loop robot's 1 + |a|)."""
+    swing = body.actuation.abs() * (body.sin_phase.abs() + body.cos_phase.abs())
+    s_max = 1 + swing.flatten(0, 2).amax(0)  # [B]
+    return 2 * envelope(cfg) * cfg.voxel_size * s_max
+
+
 def near_margin(body: BeamBody, cfg: SimConfig) -> Tensor:
     """[B] how far (m^2, squared) a robot's voxels may have moved since its near list was
     built before a pair off the list could touch: (0.98 (W - D))^2 for the diagonal of the
     box that bounds their displacements (a pair's distance changes by at most that), W
-    the watch radius and D twice the largest contact radius the robot's actuation reaches
-    (-1 where D >= W, so that such a robot rebuilds every step)."""
-    L = cfg.voxel_size
-    swing = body.actuation.abs() * (body.sin_phase.abs() + body.cos_phase.abs())
-    s_max = 1 + swing.flatten(0, 2).amax(0)  # [B]
-    gap = WATCH_RADIUS * L - 2 * envelope(cfg) * L * s_max
+    the watch radius and D the contact reach (-1 where D >= W, so that such a robot
+    rebuilds every step)."""
+    gap = WATCH_RADIUS * cfg.voxel_size - contact_reach(body, cfg)
     return torch.where(gap > 0, (0.98 * gap) ** 2, -1.0)
 
 

@@ -101,7 +101,7 @@ class NativeStepper:
     """Advances a chunk's BeamState in place, many steps per call, tile by tile."""
 
     def __init__(self, body: BeamBody, cfg: SimConfig,
-                 pairs: collision.CollisionPairs | None, tile: int = 32,
+                 pairs: collision.CollisionPairs | None, tile: int = 16,
                  neural: NeuralBody | None = None):
         lib = library()
         if lib is None:
@@ -114,19 +114,21 @@ class NativeStepper:
         collide = pairs is not None and pairs.first.shape[0] > 0
         if collide:
             P = pairs.first.shape[0]
-            cand = [pairs.stiffness.to(dtype), pairs.damping.to(dtype)]
+            cand = [pairs.stiffness.T.to(dtype), pairs.damping.T.to(dtype)]  # [B, P]
             # robot-major copies for the near-list rebuilds (valid entries come first)
             by_robot = [pairs.first.T.int(), pairs.second.T.int(), pairs.valid.sum(0).int()]
         else:
             P = 0
             empty = torch.zeros((0, B), dtype=torch.int32)
-            cand = [empty.to(dtype), empty.to(dtype)]
+            cand = [empty.T.to(dtype), empty.T.to(dtype)]
             by_robot = [empty.T, empty.T, torch.zeros(B, dtype=torch.int32)]
         self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
         self._count = torch.zeros(B, dtype=torch.int32)
         self._near_x = torch.zeros_like(body.rest_x)  # [3, X+1, Y+1, Z+1, B]
         self._margin2 = (collision.near_margin(body, cfg).contiguous() if collide
                          else torch.zeros(B, dtype=dtype))
+        self._reach = (collision.contact_reach(body, cfg).to(dtype).contiguous() if collide
+                       else torch.zeros(B, dtype=dtype))
         self._fresh = True  # the first call builds the near list at its first step
         self._keep = [t.contiguous() for t in (
             body.link_E, body.link_sqrt_E, body.damping_rate, body.global_c, body.global_c_rot,
@@ -171,7 +173,8 @@ class NativeStepper:
             return out
         frozen_u8 = frozen.to(torch.uint8).contiguous()
         tensors = [*s, static, *hist[:3], self._near, self._count, self._near_x, *self._keep,
-                   frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume]
+                   frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume,
+                   self._reach]
         if net is not None:
             tensors += [net.hidden1, net.hidden2, net.output, net.touch, net.last_update,
                         *self._neural, net.energy]

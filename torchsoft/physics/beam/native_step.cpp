@@ -16,6 +16,7 @@
 // the same way in every lane), so its result does not depend on the rest of the batch.
 #include "../robot_clock.h"
 #include "neural_step.h"
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -68,12 +69,13 @@ struct Args {
   const T *link_E, *link_sE;                                          // [3][NL][B]
   const T *damp, *gc, *gcr, *fk, *fc, *amp, *sph, *cph, *movable;     // [C][B]
   const uint8_t* present;                                             // [C][B]
-  const T *c_k, *c_c;                                                 // [P][B]
+  const T *c_k, *c_c;                                  // robot-major [B][P]
   const int32_t *cand_first, *cand_second, *cand_count;  // robot-major [B][P], [B]
   const double *dt64, *freq;  // [B]
   const int64_t* end_steps;   // [B]
   const uint8_t* frozen;      // [B]
   const T* margin2;           // [B] collision.near_margin
+  const T* reach;             // [B] collision.contact_reach
   T* vs;                      // [3][C][B] state: strains shared onto the voxels (volume.py)
   const T *share, *tension;   // [2][3][C][B], [3][C][B] body.strain_weights
   double settle;
@@ -296,8 +298,20 @@ struct Tile {
   std::vector<T> clock_row;  // dt, act, sin, cos of each robot repeated along a row, [4][Z][nb]
   std::vector<int32_t> nf, ns, count, near;  // collision: the near list's cells
   std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
+  // Each robot's near list is kept in order of slack: the pair's distance when the list
+  // was built less the robot's contact reach (contacts); `touches`: one robot's touching
+  // pairs at a step.
+  std::vector<T> slack;
+  struct Touch { int64_t p, ia, ib; T fx, fy, fz; };
+  std::vector<Touch> touches;
+  struct SlackKey { T slack; int32_t p, s; };
+  std::vector<SlackKey> order;  // sort_near's keys
+  std::vector<int32_t> tmp_i;
+  std::vector<T> tmp_t;
   std::vector<uint8_t> far_ok;
-  std::vector<std::vector<int32_t>> far;  // per robot, see rebuild_near
+  // per robot, see rebuild_near: the far list's candidates with their cells, k and c
+  struct FarPair { int32_t p, i, j; T k, c; };
+  std::vector<std::vector<FarPair>> far;
   std::vector<T> xref, xnear, margin2, box, far_box;  // boxes: [lo|hi][3][nb], bound_box
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
   static constexpr int64_t kChunk = 4096;
@@ -375,9 +389,9 @@ struct Tile {
       // keep cell 0: valid to load, never stored.
       grow(longest());
       gather(a.near, near.data(), cap, B, b0, real, nb);
-      expand_near();
-      far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       load(xnear, a.near_x, 3 * C); load(margin2, a.margin2, 1);
+      expand_near();  // (the pairs' slack from the centres the lists were built at)
+      far.resize(nb); far_ok.assign(nb, 0); xref.assign(3 * C * nb, (T)0);
       need.assign(nb, 0); box.assign(6 * nb, (T)0); far_box.assign(6 * nb, (T)0);
       px.resize(C); py.resize(C); pz.resize(C);
     }
@@ -416,17 +430,48 @@ struct Tile {
     if (slots <= cap) return;
     cap = slots > 2 * cap ? slots : (2 * cap < P ? 2 * cap : P);
     near.resize(cap * nb, 0); nf.resize(cap * nb, 0); ns.resize(cap * nb, 0);
-    nk.resize(cap * nb, (T)0); nc.resize(cap * nb, (T)0);
+    nk.resize(cap * nb, (T)0); nc.resize(cap * nb, (T)0); slack.resize(cap * nb, (T)0);
   }
   // The near list's entries (cells, k, c) from its candidate slots.
   void expand_near() {
+    const int64_t CN = C * nb;
     for (int64_t b = 0; b < real; ++b)
-      for (int64_t s = 0; s < count[b]; ++s) set_near(b, s, near[s * nb + b]);
+      for (int64_t s = 0; s < count[b]; ++s) {
+        set_near(b, s, near[s * nb + b]);
+        const int64_t o = s * nb + b, i = (int64_t)nf[o] * nb + b, j = (int64_t)ns[o] * nb + b;
+        const T dx = xnear[j] - xnear[i], dy = xnear[CN + j] - xnear[CN + i],
+                dz = xnear[2 * CN + j] - xnear[2 * CN + i];
+        slack[o] = std::sqrt((dx * dx + dy * dy) + dz * dz) - a.reach[b0 + b];
+      }
+    for (int64_t b = 0; b < real; ++b) sort_near(b);
+  }
+  // Robot b's near list in order of slack (ties by candidate), all its per-slot rows.
+  void sort_near(int64_t b) {
+    const int64_t n = count[b];
+    order.resize(n);
+    for (int64_t s = 0; s < n; ++s) order[s] = {slack[s * nb + b], near[s * nb + b], (int32_t)s};
+    std::sort(order.begin(), order.end(), [](const SlackKey& u, const SlackKey& w) {
+      return u.slack < w.slack || (u.slack == w.slack && u.p < w.p);
+    });
+    bool sorted = true;
+    for (int64_t s = 0; s < n && sorted; ++s) sorted = order[s].s == s;
+    if (sorted) return;
+    tmp_i.resize(n); tmp_t.resize(n);
+    auto permute_i = [&](std::vector<int32_t>& row) {
+      for (int64_t s = 0; s < n; ++s) tmp_i[s] = row[order[s].s * nb + b];
+      for (int64_t s = 0; s < n; ++s) row[s * nb + b] = tmp_i[s];
+    };
+    auto permute_t = [&](std::vector<T>& row) {
+      for (int64_t s = 0; s < n; ++s) tmp_t[s] = row[order[s].s * nb + b];
+      for (int64_t s = 0; s < n; ++s) row[s * nb + b] = tmp_t[s];
+    };
+    permute_i(nf); permute_i(ns); permute_t(nk); permute_t(nc); permute_t(slack);
+    permute_i(near);
   }
   // Slot s of robot b's near list is candidate p.
   void set_near(int64_t b, int64_t s, int32_t p) {
-    const int64_t o = s * nb + b, g = b0 + b, q_ = (int64_t)p * a.d.B + g;
-    near[o] = p; nf[o] = a.cand_first[g * P + p]; ns[o] = a.cand_second[g * P + p];
+    const int64_t o = s * nb + b, q_ = (b0 + b) * P + p;
+    near[o] = p; nf[o] = a.cand_first[q_]; ns[o] = a.cand_second[q_];
     nk[o] = a.c_k[q_]; nc[o] = a.c_c[q_];
   }
 
@@ -495,34 +540,43 @@ struct Tile {
       for (int64_t c = 0; c < C; ++c) {
         px[c] = X0[c * nb + b]; py[c] = X1[c * nb + b]; pz[c] = X2[c * nb + b];
       }
-      const int32_t *first = a.cand_first + (b0 + b) * P, *second = a.cand_second + (b0 + b) * P;
+      const int64_t row = (b0 + b) * P;  // this robot's candidates, robot-major
+      const int32_t *__restrict first = a.cand_first + row, *__restrict second = a.cand_second + row;
       const T *__restrict px_ = px.data(), *__restrict py_ = py.data(), *__restrict pz_ = pz.data();
-      auto dist2 = [&](int64_t p) {
-        const int32_t i = first[p], j = second[p];
+      auto dist2 = [&](int32_t i, int32_t j) {
         const T dx = px_[j] - px_[i], dy = py_[j] - py_[i], dz = pz_[j] - pz_[i];
         return (dx * dx + dy * dy) + dz * dz;
       };
+      std::vector<FarPair>& fl = far[b];
       if (!far_ok[b] || !(diagonal2(far_box.data(), b) <= moved2)) {
-        far[b].clear();
+        fl.clear();
         const int64_t valid = a.cand_count[b0 + b];
+        uint8_t* __restrict fg = flag.data();
         for (int64_t p0 = 0; p0 < valid; p0 += kChunk) {  // flags in a vector loop, then gather
           const int64_t n_ = valid - p0 < kChunk ? valid - p0 : kChunk;
+          const int32_t *__restrict f0 = first + p0, *__restrict s0 = second + p0;
 #pragma omp simd
-          for (int64_t p = 0; p < n_; ++p) flag[p] = dist2(p0 + p) < far2;
+          for (int64_t p = 0; p < n_; ++p) fg[p] = dist2(f0[p], s0[p]) < far2;
           for (int64_t p = 0; p < n_; ++p)
-            if (flag[p]) far[b].push_back((int32_t)(p0 + p));
+            if (fg[p]) fl.push_back({(int32_t)(p0 + p), f0[p], s0[p], a.c_k[row + p0 + p],
+                                     a.c_c[row + p0 + p]});
         }
         for (int64_t c = 0; c < 3 * C; ++c) xref[c * nb + b] = x[c * nb + b];
         far_ok[b] = 1;
       }
       int32_t n = 0;
-      for (const int32_t p : far[b]) {
-        if (!(dist2(p) < watch2)) continue;
+      const T reach = a.reach[b0 + b];
+      for (const FarPair& e : fl) {
+        const T d2 = dist2(e.i, e.j);
+        if (!(d2 < watch2)) continue;
         grow(n + 1);
-        set_near(b, n, p);
+        const int64_t o = n * nb + b;
+        near[o] = e.p; nf[o] = e.i; ns[o] = e.j; nk[o] = e.k; nc[o] = e.c;
+        slack[o] = std::sqrt(d2) - reach;
         ++n;
       }
       count[b] = n;
+      sort_near(b);
       for (int64_t c = 0; c < 3 * C; ++c) xnear[c * nb + b] = x[c * nb + b];
     }
   }
@@ -557,39 +611,44 @@ struct Tile {
     std::fill(vs.begin(), vs.end(), (T)0);
   }
 
-  // Self-collision forces, added onto the voxels' link forces.
+  // Self-collision forces, added onto the voxels' link forces. A pair's distance has
+  // changed since its near list was built by at most the diagonal of the box that bounds
+  // the robot's voxel displacements since (stale_near's `box`, at worst from before a
+  // rebuild this step: larger, so still a bound). So only the pairs whose slack (their
+  // distance then less the robot's contact reach) is within that diagonal can touch: a
+  // prefix of the list, which is kept in order of slack, a few dozen pairs of hundreds.
+  // Robot by robot (the prefixes differ too much in length for lanes across robots), the
+  // few that touch get their forces, added in candidate order: the sums are those of
+  // checking every pair in candidate order, as the eager path does.
   void contacts() {
-    const int64_t most = longest();  // the filler lanes have none
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *V0 = v.data(), *S = size.data();
     const T envelope = a.envelope;
     T* F0 = force.data();
-    const int32_t* cnt = count.data();
-    for (int64_t s = 0; s < most; ++s) {
-      const int64_t o = s * nb;
-      const int32_t *f = nf.data() + o, *sc = ns.data() + o;
-      const T *kk = nk.data() + o, *cc_ = nc.data() + o;
-#pragma omp simd
-      for (int64_t b = 0; b < nb; ++b) {
-        // Every lane loads (slots past a robot's count hold valid stale cells); only the
-        // robot's own entries store.
-        const int64_t ia = (int64_t)f[b] * nb + b, ib = (int64_t)sc[b] * nb + b;
+    const T* sl = slack.data();
+    for (int64_t b = 0; b < real; ++b) {
+      const T moved = std::sqrt(diagonal2(box.data(), b)) * (T)1.001 + (T)1e-4 * a.L;
+      touches.clear();
+      for (int64_t s = 0, o = b; s < count[b] && sl[o] <= moved; ++s, o += nb) {
+        const int64_t ia = (int64_t)nf[o] * nb + b, ib = (int64_t)ns[o] * nb + b;
         const T dx = X0[ib] - X0[ia], dy = X0[CN + ib] - X0[CN + ia],
                 dz = X0[2 * CN + ib] - X0[2 * CN + ia];
         const T r = std::sqrt((dx * dx + dy * dy) + dz * dz);
         const T overlap = envelope * (S[ia] + S[ib]) - r;
+        if (!(overlap > (T)0)) continue;
         const T rr = r > (T)1e-30 ? r : (T)1e-30;
         const T ux = dx / rr, uy = dy / rr, uz = dz / rr;
         const T approach = ((V0[ia] - V0[ib]) * ux + (V0[CN + ia] - V0[CN + ib]) * uy) +
                            (V0[2 * CN + ia] - V0[2 * CN + ib]) * uz;
-        const T mag = kk[b] * overlap + cc_[b] * approach;
-        const T fx = ux * mag, fy = uy * mag, fz = uz * mag;
-        const T bx = F0[ib], by = F0[CN + ib], bz = F0[2 * CN + ib];
-        const T ax = F0[ia], ay = F0[CN + ia], az = F0[2 * CN + ia];
-        if (s < cnt[b] && overlap > (T)0) {
-          F0[ib] = bx + fx; F0[CN + ib] = by + fy; F0[2 * CN + ib] = bz + fz;
-          F0[ia] = ax - fx; F0[CN + ia] = ay - fy; F0[2 * CN + ia] = az - fz;
-        }
+        const T mag = nk[o] * overlap + nc[o] * approach;
+        touches.push_back({near[o], ia, ib, ux * mag, uy * mag, uz * mag});
+      }
+      if (touches.size() > 1)
+        std::sort(touches.begin(), touches.end(),
+                  [](const Touch& u, const Touch& w) { return u.p < w.p; });
+      for (const Touch& t : touches) {
+        F0[t.ib] += t.fx; F0[CN + t.ib] += t.fy; F0[2 * CN + t.ib] += t.fz;
+        F0[t.ia] -= t.fx; F0[CN + t.ia] -= t.fy; F0[2 * CN + t.ia] -= t.fz;
       }
     }
   }
@@ -1057,6 +1116,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
   a.cand_count = (const int32_t*)p[i++];
   a.vs = (T*)p[i++]; a.share = (const T*)p[i++]; a.tension = (const T*)p[i++];
+  a.reach = (const T*)p[i++];
   a.nh1 = (double*)p[i++]; a.nh2 = (double*)p[i++]; a.nout = (double*)p[i++];
   a.ntouch = (double*)p[i++]; a.nlast = (double*)p[i++];
   a.nsyn = (const double*)p[i++]; a.nbonds = (const double*)p[i++];
