@@ -197,6 +197,28 @@ def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypat
     assert bool(touching.any(0).all())
 
 
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_contacts_do_not_depend_on_the_watch_radius(monkeypatch, preset):
+    # The kernel tests only the near pairs whose slack (distance when the list was built,
+    # less the contact reach) is within the diagonal of the robot's displacement box. A
+    # wider watch radius rebuilds less often, so that box grows larger and more pairs
+    # with more slack sit on the list: the contacts must be the same, bit for bit.
+    bots = hairpins()
+    cfg = PRESETS[preset](model="beam", dtype="float64", settle_time=0.4, cycles=0.0)
+
+    def run() -> torch.Tensor:
+        model = BeamModel.build(bots, cfg.replace(backend="native"))
+        state = model.rest_state()
+        for k in range(0, 900, 50):
+            state = model.advance(state, torch.zeros(2, dtype=torch.bool), k, 50)
+        return state.x
+
+    default = run()
+    monkeypatch.setattr(collision, "WATCH_RADIUS", 4.0)
+    wide = run()
+    assert torch.equal(default, wide)
+
+
 def test_auto_falls_back_to_eager_with_a_warning_when_the_kernel_does_not_build(monkeypatch):
     monkeypatch.setattr(native, "available", lambda: False)
     beam_model._warn_fallback.cache_clear()
