@@ -23,6 +23,8 @@ beside the first CSV):
                           mean, squared deviations); all that the tables and fitness.png
                           need (columns: torchsoft/analysis/generations.py)
     pvalues.csv           rank-sum p-values, between treatments and within each
+    best_by_generation.csv  mean best fitness with its CI at each --generations entry
+                          (a table in results.md when there are several)
     best_fitness.csv      mean best fitness per generation and treatment, with CI columns
     fitness.png           mean best fitness over generations, CI bands, per treatment
     waterfall_<t>.png     the rainbow waterfall of one trial per treatment
@@ -58,6 +60,7 @@ from torchsoft.analysis import (
     champion_at,
     find_run_dirs,
     fitness_curve,
+    generation_rows,
     pairwise_rows,
     plot_fitness_curves,
     plot_morphology_grid,
@@ -172,8 +175,10 @@ def analyze(args: argparse.Namespace) -> int:
     write_csv(results, out / "results.csv")
     write_csv(trial_rows(summaries, args.generations[-1]), out / "trials.csv")
     write_csv(pvalues, out / "pvalues.csv")
+    by_generation = generation_rows(summaries, args.generations, **ci)
+    write_csv(by_generation, out / "best_by_generation.csv")
     write_generations_csv(summaries, out / "generations.csv.gz")
-    (out / "results.md").write_text(results_markdown(results, pvalues))
+    (out / "results.md").write_text(results_markdown(results, pvalues, by_generation))
 
     curves, curve_rows = {}, []
     for t, s in summaries.items():

@@ -83,7 +83,7 @@ def test_analyze_writes_every_output(analysed):
     _, out = analysed
     treatments = ["control_R5", "morph_t0.2_R5", "none_R5"]
     expected = ["results.md", "results.csv", "trials.csv", "pvalues.csv", "best_fitness.csv",
-                "fitness.png"]
+                "best_by_generation.csv", "fitness.png"]
     expected += [f"waterfall_{t}.png" for t in treatments]
     expected += [f"morphologies_{t}.png" for t in treatments]
     for name in expected:
@@ -132,6 +132,20 @@ def test_analyze_numbers_match_the_rows(analysed):
         assert float(r["p"]) == pytest.approx(want, rel=1e-9), r
         checked += 1
     assert checked == 9
+    # best_by_generation.csv and its table in results.md: each --generations entry
+    with open(out / "best_by_generation.csv") as f:
+        by_gen = {(r["treatment"], int(r["generation"])): r for r in csv.DictReader(f)}
+    assert sorted({g for _, g in by_gen}) == [5, 11]
+    md = (out / "results.md").read_text()
+    assert "## Mean best fitness by generation (95% bootstrap CI)" in md
+    for t in TREATMENT_DIRS:
+        for g in (5, 11):
+            r = by_gen[t, g]
+            assert float(r["best_fitness"]) == pytest.approx(at(t, g).mean(), rel=1e-12)
+            low, high = float(r["best_fitness_low"]), float(r["best_fitness_high"])
+            assert low <= float(r["best_fitness"]) <= high and low < high
+    row = next(ln for ln in md.splitlines() if ln.startswith("| 5 | "))
+    assert row.count("[") == 3  # a mean [low, high] per treatment
     # The synthetic treatments differ, so a table that mixed them up would show it.
     assert len({round(float(r["best_fitness"]), 9) for r in results.values()}) == 3
 

@@ -37,6 +37,7 @@ from torchsoft.analysis.overtakes import (
 )
 from torchsoft.analysis.report import (
     fitness_curve,
+    generation_rows,
     pairwise_rows,
     results_markdown,
     results_rows,
@@ -97,6 +98,7 @@ __all__ = [
     "morph_colors",
     "morphological_age",
     "morphological_overtakes",
+    "generation_rows",
     "pairwise_rows",
     "plot_fitness_curves",
     "plot_morphology_grid",

@@ -1,8 +1,9 @@
 """The paper's results tables (Cheney et al. 2018, tables 1-2) as rows, CSV and Markdown.
 
 :func:`results_rows` gives one row per treatment at a generation g: mean best fitness with
-its bootstrap CI; the mean lineage overtakes (morphological, and controller; the
-README's "Analysis") and best-so-far turnover with CIs, counted over generations 0 to g; and the
+its bootstrap CI (:func:`generation_rows`: that at several generations); the mean
+lineage overtakes (morphological, and controller; the README's "Analysis") and
+best-so-far turnover with CIs, counted over generations 0 to g; and the
 age-zero fitness trend over the same generations. At a run's last generation these are
 whole-run counts, as the paper's (76.7 / 1.4 / 1.3 morphological overtakes for
 morph / none / control protection, and 74.5 controller overtakes for control, all at
@@ -74,6 +75,21 @@ def results_rows(
             "best_so_far_morphologies_high": turn[2],
             "age0_slope": trend.slope, "age0_p": trend.p, "age0_n": trend.n,
         })
+    return rows
+
+
+def generation_rows(
+    summaries: Mapping[Treatment, TreatmentSummary], generations: Sequence[int], **ci: Any
+) -> list[Row]:
+    """One row per treatment and each of ``generations``: the mean best fitness over
+    trials with its bootstrap CI (the fitness-over-generations table)."""
+    rows = []
+    for gen in generations:
+        for t, s in summaries.items():
+            best = _maybe_ci(s, gen, **ci)
+            rows.append({"treatment": t.label, "generation": s.resolve(gen),
+                         "trials": len(s.seeds), "best_fitness": best[0],
+                         "best_fitness_low": best[1], "best_fitness_high": best[2]})
     return rows
 
 
@@ -155,8 +171,10 @@ def write_csv(rows: Iterable[Row], path: str | Path) -> Path:
     return path
 
 
-def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
-    """The tables as Markdown, laid out like the paper's results tables."""
+def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
+                     by_generation: Sequence[Row] = ()) -> str:
+    """The tables as Markdown, laid out like the paper's results tables, and (given
+    :func:`generation_rows`) the mean best fitness at each chosen generation."""
     lines = ["# Results", ""]
     if results:
         gens = sorted({r["generation"] for r in results})
@@ -184,6 +202,17 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> str:
                 f"| {_ci(r, 'best_so_far_morphologies')} "
                 f"| {_num(r['age0_slope'], 3, sci=True)} ({_p(r['age0_p'])}, n={r['age0_n']}) |"
             )
+    gens = sorted({r["generation"] for r in by_generation})
+    if len(gens) > 1:
+        labels = list(dict.fromkeys(r["treatment"] for r in by_generation))
+        cell = {(r["treatment"], r["generation"]): r for r in by_generation}
+        lines += ["", "## Mean best fitness by generation (95% bootstrap CI)", "",
+                  "| generation | " + " | ".join(labels) + " |",
+                  "| ---: |" + " --- |" * len(labels)]
+        for g in gens:
+            lines.append(f"| {g} | " + " | ".join(
+                _ci(cell[t, g], "best_fitness") if (t, g) in cell else "n/a"
+                for t in labels) + " |")
     between = [r for r in pvalues if r["test"] == "between"]
     if between:
         lines += ["", "## Between treatments (Wilcoxon rank-sum on best fitness)", "",
