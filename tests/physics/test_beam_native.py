@@ -190,7 +190,7 @@ def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypat
     flat = lazy["native"].flatten(1, 3)  # [3, cells, B]
 
     def ends(index: torch.Tensor) -> torch.Tensor:
-        return torch.gather(flat, 1, index.unsqueeze(0).expand(3, *index.shape))
+        return torch.gather(flat, 1, index.long().unsqueeze(0).expand(3, *index.shape))
 
     gap = (ends(pairs.second) - ends(pairs.first)).norm(dim=0)  # [P, B]
     touching = pairs.valid & (gap < 2 * collision.envelope(cfg) * L)
@@ -239,8 +239,12 @@ def test_the_kernel_finds_the_same_candidate_pairs_as_the_tensor_search(preset):
     cfg = PRESETS[preset](model="beam")
     ours, reference = native.candidate_pairs(bots, cfg), collision.candidate_pairs(bots, cfg)
     assert int(reference.valid.sum()) > 0
+    assert ours.first.dtype == ours.second.dtype == torch.int32  # half the memory
     for f in dataclasses.fields(reference):
-        assert torch.equal(getattr(ours, f.name), getattr(reference, f.name)), f.name
+        mine, theirs = getattr(ours, f.name), getattr(reference, f.name)
+        if f.name in ("first", "second"):
+            mine = mine.long()
+        assert torch.equal(mine, theirs), f.name
 
 
 @pytest.mark.parametrize("preset", list(PRESETS))

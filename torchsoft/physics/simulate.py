@@ -18,7 +18,7 @@ import torch
 from torchsoft.physics.beam import model as beam_model
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.lattice import model as lattice_model
-from torchsoft.physics.model import Model, build_model
+from torchsoft.physics.model import Model, build_model, evaluation_steps
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
 
@@ -103,13 +103,13 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
     robots = robots.to(cfg.torch_device)
     B = robots.batch_size
     resolve_backend(cfg)  # bad backend choices fail before any work
-    models = (build_model(robots[i:i + cfg.chunk_size], cfg)
+    models = (_sorted_model(robots[i:i + cfg.chunk_size], cfg)
               for i in range(0, B, cfg.chunk_size))  # built one chunk at a time
     frames = None
     if record_every is not None:  # every chunk's trace needs the longest robot's frames
         models = list(models)
-        frames = max(int(m.end_steps.max()) for m in models) // record_every + 1
-    parts = [_run_sorted(m, cfg, record_every, frames) for m in models]
+        frames = max(int(m.end_steps.max()) for m, _ in models) // record_every + 1
+    parts = [_run_sorted(m, inverse, cfg, record_every, frames) for m, inverse in models]
     out = {k: torch.cat([p[k] for p in parts], -1) for k in parts[0]}
     trace = None
     if record_every is not None:
@@ -151,13 +151,21 @@ def resolve_backend(cfg: SimConfig) -> str:
     return lattice_model.resolve_backend(cfg)
 
 
-def _run_sorted(model: Model, cfg: SimConfig, record_every: int | None,
+def _sorted_model(robots: Robots, cfg: SimConfig) -> tuple[Model, Tensor]:
+    """A chunk's model with its robots ordered by duration, so that tiles of a fused kernel
+    hold robots that finish together, and the permutation back to the input order. The
+    robots are sorted before the model is built (not the model after): the beam model's
+    self-collision candidates, [P, B] and the bulk of its memory at R=10, exist once."""
+    order = torch.argsort(evaluation_steps(robots, cfg), stable=True)
+    if bool((order == torch.arange(len(order), device=order.device)).all()):
+        return build_model(robots, cfg), order
+    return build_model(robots[order], cfg), torch.argsort(order)
+
+
+def _run_sorted(model: Model, inverse: Tensor, cfg: SimConfig, record_every: int | None,
                 frames: int | None) -> dict[str, Tensor]:
-    """Run a chunk with its robots ordered by duration, so that tiles of a fused kernel
-    hold robots that finish together; results come back in the input order."""
-    order = torch.argsort(model.end_steps, stable=True)
-    inverse = torch.argsort(order)
-    out = _run(model.take(order), cfg, record_every, frames)
+    """Run a sorted chunk (:func:`_sorted_model`); results come back in the input order."""
+    out = _run(model, cfg, record_every, frames)
     return {k: v[..., inverse] for k, v in out.items()}
 
 

@@ -129,10 +129,6 @@ class BeamBody:
         """[3, X, Y, Z, B] bool, the links that exist."""
         return self.link_E > 0
 
-    def take(self, index: Tensor) -> BeamBody:
-        """The robots ``index`` ([B'] long), in that order (every field's last axis)."""
-        return BeamBody(**{f.name: getattr(self, f.name)[..., index].contiguous()
-                           for f in dataclasses.fields(self)})
 
 
 def strain_weights(cells_E: Tensor, link_E: Tensor, fixed: Tensor) -> tuple[Tensor, Tensor]:

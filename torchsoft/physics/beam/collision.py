@@ -71,7 +71,8 @@ class CollisionPairs:
     """Candidate pairs per robot, padded to P entries.
 
     Attributes:
-        first, second: [P, B] long, flat indices into the [X+1, Y+1, Z+1] cells, first < second.
+        first, second: [P, B] long (int32 from native.candidate_pairs), flat indices into
+            the [X+1, Y+1, Z+1] cells, first < second.
         valid: [P, B] bool, real (not padding) entries.
         stiffness: [P, B] N/m, k of the pair.
         damping: [P, B] N s/m, c of the pair.
@@ -82,10 +83,6 @@ class CollisionPairs:
     valid: Tensor
     stiffness: Tensor
     damping: Tensor
-
-    def take(self, index: Tensor) -> CollisionPairs:
-        return CollisionPairs(**{f.name: getattr(self, f.name)[:, index].contiguous()
-                                 for f in dataclasses.fields(self)})
 
     def select(self, keep: Tensor) -> CollisionPairs:
         """The entries where ``keep`` [P, B] holds, compacted per robot in their order."""

@@ -111,11 +111,6 @@ class BeamModel:
     def exists(self) -> Tensor:
         return self.body.exists
 
-    def take(self, index: Tensor) -> BeamModel:
-        pairs = None if self.pairs is None else self.pairs.take(index)
-        return BeamModel(self.body.take(index), self.cfg, pairs, self.backend,
-                         None if self.neural is None else self.neural.take(index))
-
     # -- dynamics --------------------------------------------------------------------------
     def rest_state(self) -> BeamState:
         state = rest_state(self.body)

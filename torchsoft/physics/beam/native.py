@@ -71,6 +71,9 @@ def stage_seconds() -> dict[str, float] | None:
     return {name: out[i] * 1e-9 for i, name in enumerate(STAGES)}
 
 
+PAIR_TERMS_ROBOTS = 32  # robots per pair_terms call in candidate_pairs (its temporaries)
+
+
 def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
     """collision.candidate_pairs by a breadth-first search per surface voxel in C++ (the
     same pairs in the same order; the tensor version's [N, N] reach sets cost seconds per
@@ -91,10 +94,21 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
     second = torch.zeros((B, P), dtype=torch.int32)
     cpu_kernel.parallel(lambda lo, hi: fn(dims, present.data_ptr(), lo, hi, depth, P, None,
                                           first.data_ptr(), second.data_ptr()), spans)
-    valid = torch.arange(P).view(1, P) < counts.view(B, 1)
-    dev = cfg.torch_device
-    return collision.pair_terms(robots, cfg, first.T.long().contiguous().to(dev),
-                                second.T.long().contiguous().to(dev), valid.T.contiguous().to(dev))
+    valid = torch.arange(P).view(1, P) < counts.view(B, 1)  # [B, P]
+    # These arrays are the bulk of a batch's memory at R=10 (10^5 candidates per robot):
+    # they stay robot-major, the cells int32, as the kernel takes them without a copy, and
+    # are handed out as [P, B] views; pair_terms (whose gathers need int64 cells) runs on
+    # a few robots at a time.
+    k = torch.empty((B, P), dtype=cfg.torch_dtype)
+    c = torch.empty((B, P), dtype=cfg.torch_dtype)
+    for lo in range(0, B, PAIR_TERMS_ROBOTS):
+        hi = min(lo + PAIR_TERMS_ROBOTS, B)
+        part = collision.pair_terms(robots[lo:hi], cfg, first[lo:hi].T.long(),
+                                    second[lo:hi].T.long(), valid[lo:hi].T)
+        k[lo:hi] = part.stiffness.T
+        c[lo:hi] = part.damping.T
+    return collision.CollisionPairs(first=first.T, second=second.T, valid=valid.T,
+                                    stiffness=k.T, damping=c.T)
 
 
 class NativeStepper:
@@ -115,7 +129,8 @@ class NativeStepper:
         if collide:
             P = pairs.first.shape[0]
             cand = [pairs.stiffness.T.to(dtype), pairs.damping.T.to(dtype)]  # [B, P]
-            # robot-major copies for the near-list rebuilds (valid entries come first)
+            # robot-major for the near-list rebuilds (valid entries come first); no copies
+            # of native.candidate_pairs' arrays, which are robot-major already
             by_robot = [pairs.first.T.int(), pairs.second.T.int(), pairs.valid.sum(0).int()]
         else:
             P = 0

@@ -70,10 +70,6 @@ class NeuralState:
     last_update: Tensor
     energy: Tensor
 
-    def take(self, index: Tensor) -> NeuralState:
-        return NeuralState(**{f.name: getattr(self, f.name)[..., index]
-                              for f in dataclasses.fields(self)})
-
     def reset(self, where: Tensor, rest: NeuralState) -> NeuralState:
         """Robots ``where`` ([B] bool) back to ``rest`` (divergence containment)."""
         return NeuralState(**{f.name: torch.where(where, getattr(rest, f.name),
@@ -98,9 +94,6 @@ class NeuralBody:
     bond_count: Tensor
     interval: Tensor
 
-    def take(self, index: Tensor) -> NeuralBody:
-        return NeuralBody(**{f.name: getattr(self, f.name)[..., index].contiguous()
-                             for f in dataclasses.fields(self)})
 
 
 def shift_from(cells: Tensor, direction: int, grid: tuple[int, int, int]) -> Tensor:

@@ -166,9 +166,6 @@ class LatticeModel:
     def exists(self) -> Tensor:
         return self.lat.exists
 
-    def take(self, index: Tensor) -> LatticeModel:
-        return LatticeModel(self.lat.take(index), self.cfg, self.backend)
-
     def rest_state(self) -> State:
         x = self.lat.rest_x.clone()
         return x, torch.zeros_like(x)
