@@ -71,6 +71,10 @@ def stage_seconds() -> dict[str, float] | None:
     return {name: out[i] * 1e-9 for i, name in enumerate(STAGES)}
 
 
+# A robot's far list holds the candidates within WATCH_RADIUS + FAR_MARGIN voxel lengths
+# when it was made, and is remade once its voxels' displacement box has a diagonal of
+# 0.98 FAR_MARGIN (native_step.cpp, rebuild_near).
+FAR_MARGIN = 2.0
 PAIR_TERMS_ROBOTS = 32  # robots per pair_terms call in candidate_pairs (its temporaries)
 
 
@@ -161,8 +165,9 @@ class NativeStepper:
         self._scal = [cfg.settle_time, L, *cfg.gravity, cfg.static_friction,
                       cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
-                      (collision.WATCH_RADIUS * L) ** 2, ((collision.WATCH_RADIUS + 2.0) * L) ** 2,
-                      (1.96 * L) ** 2, collision.envelope(cfg) * L,
+                      (collision.WATCH_RADIUS * L) ** 2,
+                      ((collision.WATCH_RADIUS + FAR_MARGIN) * L) ** 2,
+                      (0.98 * FAR_MARGIN * L) ** 2, collision.envelope(cfg) * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
                       0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
                       t.e_hat, 1.0 if cfg.vx1 else 0.0, 10.0 / (m * L * L / 6.0),
