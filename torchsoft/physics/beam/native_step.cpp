@@ -311,6 +311,8 @@ struct Tile {
   std::vector<uint8_t> far_ok;
   // per robot, see rebuild_near: the far list's candidates with their cells, k and c
   struct FarPair { int32_t p, i, j; T k, c; };
+  struct NearPair { T slack; int32_t p, i, j; T k, c; };
+  std::vector<NearPair> fresh;  // one robot's near list while rebuild_near sorts it
   std::vector<std::vector<FarPair>> far;
   std::vector<T> xref, xnear, margin2, box, far_box;  // boxes: [lo|hi][3][nb], bound_box
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
@@ -478,7 +480,7 @@ struct Tile {
   // The box that bounds each robot's voxel displacements since `ref_x` ([lo|hi][3][nb]
   // into `out`), from the current positions. A pair's distance has changed by at most its
   // diagonal (a common translation does not widen it). voxels() tracks the near list's box
-  // as it moves the voxels; this builds it at a call's first step, and the far list's.
+  // as it moves the voxels; this builds it at a call's first step (rebuild_near keeps the far list's).
   void bound_box(const T* ref_x, T* out) {
     const int64_t CN = C * nb;
     const T* X0 = x.data();
@@ -533,13 +535,27 @@ struct Tile {
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
     const T watch2 = a.watch2, far2 = a.far2, moved2 = a.moved2;
-    bound_box(xref.data(), far_box.data());
+    const T *R0 = xref.data(), *R1 = R0 + CN, *R2 = R1 + CN;
+    const uint8_t* pr = present.data();
     for (int64_t b = 0; b < real; ++b) {
       if (!need[b]) continue;
-      // this robot's voxel centres, compact, and its candidates, robot-major
+      // this robot's voxel centres, compact, and the box of its voxels' displacements since
+      // its far list was made (one pass over its lane: a pass over the tile's lanes reads
+      // every robot's, as the lanes share cache lines)
+      T lo0 = std::numeric_limits<T>::infinity(), lo1 = lo0, lo2 = lo0;
+      T hi0 = -lo0, hi1 = -lo0, hi2 = -lo0;
       for (int64_t c = 0; c < C; ++c) {
-        px[c] = X0[c * nb + b]; py[c] = X1[c * nb + b]; pz[c] = X2[c * nb + b];
+        const int64_t o = c * nb + b;
+        px[c] = X0[o]; py[c] = X1[o]; pz[c] = X2[o];
+        if (pr[o] == 0) continue;
+        const T d0 = X0[o] - R0[o], d1 = X1[o] - R1[o], d2 = X2[o] - R2[o];
+        lo0 = d0 < lo0 ? d0 : lo0; hi0 = d0 > hi0 ? d0 : hi0;
+        lo1 = d1 < lo1 ? d1 : lo1; hi1 = d1 > hi1 ? d1 : hi1;
+        lo2 = d2 < lo2 ? d2 : lo2; hi2 = d2 > hi2 ? d2 : hi2;
       }
+      far_box[b] = lo0; far_box[nb + b] = lo1; far_box[2 * nb + b] = lo2;
+      far_box[3 * nb + b] = hi0; far_box[4 * nb + b] = hi1; far_box[5 * nb + b] = hi2;
+      // and its candidates, robot-major
       const int64_t row = (b0 + b) * P;  // this robot's candidates, robot-major
       const int32_t *__restrict first = a.cand_first + row, *__restrict second = a.cand_second + row;
       const T *__restrict px_ = px.data(), *__restrict py_ = py.data(), *__restrict pz_ = pz.data();
@@ -561,23 +577,33 @@ struct Tile {
             if (fg[p]) fl.push_back({(int32_t)(p0 + p), f0[p], s0[p], a.c_k[row + p0 + p],
                                      a.c_c[row + p0 + p]});
         }
-        for (int64_t c = 0; c < 3 * C; ++c) xref[c * nb + b] = x[c * nb + b];
+        for (int64_t c = 0; c < C; ++c) {
+          xref[c * nb + b] = px[c]; xref[CN + c * nb + b] = py[c]; xref[2 * CN + c * nb + b] = pz[c];
+        }
         far_ok[b] = 1;
       }
-      int32_t n = 0;
+      // The list is filtered and sorted compact, then written once into its lane (whose
+      // slots are a cache line apart), in sort_near's order.
       const T reach = a.reach[b0 + b];
+      fresh.clear();
       for (const FarPair& e : fl) {
         const T d2 = dist2(e.i, e.j);
-        if (!(d2 < watch2)) continue;
-        grow(n + 1);
-        const int64_t o = n * nb + b;
-        near[o] = e.p; nf[o] = e.i; ns[o] = e.j; nk[o] = e.k; nc[o] = e.c;
-        slack[o] = std::sqrt(d2) - reach;
-        ++n;
+        if (d2 < watch2) fresh.push_back({std::sqrt(d2) - reach, e.p, e.i, e.j, e.k, e.c});
       }
-      count[b] = n;
-      sort_near(b);
-      for (int64_t c = 0; c < 3 * C; ++c) xnear[c * nb + b] = x[c * nb + b];
+      std::sort(fresh.begin(), fresh.end(), [](const NearPair& u, const NearPair& w) {
+        return u.slack < w.slack || (u.slack == w.slack && u.p < w.p);
+      });
+      const int64_t n = (int64_t)fresh.size();
+      grow(n);
+      for (int64_t s = 0; s < n; ++s) {
+        const int64_t o = s * nb + b;
+        const NearPair& e = fresh[s];
+        near[o] = e.p; nf[o] = e.i; ns[o] = e.j; nk[o] = e.k; nc[o] = e.c; slack[o] = e.slack;
+      }
+      count[b] = (int32_t)n;
+      for (int64_t c = 0; c < C; ++c) {
+        xnear[c * nb + b] = px[c]; xnear[CN + c * nb + b] = py[c]; xnear[2 * CN + c * nb + b] = pz[c];
+      }
     }
   }
 
