@@ -3,7 +3,8 @@
 import pytest
 import torch
 
-from torchsoft.evolution.ages import KIND_BODY, KIND_CONTROL, MorphologyTable, child_births
+from torchsoft.evolution.ages import MorphologyTable, child_births
+from torchsoft.variation import KIND_BODY, KIND_CONTROL
 
 
 def _births(protection, kind, changed, morph, table, min_changed=0.0, generation=10,

@@ -12,18 +12,11 @@ from hydra import compose, initialize_config_dir
 import torchsoft as ts
 from tests.evolution.test_experiment_configs import EVOLVE, ROOT
 from torchsoft.body import express
-from torchsoft.evolution.ages import (
-    KIND_BODY,
-    KIND_CONTROL,
-    MorphologyTable,
-    child_births,
-    min_synapses_changed,
-)
+from torchsoft.evolution.ages import MorphologyTable, child_births, min_synapses_changed
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings, validate
 from torchsoft.genome import GenomeConfig
-from torchsoft.variation import KIND_CONTROL as MUTATION_CONTROL
-from torchsoft.variation import init_population, mutate
+from torchsoft.variation import KIND_BODY, KIND_CONTROL, init_population, mutate
 
 NEURAL = GenomeConfig(controller="neural")
 
@@ -70,14 +63,14 @@ def test_a_neural_controller_mutation_changes_some_voxels_synapses():
     children, report = mutate(parents, [torch.Generator().manual_seed(s) for s in (7, 8)], 8,
                               R, NEURAL)
     after = express(children, R, NEURAL)
-    control = (report.kind == MUTATION_CONTROL) & report.success
+    control = (report.kind == KIND_CONTROL) & report.success
     assert int(control.sum()) >= 3
     for i in torch.nonzero(control).flatten().tolist():
         changed = after.synapses[i] != before.synapses[i]  # [R, R, R, 16]
         assert bool((changed & (before.material[i] > 0)[..., None]).any())
         assert int(report.synapses_changed[i]) == int(changed.sum())
         assert torch.equal(after.material[i], before.material[i])
-    assert torch.all(report.synapses_changed[report.kind != MUTATION_CONTROL] == 0)
+    assert torch.all(report.synapses_changed[report.kind != KIND_CONTROL] == 0)
 
 
 def test_paper_high_neural_has_the_side_notes_settings():

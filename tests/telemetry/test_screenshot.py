@@ -23,11 +23,19 @@ CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent))
 
 
+def _missing() -> str | None:
+    """Why the test cannot run here, naming the extra first, or None."""
+    if importlib.util.find_spec("playwright") is None:
+        return "playwright is not installed (pip install -e '.[viewer]')"
+    if not Path(CHROMIUM).is_file():
+        return f"no Chromium at {CHROMIUM}"
+    if RERUN is None:
+        return "the rerun CLI is not installed"
+    return None
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(importlib.util.find_spec("playwright") is None,
-                    reason="playwright is not installed (pip install -e '.[viewer]')")
-@pytest.mark.skipif(not Path(CHROMIUM).is_file(), reason=f"no Chromium at {CHROMIUM}")
-@pytest.mark.skipif(RERUN is None, reason="the rerun CLI is not installed")
+@pytest.mark.skipif(_missing() is not None, reason=_missing() or "")
 def test_every_panel_of_a_fresh_recording_renders_on_first_open(tmp_path):
     run_evolution(EvolveSettings(
         seed=2, trials=1, generations=6, population=10, checkpoint_every=6, resolution=4,

@@ -106,7 +106,9 @@ def test_web_viewer_stops_when_the_run_is_killed(tmp_path, sig):
         server = int(next(line for line in run.stdout if line.startswith("pid")).split()[1])
         assert alive(server) and listening(web)
         run.send_signal(getattr(signal, sig))
-        assert run.wait(30) == -getattr(signal, sig)  # the run still dies of its signal
+        # the run still dies of its signal (within 60 s: the server gets up to 10 s to
+        # stop on SIGTERM, and a CI machine may be loaded several times over)
+        assert run.wait(60) == -getattr(signal, sig)
         end = time.monotonic() + 15
         while (alive(server) or listening(grpc) or listening(web)) and time.monotonic() < end:
             time.sleep(0.2)

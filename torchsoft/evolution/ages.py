@@ -43,9 +43,9 @@ from collections.abc import Sequence
 import torch
 
 from torchsoft.types import Tensor
+from torchsoft.variation import KIND_BODY, KIND_CONTROL
 
 PROTECTIONS = ("none", "morph", "control")
-KIND_INIT, KIND_BODY, KIND_CONTROL = 0, 1, 2
 MIN_CONTROL_DIFF = 0.05  # the authors' minControlDiffForAgeReset (controller 'neural')
 
 

@@ -23,18 +23,13 @@ import torch
 
 import torchsoft as ts
 from torchsoft.body import express, is_viable, morph_id
-from torchsoft.evolution.ages import (
-    KIND_INIT,
-    MorphologyTable,
-    child_births,
-    min_synapses_changed,
-)
+from torchsoft.evolution.ages import MorphologyTable, child_births, min_synapses_changed
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.selection import select_survivors
 from torchsoft.evolution.streams import TrialStreams
 from torchsoft.genome import GenomeConfig, Genomes
 from torchsoft.types import Tensor
-from torchsoft.variation import init_population, mutate
+from torchsoft.variation import KIND_INIT, init_population, mutate
 
 # Evaluate a batch of robots: (fitness [B], diverged [B] bool).
 Evaluator = Callable[[ts.Robots], tuple[Tensor, Tensor]]
