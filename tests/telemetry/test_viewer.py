@@ -70,8 +70,12 @@ def test_web_viewer_refuses_a_port_in_use():
             viewer.WebViewer(s.getsockname()[1], free_port())
 
 
+# The run as launched from a terminal: SIGHUP at its default even when the tests themselves
+# run under nohup, whose ignored SIGHUP every child inherits (and an ignored SIGHUP is kept
+# on purpose: the run goes on, and so does its viewer).
 CHILD = """
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGHUP, signal.SIG_DFL)
 from pathlib import Path
 import rerun.blueprint as rrb
 from torchsoft.telemetry import viewer
@@ -106,9 +110,7 @@ def test_web_viewer_stops_when_the_run_is_killed(tmp_path, sig):
         server = int(next(line for line in run.stdout if line.startswith("pid")).split()[1])
         assert alive(server) and listening(web)
         run.send_signal(getattr(signal, sig))
-        # the run still dies of its signal (within 60 s: the server gets up to 10 s to
-        # stop on SIGTERM, and a CI machine may be loaded several times over)
-        assert run.wait(60) == -getattr(signal, sig)
+        assert run.wait(30) == -getattr(signal, sig)  # the run still dies of its signal
         end = time.monotonic() + 15
         while (alive(server) or listening(grpc) or listening(web)) and time.monotonic() < end:
             time.sleep(0.2)
