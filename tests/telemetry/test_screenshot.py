@@ -34,8 +34,11 @@ def _missing() -> str | None:
     return None
 
 
+MISSING = _missing()
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(_missing() is not None, reason=_missing() or "")
+@pytest.mark.skipif(MISSING is not None, reason=MISSING or "")
 def test_every_panel_of_a_fresh_recording_renders_on_first_open(tmp_path):
     run_evolution(EvolveSettings(
         seed=2, trials=1, generations=6, population=10, checkpoint_every=6, resolution=4,
