@@ -5,8 +5,9 @@ the best morphology and the champions' gaits, one lane each. The time panel is p
 the ``generation`` timeline and follows its end, so a file opens on its last generation
 with every view filled. (Not paused: Rerun 0.41's blueprint has no time cursor, and a
 viewer told to start paused starts at generation 0, as headless Chromium shows, even
-when a paused blueprint is sent after the data; press pause, or click the timeline, to
-stop following.) Switch to ``sim_time`` to play the gaits.
+when a paused blueprint is sent after the data. ``scripts/view.py`` opens recordings
+paused at their last generation through the viewer's control API instead:
+:mod:`torchsoft.telemetry.desktop`.) Switch to ``sim_time`` to play the gaits.
 
 The plots span the run's generations with a margin either side, so that the first and
 the newest generation stand clear of the borders; the fitness curves have a legend of

@@ -228,6 +228,6 @@ def hold_web_viewer(wait: bool | None = None) -> None:
             pass
     else:
         print("run finished; the web viewer stops with it (not a terminal). "
-              "Open the recording with `rerun trial-<seed>.rrd`.", flush=True)
+              "Open the recordings with `python scripts/view.py RUN_DIR`.", flush=True)
     _web.stop()
     _web = None

@@ -1,0 +1,83 @@
+#!/usr/bin/env python
+"""Open a run's recordings in Rerun's desktop viewer, paused at the last generation.
+
+    python scripts/view.py RUN_DIR [MORE.rrd ...] [--connect [URL]] [--port 9876]
+        [--headless --screenshot shot.png]
+
+A run directory stands for its recordings (``trial-<seed>.rrd``, ``treatments.rrd``,
+replays). ``rerun trial-1.rrd`` opens a recording too, but playing: a stored blueprint
+cannot place the time cursor, and this can (torchsoft.telemetry.desktop). By default it
+starts a desktop viewer that stays open after this command ends; ``--connect`` uses one
+already running (``rerun`` started with its default port, or ``log.viewer=spawn``).
+``--headless`` runs the viewer without a window (it needs a Vulkan driver, e.g. Mesa's
+software one, ``apt install mesa-vulkan-drivers``) and, with ``--screenshot``, writes
+what it shows to a PNG, then quits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # this checkout's torchsoft
+
+from torchsoft.telemetry.desktop import open_paused, recording_files  # noqa: E402
+from torchsoft.telemetry.viewer import GRPC_PORT  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("paths", nargs="+", help="run directories or .rrd files")
+    ap.add_argument("--connect", nargs="?", const=f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy",
+                    metavar="URL", help="drive a running viewer (default URL: %(const)s)")
+    ap.add_argument("--port", type=int, default=GRPC_PORT,
+                    help="the gRPC port of a viewer started here (default %(default)s)")
+    ap.add_argument("--headless", action="store_true", help="a viewer without a window")
+    ap.add_argument("--screenshot", type=Path, help="with --headless: write a PNG, then quit")
+    args = ap.parse_args(argv)
+    if args.screenshot is not None and not args.headless:
+        ap.error("--screenshot needs --headless (a windowed viewer is for looking at)")
+    if args.headless and args.connect:
+        ap.error("--headless starts its own viewer; it cannot be combined with --connect")
+    try:
+        files = recording_files(args.paths)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+    from rerun.experimental import ViewerClient
+
+    try:
+        if args.connect:
+            client = ViewerClient.connect(args.connect)
+        else:
+            client = ViewerClient.spawn(headless=args.headless, port=args.port,
+                                        hide_welcome_screen=True)
+    except Exception as err:  # noqa: BLE001 (the viewer's own message says why)
+        print(f"error: no viewer: {err}", file=sys.stderr)
+        return 1
+    try:
+        paused = open_paused(client, files)
+        for f in files:
+            print(f"opened {f}")
+        last = sorted(set(paused.values()))
+        if last:
+            print(f"paused at generation {', '.join(map(str, last))}; press play or click "
+                  "the timeline to move")
+        if args.screenshot is not None:
+            args.screenshot.parent.mkdir(parents=True, exist_ok=True)
+            client.save_screenshot(str(args.screenshot.resolve()))
+            print(f"wrote {args.screenshot}")
+    except (TimeoutError, RuntimeError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if args.headless:
+            client.quit()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
