@@ -1,9 +1,10 @@
 """Measure the two waterfall archetypes (not a test): python tests/telemetry/bench_waterfall.py
 
 A synthetic 5000-generation trial, P=25, where each generation about 6 survivors are new
-morphologies (~30 000 in all). Prints JSON: seconds to log and .rrd bytes, for (a) one
-entity with P point series whose colours change over time (what recording.py does) and
-(b) one entity per morphology.
+morphologies (~30 000 in all). Prints JSON: seconds to log and .rrd bytes, for (a) the 2D
+chart recording.py logs (torchsoft.telemetry.waterfall: one entity of points with hover
+labels, colours changing from row to row), (b) the same points as one time series
+entity (the first version: no hover labels) and (c) one entity per morphology.
 """
 
 import json
@@ -16,6 +17,7 @@ import numpy as np
 import rerun as rr
 
 from torchsoft.palette import morph_colors
+from torchsoft.telemetry.waterfall import Waterfall
 
 
 def synthetic(g: int = 5000, p: int = 25, new: int = 6, seed: int = 0):
@@ -34,7 +36,22 @@ def synthetic(g: int = 5000, p: int = 25, new: int = 6, seed: int = 0):
     return morph, fit, nxt
 
 
-def one_entity(path: Path, morph, fit, flush=100):
+def chart(path: Path, morph, fit, flush=100):
+    s = rr.RecordingStream("bench", recording_id="c")
+    s.save(path)
+    g, p = fit.shape
+    w = Waterfall(g)
+    w.log_static(s)
+    for a in range(0, g, flush):
+        gens = np.arange(a, min(a + flush, g))
+        w.send(s, gens, [{"id": np.arange(p) + p * k, "age": np.zeros(p, dtype=np.int64),
+                          "fitness": fit[k], "morph_id": morph[k],
+                          "survived": np.ones(p, dtype=bool)} for k in gens])
+    s.flush()
+    s.disconnect()
+
+
+def time_series(path: Path, morph, fit, flush=100):
     s = rr.RecordingStream("bench", recording_id="a")
     s.save(path)
     g, p = fit.shape
@@ -72,7 +89,7 @@ def main() -> None:
     morph, fit, n = synthetic()
     out = {"generations": fit.shape[0], "population": fit.shape[1], "morphologies": n}
     with tempfile.TemporaryDirectory() as d:
-        for name, fn in (("one_entity_p_series", one_entity),
+        for name, fn in (("chart", chart), ("time_series", time_series),
                          ("entity_per_morphology", entity_per_morph)):
             path = Path(d) / f"{name}.rrd"
             t = time.perf_counter()

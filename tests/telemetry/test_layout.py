@@ -7,7 +7,7 @@ import pytest
 
 import torchsoft as ts
 from torchsoft.palette import MATERIAL_RGB, material_colors, muscle_shade
-from torchsoft.telemetry import pareto
+from torchsoft.telemetry import chart, pareto
 from torchsoft.telemetry.voxels import LANE_GAP, Gait, expansion, lane_for
 from torchsoft.types import HARD, MUSCLE, PASSIVE
 
@@ -90,15 +90,15 @@ def test_a_lane_turns_orientations_like_positions():
 
 
 def test_pareto_axes_are_round_and_hold_every_point():
-    assert [pareto.nice_ceil(x) for x in (0.7, 1.0, 6.85, 11, 151)] == [0.8, 1.0, 8.0, 15.0,
+    assert [chart.nice_ceil(x) for x in (0.7, 1.0, 6.85, 11, 151)] == [0.8, 1.0, 8.0, 15.0,
                                                                          200.0]
     rng = np.random.default_rng(1)
     age, fit = rng.integers(0, 140, 50).astype(float), rng.uniform(-0.5, 7.9, 50)
     ranges = pareto.axis_ranges(age, fit)
     assert ranges[0] >= age.max() and ranges[1] <= fit.min() and ranges[2] >= fit.max()
     xy = pareto.to_plot(age, fit, ranges)
-    assert (xy >= 0).all() and (xy[:, 0] <= pareto.WIDTH).all()
-    assert (xy[:, 1] <= pareto.HEIGHT).all()
+    assert (xy >= 0).all() and (xy[:, 0] <= chart.WIDTH).all()
+    assert (xy[:, 1] <= chart.HEIGHT).all()
     assert xy[np.argmax(fit), 1] == xy[:, 1].min()  # the fittest is drawn highest (y down)
     pos, text = pareto.axis_labels(ranges)
     assert len(pos) == len(text) and "age (generations)" in text

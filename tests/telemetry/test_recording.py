@@ -15,7 +15,7 @@ from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
 from torchsoft.evolution.step import simulate_evaluator
 from torchsoft.palette import morph_colors
-from torchsoft.telemetry import layout
+from torchsoft.telemetry import chart, layout
 from torchsoft.telemetry.pareto import pareto_front, staircase
 from torchsoft.telemetry.voxels import LABEL_CHAR
 
@@ -57,8 +57,13 @@ def test_recording_has_curves_waterfall_pareto_for_every_generation(run_dirs):
         assert generations(cs[entity]) == every, entity
     labels = generations(cs["/pareto/labels"])
     assert labels[0] == 0 and set(labels) <= set(every)  # where the axes' scales change
-    # The waterfall's scalars and its per-point colours: one row each per generation.
-    assert generations(cs["/waterfall"]) == sorted(every + every)
+    # The waterfall's survivors: one row per generation (its transform rows aside).
+    assert generations(points(cs["/waterfall/points"])) == every
+
+
+def points(cs: list) -> list:
+    """The chunks of an entity that hold Points2D positions (not its transform rows)."""
+    return [c for c in cs if "Points2D:positions" in c.to_record_batch().schema.names]
 
 
 def test_recording_has_morphologies_gaits_and_a_blueprint(run_dirs):
@@ -132,8 +137,8 @@ def test_resumed_run_rebuilds_the_same_curves_and_events(tmp_path, run_dirs):
         run_evolution(tiny(), tmp_path, evaluate=crash_after_checkpoint)
     run_evolution(tiny(), tmp_path)
     resumed, fresh = chunks(tmp_path / "trial-3.rrd"), chunks(run_dirs[0] / "trial-3.rrd")
-    for entity in ("/fitness/best", "/fitness/age_zero", "/waterfall", "/pareto/population",
-                   "/best/morphology", "/best/label"):
+    for entity in ("/fitness/best", "/fitness/age_zero", "/waterfall/points",
+                   "/pareto/population", "/best/morphology", "/best/label"):
         assert generations(resumed[entity]) == generations(fresh[entity]), entity
     for g in (0, 4, 6):
         rows = [sum(c.num_rows for c in d[f"/gait/gen-{g:06d}/body"]) for d in (resumed, fresh)]
@@ -211,43 +216,63 @@ def test_plots_have_legends_axis_titles_that_fit_and_margins(run_dirs):
     assert "generation" in layout.FITNESS and "voxel lengths" in layout.FITNESS
     fitness = named[layout.FITNESS]
     assert rows[f"{fitness}/PlotLegend"]["PlotLegend:visible"] is True
-    for view in (fitness, named[layout.WATERFALL]):
-        span = rows[f"{view}/TimeAxis"]["TimeAxis:view_range"]
-        assert span["start"] < 0 and span["end"] > GENERATIONS, span
+    # No fixed time range on the fitness plot: it would apply on sim_time too, where the
+    # gaits' distances play (a range of -1..7 generations is -1..7 ns there).
+    assert f"{fitness}/TimeAxis" not in rows
+    # The waterfall's chart runs past generations 0 and G (its x range, in its transform).
     cs = chunks(run_dirs[0] / "trial-3.rrd")
+    moves = [c.to_record_batch() for c in cs["/waterfall/points"]
+             if "Transform3D:scale" in c.to_record_batch().schema.names]
+    sx, _, _ = moves[-1].column("Transform3D:scale").to_pylist()[-1][0]
+    tx, _, _ = moves[-1].column("Transform3D:translation").to_pylist()[-1][0]
+    x0, x1 = -tx / sx, (chart.WIDTH - tx) / sx  # the data x at the box's two ends
+    assert x0 < 0 and x1 > GENERATIONS, (x0, x1)
     names = {c.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
              for entity in ("/fitness/best", "/fitness/median", "/fitness/age_zero")
              for c in cs[entity + ":static"]}
     assert names == {"best", "median survivor", "age-0 mean"}
 
 
-def test_hovering_a_pareto_point_names_the_individual(run_dirs):
+@pytest.mark.parametrize("entity", ["/pareto/population", "/waterfall/points"])
+def test_hovering_a_chart_point_names_the_individual(run_dirs, entity):
     """The hover card shows a point's instanced components: its label must say who it is
-    (id, fitness, age), since its position is in the box's rescaled coordinates."""
+    (id, fitness, age, morphology). The waterfall's points used to be a time series, whose
+    hover named only a slot index."""
     import pyarrow.parquet as pq
 
     table = pq.read_table(run_dirs[0] / "history.parquet")
     h = {k: table[k].to_numpy() for k in ("trial", "generation", "id", "fitness", "age",
-                                           "survived")}
+                                           "survived", "morph_id")}
     cs = chunks(run_dirs[0] / "trial-3.rrd")
-    (style,) = cs["/pareto/population:static"]
+    (style,) = cs[f"{entity}:static"]
     assert style.to_record_batch().column("Points2D:show_labels").to_pylist() == [[False]]
-    for c in cs["/pareto/population"]:
+    for c in points(cs[entity]):
         rb = c.to_record_batch()
         for g, labels in zip(rb.column("generation").to_pylist(),
                              rb.column("Points2D:labels").to_pylist(), strict=True):
             mine = (h["trial"] == 3) & h["survived"] & (h["generation"] == g)
-            expected = {f"id {i}: fitness {f:.3g}, age {a}" for i, f, a in
-                        zip(h["id"][mine], h["fitness"][mine], h["age"][mine], strict=True)}
-            assert {label.split(" (")[0] for label in labels} == expected, g
+            expected = {f"id {i}: fitness {f:.3g}, age {a} (morphology {m})"
+                        for i, f, a, m in zip(h["id"][mine], h["fitness"][mine],
+                                              h["age"][mine], h["morph_id"][mine],
+                                              strict=True)}
+            assert set(labels) == expected, g
 
 
-def test_on_the_sim_time_timeline_every_view_but_the_waterfall_has_data(run_dirs):
+def test_on_the_sim_time_timeline_every_view_has_data(run_dirs):
     """Switching to sim_time to play the gaits used to empty four of the five views."""
     cs = chunks(run_dirs[0] / "trial-3.rrd")
     on_sim_time = {p.split("/")[1] for p, cc in cs.items() if not p.endswith(":static")
                    and any("sim_time" in c.to_record_batch().schema.names for c in cc)}
-    assert on_sim_time >= {"fitness", "pareto", "best", "gait"}
+    assert on_sim_time >= {"fitness", "waterfall", "pareto", "best", "gait"}
+    # The waterfall shows every generation there: its rows sit at sim_time 0, and its
+    # view's range on sim_time is the whole timeline.
+    path = run_dirs[0] / "trial-3.rrd"
+    entity = f"{views(blueprint_rows(path))[layout.WATERFALL]}/VisibleTimeRanges"
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.blueprints()
+    (c,) = [c for c in reader.stream(store=store).to_chunks() if c.entity_path == entity]
+    ranges = c.to_record_batch().column("VisibleTimeRanges:ranges").to_pylist()[-1]
+    assert {r["timeline"] for r in ranges} == {"generation", "sim_time"}
     # The fitness view shows each gait's distance so far, ending at its recorded fitness.
     for g in (0, 4, 6):
         (c,) = cs[f"/fitness/gait-{g:06d}"]

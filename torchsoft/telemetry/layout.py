@@ -9,11 +9,14 @@ when a paused blueprint is sent after the data. ``scripts/view.py`` opens record
 paused at their last generation through the viewer's control API instead:
 :mod:`torchsoft.telemetry.desktop`.) Switch to ``sim_time`` to play the gaits.
 
-The plots span the run's generations with a margin either side, so that the first and
-the newest generation stand clear of the borders; the fitness curves have a legend of
-series names. Rerun's plots have no axis titles, so each view's name says what its axes
-are, short enough for a 1280-pixel-wide window (:data:`TITLE_CHARS`). 3D views draw a
-floor grid of one voxel per line, and the Pareto view is framed to its axes box.
+The waterfall and the treatments' plots span the run's generations with a margin either
+side, so that the first and the newest generation stand clear of the borders; the
+fitness curves have a legend of series names. Rerun's time-series plots have no axis titles, so
+each view's name says what its axes are, short enough for a 1280-pixel-wide window
+(:data:`TITLE_CHARS`). The waterfall and the Pareto front are 2D charts with their own
+axes (:mod:`torchsoft.telemetry.chart`), each view framed to its chart's box, and their
+points name the individual they are on hover. 3D views draw a floor grid of one voxel
+per line.
 
 A run of several treatments also writes ``treatments.rrd`` (:func:`treatments_blueprint`):
 every trial's best fitness, one view per treatment side by side, and each treatment's
@@ -27,7 +30,7 @@ import math
 import rerun as rr
 import rerun.blueprint as rrb
 
-from torchsoft.telemetry import pareto
+from torchsoft.telemetry import chart
 from torchsoft.telemetry.voxels import LANE_GAP, VIEW_ELEVATION
 
 MATERIALS = "red muscle, cyan passive, grey hard"
@@ -41,7 +44,7 @@ GAITS = "champion gaits, one lane each: switch the timeline to sim_time to play 
 
 
 def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
-              lane_length: float = 0.0, generations: int | None = None) -> rrb.Blueprint:
+              lane_length: float = 0.0) -> rrb.Blueprint:
     """The layout of a trial's recording.
 
     Args:
@@ -50,7 +53,6 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
             (``None``: the viewer frames it).
         lanes: gait lanes expected, and lane_length: their expected length in voxels; with
             ``grid`` they frame the gait camera (0: the viewer frames it).
-        generations: the run's length: the plots' x range (``None``: the viewer's).
     """
     everything = rrb.VisibleTimeRange("generation", start=rrb.TimeRangeBoundary.infinite(),
                                       end=rrb.TimeRangeBoundary.cursor_relative())
@@ -58,18 +60,18 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
+                # No fixed x range: the view is also where the gaits' distances play on
+                # sim_time, and a time axis's range applies to whichever timeline is on.
                 rrb.TimeSeriesView(origin="/fitness", name=FITNESS,
-                                   axis_x=generation_axis(generations),
                                    # The curves start low and rise: the top left is free.
                                    plot_legend=rrb.PlotLegend(corner="LeftTop",
                                                               visible=True)),
-                rrb.TimeSeriesView(origin="/waterfall", name=WATERFALL,
-                                   axis_x=generation_axis(generations),
-                                   plot_legend=rrb.PlotLegend(visible=False),
-                                   time_ranges=everything),
-                rrb.Spatial2DView(origin="/pareto", name=PARETO,
-                                  visual_bounds=rrb.VisualBounds2D(x_range=pareto.BOUNDS_X,
-                                                                   y_range=pareto.BOUNDS_Y)),
+                # Every generation up to the cursor; on sim_time (rows at 0), all of them.
+                rrb.Spatial2DView(origin="/waterfall", name=WATERFALL, visual_bounds=chart_box(),
+                                  time_ranges=[everything, rrb.VisibleTimeRange(
+                                      "sim_time", start=rrb.TimeRangeBoundary.infinite(),
+                                      end=rrb.TimeRangeBoundary.infinite())]),
+                rrb.Spatial2DView(origin="/pareto", name=PARETO, visual_bounds=chart_box()),
             ),
             rrb.Horizontal(
                 rrb.Spatial3DView(origin="/best", name=BEST, line_grid=floor,
@@ -107,6 +109,11 @@ def treatments_blueprint(labels: list[str], generations: int | None = None) -> r
     )
 
 
+def chart_box() -> rrb.VisualBounds2D:
+    """A 2D view framed to a chart (:mod:`torchsoft.telemetry.chart`)."""
+    return rrb.VisualBounds2D(x_range=chart.BOUNDS_X, y_range=chart.BOUNDS_Y)
+
+
 def time_panel() -> rrb.TimePanel:
     """Pinned to ``generation``, following its end (see the module docstring)."""
     return rrb.TimePanel(timeline="generation", play_state="following", state="collapsed")
@@ -116,7 +123,7 @@ def generation_axis(generations: int | None) -> rrb.TimeAxis | None:
     """The generations 0..G with a margin of 3% (at least one generation) either side."""
     if generations is None:
         return None
-    margin = max(1, math.ceil(0.03 * generations))
+    margin = chart.generation_margin(generations)
     return rrb.TimeAxis(view_range=rr.TimeRange(
         start=rr.TimeRangeBoundary.absolute(seq=-margin),
         end=rr.TimeRangeBoundary.absolute(seq=generations + margin)))

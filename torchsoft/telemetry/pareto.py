@@ -1,33 +1,32 @@
-"""The age-fitness Pareto front of a generation as a small 2D plot with its own axes.
+"""The age-fitness Pareto front of a generation as a small 2D chart with its own axes.
 
 Selection ranks by (age down, fitness up) (SPEC section 4). Age runs to the generation
-count and fitness to a few voxel lengths, so one shared scale flattens the plot. Each
-generation is therefore drawn in a fixed ``WIDTH`` x ``HEIGHT`` box whose axes are scaled
-to that generation: age from 0 to a round number above the oldest survivor, fitness from
-min(0, worst) to a round number above the best. The axes carry tick labels and titles
-outside the box, so the plot reads like a chart in Rerun's 2D view (whose y axis points
-down; fitter is drawn up). Each point carries a hidden label with its individual id,
-fitness, age and morphology, which the viewer shows when the point is hovered (its
-coordinates there are the box's, not the data's). Rows also sit at ``sim_time`` 0, so
-that the last front shows on that timeline too.
+count and fitness to a few voxel lengths, so each generation is drawn in the chart box of
+:mod:`torchsoft.telemetry.chart` on its own scales: age from 0 to a round number above
+the oldest survivor, fitness from min(0, worst) to a round number above the best. Each
+point carries a hidden label with its individual id, fitness, age and morphology, which
+the viewer shows when the point is hovered (its coordinates there are the box's, not the
+data's). Rows also sit at ``sim_time`` 0, so that the last front shows on that timeline
+too.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import rerun as rr
 
 from torchsoft.palette import morph_colors
+from torchsoft.telemetry.chart import (
+    AXES,
+    AXIS_RGB,
+    LABEL_RGB,
+    Scale,
+    fitness_range,
+    nice_ceil,
+    point_labels,
+)
 
-WIDTH, HEIGHT = 2.2, 1.0
-# What the 2D view shows: the box plus room for tick labels and axis titles.
-BOUNDS_X, BOUNDS_Y = (-0.25, WIDTH + 0.1), (-0.26, HEIGHT + 0.24)
-# The fitness axis title's anchor: above the box, clear of a point at the top (a label's
-# box is about 0.08 tall at the view's framing).
-TITLE_Y = -0.16
-AXIS_RGB, FRONT_RGB = (150, 150, 150), (20, 20, 20)
+FRONT_RGB = (20, 20, 20)
 
 
 def pareto_front(age: np.ndarray, fitness: np.ndarray) -> np.ndarray:
@@ -57,52 +56,27 @@ def staircase(front: np.ndarray) -> np.ndarray:
     return out
 
 
-def nice_ceil(x: float) -> float:
-    """The smallest of 1, 1.5, 2, 2.5, 3, 4, 5, 6, 8 x 10^k that is >= x (x > 0): round
-    axis ends whose halves are round too."""
-    k = math.floor(math.log10(x))
-    for m in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
-        if m * 10.0**k >= x * (1 - 1e-12):
-            return m * 10.0**k
-    return 10.0 ** (k + 1)  # pragma: no cover (10 x 10^k always fits)
-
-
 def axis_ranges(age: np.ndarray, fitness: np.ndarray) -> tuple[float, float, float]:
     """(age_max, fitness_lo, fitness_hi) of one generation's axes."""
     age_max = nice_ceil(max(float(age.max(initial=0.0)), 1.0))
-    lo = min(0.0, float(fitness.min(initial=0.0)))
-    top = float(fitness.max(initial=0.0))
-    hi = nice_ceil(top) if top > 0 else 1.0
-    if lo < 0:
-        lo = -nice_ceil(-lo)
+    lo, hi = fitness_range(float(fitness.min(initial=0.0)), float(fitness.max(initial=0.0)))
     return age_max, lo, hi
+
+
+def scale(ranges: tuple[float, float, float]) -> Scale:
+    age_max, lo, hi = ranges
+    return Scale(0.0, age_max, lo, hi)
 
 
 def to_plot(age: np.ndarray, fitness: np.ndarray, ranges: tuple[float, float, float]):
     """[N, 2] plot positions of (age, fitness) in the box (y down: fitter is up)."""
-    age_max, lo, hi = ranges
-    return np.stack([age / age_max * WIDTH, (hi - fitness) / (hi - lo) * HEIGHT], axis=1)
-
-
-def _fmt(v: float) -> str:
-    return f"{v:.0f}" if abs(v - round(v)) < 1e-9 else f"{v:g}"
+    return scale(ranges).to_box(age, fitness)
 
 
 def axis_labels(ranges: tuple[float, float, float]) -> tuple[np.ndarray, list[str]]:
     """[K, 2] anchor positions and K texts: ticks at 0, 1/2 and 1 of each axis, and titles."""
-    age_max, lo, hi = ranges
-    pos, text = [], []
-    for u in (0.0, 0.5, 1.0):
-        pos.append((u * WIDTH, HEIGHT + 0.07))
-        text.append(_fmt(u * age_max))
-        pos.append((-0.1, (1.0 - u) * HEIGHT))
-        text.append(_fmt(lo + u * (hi - lo)))
-    pos += [(0.5 * WIDTH, HEIGHT + 0.17), (0.1 * WIDTH, TITLE_Y)]
-    text += ["age (generations)", "fitness (voxel lengths)"]
-    return np.asarray(pos), text
-
-
-AXES = np.array([[0.0, 0.0], [0.0, HEIGHT], [WIDTH, HEIGHT]])  # the L of the two axes
+    age_max = ranges[0]
+    return scale(ranges).labels((0.0, 0.5 * age_max, age_max), "age (generations)")
 
 
 def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
@@ -154,13 +128,6 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
                                                         [k] * len(label_gens)))
 
 
-def point_labels(ids: np.ndarray, fitness: np.ndarray, age: np.ndarray,
-                 morph: np.ndarray) -> list[str]:
-    """[N] hover texts: who each point is, in the data's own units."""
-    return [f"id {i}: fitness {f:.3g}, age {a:.0f} (morphology {m})"
-            for i, f, a, m in zip(ids, fitness, age, morph, strict=True)]
-
-
 def log_static(stream: rr.RecordingStream, entity: str = "pareto") -> None:
     """The parts that never change: styles and the axis lines."""
     # Hidden labels: the hover card shows them; drawn, 25 would bury the plot.
@@ -169,6 +136,6 @@ def log_static(stream: rr.RecordingStream, entity: str = "pareto") -> None:
     stream.log(f"{entity}/front", rr.LineStrips2D.from_fields(colors=FRONT_RGB, radii=0.006),
                static=True)
     stream.log(f"{entity}/labels", rr.Points2D.from_fields(
-        radii=0.0, colors=(90, 90, 90), show_labels=True), static=True)
+        radii=0.0, colors=LABEL_RGB, show_labels=True), static=True)
     stream.log(f"{entity}/axes", rr.LineStrips2D([AXES], colors=AXIS_RGB, radii=0.004),
                static=True)

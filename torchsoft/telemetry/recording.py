@@ -17,9 +17,9 @@ pose; see :mod:`torchsoft.telemetry.voxels`). The layout is :mod:`.layout`.
 
 On the ``sim_time`` timeline, where the gaits play, the best morphology and the Pareto
 front show the run's last (their rows also sit at ``sim_time`` 0, where the latest row
-wins), and the fitness view shows each gait's distance so far, ``fitness/gait-<g>``
-(voxel lengths along its lane; the last frame's is the gait's fitness, up to the
-evaluation's own measure).
+wins), the waterfall every generation (its rows sit there too), and the fitness view
+shows each gait's distance so far, ``fitness/gait-<g>`` (voxel lengths along its lane;
+the last frame's is the gait's fitness, up to the evaluation's own measure).
 
 A run of several treatments also gets ``treatments.rrd``: every trial's best fitness
 under ``best/<treatment>/trial-<seed>`` and each treatment's median over its trials under
@@ -37,7 +37,8 @@ Cost (shared 2-core CPU, R=5, P=25, defaults): 1.0-1.6 ms of logging per generat
 without gaits (synthetic columns, 1000 generations, medians of 3; the layout before the
 Pareto axes and lanes: 1.1-1.2 ms); ~2.6 KB per generation plus ~130 KB per 100-frame
 gait (the 150-generation demo re-recorded: 2.0 KB and 112 KB before). A 5000-generation
-trial thus gives about 13 MB + 51 gaits x 130 KB, roughly 19 MB.
+trial thus gives about 13 MB + 51 gaits x 130 KB, roughly 19 MB; the waterfall as a chart
+with hover labels adds ~0.4 KB a generation (docs/speed.md), about 21 MB in all.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ from torchsoft.telemetry.voxels import (
     send_gait,
     simulate_gaits,
 )
-from torchsoft.telemetry.waterfall import send_waterfall
+from torchsoft.telemetry.waterfall import Waterfall
 
 CURVES = {"best": (230, 90, 40), "median": (60, 120, 220), "age_zero": (90, 170, 90)}
 CURVE_NAMES = {"best": "best", "median": "median survivor", "age_zero": "age-0 mean"}
@@ -137,14 +138,14 @@ class TrialRecordings:
                 treatments_blueprint(labels, generations), viewer, app_id=TREATMENTS_APP)
             self.compare.send_recording_name(f"{TREATMENTS_FILE}: {', '.join(labels)}")
             self._log_treatment_styles(labels)
-        for stream, name in zip(self.streams, names, strict=True):
+        self.waterfalls = [Waterfall(generations) for _ in self.streams]
+        for stream, name, waterfall in zip(self.streams, names, self.waterfalls, strict=True):
             stream.send_recording_name(name)
             for name, rgb in CURVES.items():
                 stream.log(f"fitness/{name}", rr.SeriesLines(names=CURVE_NAMES[name],
                                                              colors=rgb, widths=2.0),
                            static=True)
-            stream.log("waterfall", rr.SeriesPoints(markers="circle", marker_sizes=2.5),
-                       static=True)
+            waterfall.log_static(stream)
             pareto.log_static(stream)
             # A style alone draws nothing (no half sizes), so nothing shows before data.
             stream.log("best/morphology", rr.Boxes3D.from_fields(fill_mode="solid"),
@@ -163,8 +164,7 @@ class TrialRecordings:
         every, lanes = self.settings.gait_every, 0
         if generations is not None and self.settings.gait_frames > 0:
             lanes = 1 if every <= 0 else generations // every + 1 + (generations % every > 0)
-        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles),
-                         generations)
+        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles))
 
     def _log_treatment_styles(self, labels: list[str]) -> None:
         for k, label in enumerate(labels):
@@ -297,7 +297,7 @@ class TrialRecordings:
         gens = np.array([b["generation"] for b in self._buffer], dtype=np.int64)  # [G]
         best = []  # T x [G]
         for t, stream in enumerate(self.streams):
-            best.append(self._send_curves(stream, gens, [
+            best.append(self._send_curves(stream, self.waterfalls[t], gens, [
                 {k: v[t] if k != "generation" else v for k, v in b.items()}
                 for b in self._buffer]))
         if self.compare is not None:
@@ -321,8 +321,8 @@ class TrialRecordings:
                     f"median/{label}", indexes=[rr.TimeColumn("generation", sequence=gens[ok])],
                     columns=rr.Scalars.columns(scalars=np.median(mine[:, ok], axis=0)))
 
-    def _send_curves(self, stream: rr.RecordingStream, gens: np.ndarray,
-                     rows: list[dict]) -> np.ndarray:
+    def _send_curves(self, stream: rr.RecordingStream, waterfall: Waterfall,
+                     gens: np.ndarray, rows: list[dict]) -> np.ndarray:
         """Send one trial's buffered generations; returns its [G] best fitness."""
         curves = {"best": [], "median": [], "age_zero": []}
         for r in rows:
@@ -344,9 +344,7 @@ class TrialRecordings:
         if not snap:
             return np.asarray(curves["best"], dtype=np.float64)
         survivors = [rows[i] for i in snap]
-        send_waterfall(stream, gens[snap],
-                       np.stack([r["fitness"][r["survived"]] for r in survivors]),  # [G, P]
-                       np.stack([r["morph_id"][r["survived"]] for r in survivors]))
+        waterfall.send(stream, gens[snap], survivors)
         pareto.send_pareto(stream, gens[snap], survivors)
         return np.asarray(curves["best"], dtype=np.float64)
 
