@@ -162,10 +162,20 @@ def test_the_near_list_margin_follows_the_actuation_and_its_box_ignores_translat
         return float(collision.near_margin(body, cfg)[0])
 
     W, envelope = collision.WATCH_RADIUS * L, radius * L
-    for a in (0.0, 0.14, 0.3):  # the swing reaches s = 1 + a (|sin| + |cos|) = 1 + a sqrt 2
-        expected = (0.98 * (W - 2 * envelope * (1 + a * 2**0.5))) ** 2
+    for a in (0.0, 0.14, 0.3, 0.6):  # a size factor is at most 1 + a, whatever the phase
+        expected = (0.98 * (W - 2 * envelope * (1 + a * collision.SWING))) ** 2
         assert abs(margin2(a) - expected) < 1e-9 * expected
-    assert margin2(0.99) == -1.0  # contact reach beyond the watch radius: rebuild every step
+    # The largest amplitude whose contacts stay within the watch radius: VX1's is refused
+    # beyond it (a contact could start off the near list), VX2's envelope allows any.
+    top = collision.max_amplitude(cfg)
+    assert 2 * envelope * (1 + top * collision.SWING) == pytest.approx(W)
+    if preset == "vx1":
+        assert top == pytest.approx(2 / 3, rel=1e-5)
+        with pytest.raises(ValueError, match="amplitude: with self_collision=True"):
+            cfg.replace(amplitude=0.7)
+        assert cfg.replace(amplitude=0.7, self_collision=False).amplitude == 0.7
+    else:
+        assert top > 0.999 and margin2(0.99) > 0
     # the box of displacements: a common translation never counts, a stretch does
     body = build_body(robots(muscled, phase=phase), cfg)
     x0 = body.rest_x

@@ -85,7 +85,9 @@ def test_native_equals_eager_with_size_factors_at_their_floor(preset):
     bots = random_robots(2, (3, 3, 2), seed=21, fill=0.9)
     cfg = PRESETS[preset](model="beam", dtype="float64", settle_time=0.0, cycles=1.0,
                           amplitude=0.95, floor=False, gravity=(0.0, 0.0, 0.0),
-                          internal_damping=1.0, global_damping=0.05)
+                          internal_damping=1.0, global_damping=0.05,
+                          # at 1.95 L a VX1 muscle's contacts pass the watch radius
+                          self_collision=False)
     model = BeamModel.build(bots, cfg)
     body = model.body
     angle = (2 * torch.pi * torch.arange(-1, 200, dtype=torch.float64)[:, None] * body.dt

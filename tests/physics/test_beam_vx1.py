@@ -83,7 +83,8 @@ def muscle_pair(preset: str, backend: str, amplitude: float = 0.14, phase: float
                   frequency=5.0)
     cfg = PRESETS[preset](floor=False, gravity=(0.0, 0.0, 0.0), internal_damping=0.0,
                           global_damping=0.0, dtype="float64", backend=backend,
-                          settle_time=0.0, cycles=2.0, amplitude=amplitude)
+                          settle_time=0.0, cycles=2.0, amplitude=amplitude,
+                          self_collision=False)  # two joined voxels never collide anyway
     if preset == "vx2":
         cfg = cfg.replace(volumetric=False)  # the axial force E L^2 (e / L0), plainly
     return BeamModel.build(bots, cfg)

@@ -172,6 +172,17 @@ class SimConfig:
             raise ValueError("volumetric: True is the Voxelyze library's stress (voxelyze='vx2'); "
                              "VX1's volume effects are not modelled. Use "
                              "SimConfig.voxelyze2() or volumetric=False")
+        if self.self_collision and self.model == "beam":
+            from torchsoft.physics.beam.collision import max_amplitude  # (imports config)
+
+            top = max_amplitude(self)
+            if self.amplitude >= top:
+                raise ValueError(
+                    f"amplitude: with self_collision=True it must be below {top:.3f} under "
+                    f"{self.voxelyze.upper()} physics (a muscle's contact envelope at size "
+                    f"1 + amplitude would reach past the 2.5-voxel watch radius of the "
+                    f"collision lists), got {self.amplitude!r}; lower it or set "
+                    "self_collision=False")
         for name in ("check_every", "chunk_size"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):

@@ -208,13 +208,25 @@ def _ends(field: Tensor, pairs: CollisionPairs) -> tuple[Tensor, Tensor]:
     return a, b
 
 
+# A size factor's swing relative to |a|: at most 1 (a sin(2 pi (f t + phase)), or a tanh
+# output), with room for the rounding of sin_phase cos + cos_phase sin.
+SWING = 1.0 + 1e-6
+
+
 def contact_reach(body: BeamBody, cfg: SimConfig) -> Tensor:
     """[B] the farthest two of a robot's voxels can be apart and touch (m): twice the
-    largest contact radius its actuation reaches (every size factor is at most
-    1 + |a| (|sin phase| + |cos phase|), and a closed-loop robot's 1 + |a|)."""
-    swing = body.actuation.abs() * (body.sin_phase.abs() + body.cos_phase.abs())
-    s_max = 1 + swing.flatten(0, 2).amax(0)  # [B]
+    largest contact radius its actuation reaches. Every size factor is at most 1 + |a|:
+    the phase controller's is 1 + a sin(2 pi (f t + phase)), a closed-loop robot's
+    1 + a tanh(...)."""
+    s_max = 1 + SWING * body.actuation.abs().flatten(0, 2).amax(0)  # [B]
     return 2 * envelope(cfg) * cfg.voxel_size * s_max
+
+
+def max_amplitude(cfg: SimConfig) -> float:
+    """The amplitude below which every contact lies within the watch radius (the near
+    lists' premise): 2 envelope (1 + amplitude) < WATCH_RADIUS. About 0.667 for VX1's
+    envelope of 0.75 L; 1 (every allowed amplitude) for VX2's 0.625 L."""
+    return (WATCH_RADIUS / (2 * envelope(cfg)) - 1) / SWING
 
 
 def near_margin(body: BeamBody, cfg: SimConfig) -> Tensor:
