@@ -17,6 +17,7 @@ what it shows to a PNG, then quits.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -49,6 +50,13 @@ def main(argv: list[str] | None = None) -> int:
 
     from rerun.experimental import ViewerClient
 
+    if (not args.headless and not args.connect and sys.platform.startswith("linux")
+            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))):
+        print("error: no display (DISPLAY and WAYLAND_DISPLAY are unset) for a desktop "
+              "viewer; use --headless --screenshot PNG here, or open the files on a "
+              "machine with a screen (`rerun --web-viewer FILE.rrd` serves a browser one)",
+              file=sys.stderr)
+        return 2
     try:
         if args.connect:
             client = ViewerClient.connect(args.connect)

@@ -42,6 +42,16 @@ def test_view_script_says_error_and_starts_nothing_on_a_bad_path(tmp_path, capsy
     assert capsys.readouterr().err.startswith("error: ")
 
 
+def test_view_script_without_a_display_points_to_headless(tmp_path, capsys, monkeypatch):
+    (tmp_path / "trial-1.rrd").write_bytes(b"")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    assert view.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: no display") and "--headless" in err
+
+
 @pytest.mark.skipif(not VULKAN, reason="no Vulkan driver for a headless Rerun viewer "
                     "(apt install mesa-vulkan-drivers)")
 @pytest.mark.skipif(rerun_binary() is None, reason="the rerun CLI is not installed")
