@@ -65,11 +65,12 @@ def _advance(lat, cfg, x, v, frozen, n):
 
 def test_triton_kernel_equals_the_eager_reference():
     bots = random_robots(4, (5, 4, 3), seed=8)
+    # ~50 steps (the interpreter takes about a second a step on a 2-core CPU)
     cfg = ts.SimConfig(model="lattice",
-                       cycles=0.2, settle_time=0.02, dtype="float64", check_every=32)
+                       cycles=0.1, settle_time=0.02, dtype="float64", check_every=16)
     eager = ts.simulate(bots, cfg.replace(backend="eager"), record_every=25)
     fast = ts.simulate(bots, cfg.replace(backend="triton", device=DEVICE), record_every=25)
-    assert int(eager.steps.max()) > 64  # several launches (check_every), across the settle
+    assert int(eager.steps.min()) > 48  # several launches (check_every), across the settle
     torch.testing.assert_close(fast.fitness.cpu(), eager.fitness, rtol=1e-10, atol=1e-10)
     torch.testing.assert_close(fast.trace.nodes.cpu(), eager.trace.nodes, rtol=1e-10,
                                atol=1e-10 * L)
@@ -104,9 +105,9 @@ def test_a_robot_alone_equals_the_same_robot_in_a_triton_batch():
     lat, tcfg = _lattice(bots, cfg, "triton")
     x0, v0 = _disturbed(lat)
     frozen = torch.zeros(5, dtype=torch.bool)
-    together, _ = _advance(lat, tcfg, x0, v0, frozen, 30)
+    together, _ = _advance(lat, tcfg, x0, v0, frozen, 15)
     one = torch.tensor([3], device=lat.dt.device)
-    alone, _ = _advance(lat.take(one), tcfg, x0[..., 3:4], v0[..., 3:4], frozen[:1], 30)
+    alone, _ = _advance(lat.take(one), tcfg, x0[..., 3:4], v0[..., 3:4], frozen[:1], 15)
     assert torch.equal(alone, together[..., 3:4])
     assert not torch.equal(alone, x0[..., 3:4])
 
