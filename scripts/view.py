@@ -24,6 +24,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # this checkout's torchsoft
 
+from rerun.experimental import ViewerClient  # noqa: E402
+
 from torchsoft.telemetry.desktop import open_paused, recording_files  # noqa: E402
 from torchsoft.telemetry.viewer import GRPC_PORT  # noqa: E402
 
@@ -47,8 +49,6 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-
-    from rerun.experimental import ViewerClient
 
     if (not args.headless and not args.connect and sys.platform.startswith("linux")
             and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))):

@@ -14,6 +14,7 @@ import dataclasses
 import math
 
 import numpy as np
+import rerun as rr
 
 WIDTH, HEIGHT = 2.2, 1.0
 # What the 2D view shows: the box plus room for tick labels and axis titles.
@@ -89,6 +90,26 @@ class Scale:
         pos += [(0.5 * WIDTH, HEIGHT + 0.17), (0.1 * WIDTH, TITLE_Y)]
         text += [x_title, y_title]
         return np.asarray(pos), text
+
+
+def generation_rows(gens) -> list[rr.TimeColumn]:
+    """Indexes of rows at these generations and also at ``sim_time`` 0, so that on the
+    gaits' timeline the latest row (the run's last) shows."""
+    gens = np.asarray(gens, dtype=np.int64)
+    return [rr.TimeColumn("generation", sequence=gens),
+            rr.TimeColumn("sim_time", duration=np.zeros(len(gens)))]
+
+
+def log_axes(stream: rr.RecordingStream, entity: str) -> None:
+    """The chart's axis lines at ``entity/axes`` (static)."""
+    stream.log(f"{entity}/axes", rr.LineStrips2D([AXES], colors=AXIS_RGB, radii=0.004),
+               static=True)
+
+
+def log_label_style(stream: rr.RecordingStream, path: str) -> None:
+    """Tick labels and titles at ``path`` are drawn as text alone (static)."""
+    stream.log(path, rr.Points2D.from_fields(radii=0.0, colors=LABEL_RGB, show_labels=True),
+               static=True)
 
 
 def point_labels(ids: np.ndarray, fitness: np.ndarray, age: np.ndarray,

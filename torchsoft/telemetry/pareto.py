@@ -17,11 +17,11 @@ import rerun as rr
 
 from torchsoft.palette import morph_colors
 from torchsoft.telemetry.chart import (
-    AXES,
-    AXIS_RGB,
-    LABEL_RGB,
     Scale,
     fitness_range,
+    generation_rows,
+    log_axes,
+    log_label_style,
     nice_ceil,
     point_labels,
 )
@@ -110,8 +110,7 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
             label_pos.append(pos)
             label_text += text
             previous = ranges
-    index = [rr.TimeColumn("generation", sequence=gens),
-             rr.TimeColumn("sim_time", duration=np.zeros(len(gens)))]
+    index = generation_rows(gens)
     stream.send_columns(f"{entity}/population", indexes=index,
                         columns=rr.Points2D.columns(
                             positions=np.concatenate(points), colors=np.concatenate(colors),
@@ -120,9 +119,7 @@ def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],
                         columns=rr.LineStrips2D.columns(strips=fronts))
     k = len(label_pos[0])
     stream.send_columns(f"{entity}/labels",
-                        indexes=[rr.TimeColumn("generation", sequence=label_gens),
-                                 rr.TimeColumn("sim_time",
-                                               duration=np.zeros(len(label_gens)))],
+                        indexes=generation_rows(label_gens),
                         columns=rr.Points2D.columns(positions=np.concatenate(label_pos),
                                                     labels=label_text).partition(
                                                         [k] * len(label_gens)))
@@ -135,7 +132,5 @@ def log_static(stream: rr.RecordingStream, entity: str = "pareto") -> None:
                static=True)
     stream.log(f"{entity}/front", rr.LineStrips2D.from_fields(colors=FRONT_RGB, radii=0.006),
                static=True)
-    stream.log(f"{entity}/labels", rr.Points2D.from_fields(
-        radii=0.0, colors=LABEL_RGB, show_labels=True), static=True)
-    stream.log(f"{entity}/axes", rr.LineStrips2D([AXES], colors=AXIS_RGB, radii=0.004),
-               static=True)
+    log_label_style(stream, f"{entity}/labels")
+    log_axes(stream, entity)

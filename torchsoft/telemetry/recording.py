@@ -55,6 +55,7 @@ import torch
 
 import torchsoft as ts
 from torchsoft.telemetry import pareto
+from torchsoft.telemetry.chart import generation_rows
 from torchsoft.telemetry.layout import blueprint, treatments_blueprint
 from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
@@ -248,8 +249,7 @@ class TrialRecordings:
     def _send_event(self, e: dict) -> None:
         g = e["generation"]
         # Also at sim_time 0: on that timeline the latest best (the run's last) shows.
-        index = [rr.TimeColumn("generation", sequence=[g]),
-                 rr.TimeColumn("sim_time", duration=[0.0])]
+        index = generation_rows([g])
         voxel = self.sim.voxel_size
         if e["kind"] == "best":
             centers, half_sizes, colors = morphology_boxes(e["material"], voxel)

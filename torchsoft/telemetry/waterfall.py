@@ -26,12 +26,12 @@ import rerun as rr
 
 from torchsoft.palette import morph_colors
 from torchsoft.telemetry.chart import (
-    AXES,
-    AXIS_RGB,
-    LABEL_RGB,
     Scale,
     fitness_range,
     generation_margin,
+    generation_rows,
+    log_axes,
+    log_label_style,
     nice_ceil,
     point_labels,
 )
@@ -62,8 +62,7 @@ class Waterfall:
         # Hidden labels: the hover card shows them; drawn, they would bury the chart.
         stream.log(f"{self.entity}/points", rr.Points2D.from_fields(
             radii=rr.Radius.ui_points(POINT_SIZE), show_labels=False), static=True)
-        stream.log(f"{self.entity}/axes", rr.LineStrips2D([AXES], colors=AXIS_RGB,
-                                                          radii=0.004), static=True)
+        log_axes(stream, self.entity)
 
     def axes(self, generation: int) -> tuple[int, Scale]:
         """(G, scale): the x axis's last generation, and the scale that holds every point
@@ -100,7 +99,7 @@ class Waterfall:
             colors.append(morph_colors(r["morph_id"][keep]))
             labels += point_labels(r["id"][keep], fit, r["age"][keep], r["morph_id"][keep])
             lengths.append(int(fit.size))
-        stream.send_columns(f"{self.entity}/points", indexes=_at(gens),
+        stream.send_columns(f"{self.entity}/points", indexes=generation_rows(gens),
                             columns=rr.Points2D.columns(
                                 positions=np.concatenate(xy), colors=np.concatenate(colors),
                                 labels=labels).partition(lengths))
@@ -108,7 +107,7 @@ class Waterfall:
             return
         at = np.array([g for g, _, _ in changes], dtype=np.int64)
         affine = np.array([s.affine() for _, _, s in changes])  # [K, 4]
-        stream.send_columns(f"{self.entity}/points", indexes=_at(at),
+        stream.send_columns(f"{self.entity}/points", indexes=generation_rows(at),
                             columns=rr.Transform3D.columns(
                                 scale=np.stack([affine[:, 0], affine[:, 1],
                                                 np.ones(len(at))], axis=1),
@@ -119,19 +118,12 @@ class Waterfall:
 
     def _send_ticks(self, stream: rr.RecordingStream, g: int, end: int, scale: Scale) -> None:
         if self.ticks >= 0:  # the old labels move out of sight where the new ones come
-            stream.send_columns(f"{self.entity}/ticks/{self.ticks}", indexes=_at([g]),
+            stream.send_columns(f"{self.entity}/ticks/{self.ticks}",
+                                indexes=generation_rows([g]),
                                 columns=rr.Transform3D.columns(translation=[AWAY]))
         self.ticks += 1
         pos, text = scale.labels((0.0, float(end // 2), float(end)), "generation")
         path = f"{self.entity}/ticks/{self.ticks}"
-        stream.log(path, rr.Points2D.from_fields(radii=0.0, colors=LABEL_RGB,
-                                                 show_labels=True), static=True)
-        stream.send_columns(path, indexes=_at([g]), columns=rr.Points2D.columns(
+        log_label_style(stream, path)
+        stream.send_columns(path, indexes=generation_rows([g]), columns=rr.Points2D.columns(
             positions=pos, labels=text).partition([len(text)]))
-
-
-def _at(gens) -> list[rr.TimeColumn]:
-    """Rows at these generations and at sim_time 0 (where the latest row wins)."""
-    gens = np.asarray(gens, dtype=np.int64)
-    return [rr.TimeColumn("generation", sequence=gens),
-            rr.TimeColumn("sim_time", duration=np.zeros(len(gens)))]
