@@ -266,10 +266,7 @@ def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch
     assert torch.equal(timed.fitness, plain.fitness)
     assert list(stages) == list(native.STAGES)
     assert all(t > 0 for t in stages.values()), stages  # self-collision stages included
-    if preset == "vx2":
-        assert stages["links"] == max(stages.values())
-    else:  # VX1 excludes only pairs within 3 links: these bodies keep ~100 pairs each
-        # (VX2: none) on their near lists against 77 links, and contacts cost about as
-        # much as the links
-        assert stages["links"] + stages["contacts"] > 0.6 * sum(stages.values()), stages
+    # the link rows are the largest stage under either preset (VX1's ~100 near pairs a
+    # robot cost little since contacts check only the pairs that can touch)
+    assert stages["links"] == max(stages.values()), stages
     assert native.stage_seconds() is None  # the plain build has no timers

@@ -9,7 +9,7 @@ whenever the material is strained little, however far the pair has turned:
     e  = |d| - L0            axial extension, L0 = (s_a + s_b) L / 2 (rest size from
                              the two voxels' actuation factors)
     t1 = rotvec(q_align)                   voxel a's rotation relative to the chord
-    t2 = rotvec(q_align conj(qa') qb')     voxel b's rotation relative to the chord
+    t2 = rotvec(conj(qa' conj(q_align)) qb')   voxel b's rotation relative to the chord
 
 with the beam terms of body.py (chord offsets are zero in this frame):
 
@@ -150,12 +150,14 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     # Both voxels' frames, turned so that the link axis is +x: [4, 2, 3, X, Y, Z, B].
     qa, qb = qt.multiply(torch.stack([q_a.expand_as(q_b), q_b], dim=1), frame).unbind(1)
     d = qt.rotate_inverse(qa, x_b - x_a)  # b from a, in qa's frame
-    q_rel = qt.multiply(qt.conjugate(qa), qb)
 
     length = qt.sqrt(qt.dot(d, d).clamp_min(qt.TINY))
     q_align = qt.align_to_x(d, length)
-    # Each end's rotation relative to the chord: [3, 3, X, Y, Z, B] each.
-    t1, t2 = qt.to_rotation_vector(torch.stack([q_align, qt.multiply(q_align, q_rel)],
+    # The link frame's orientation in the world, and each end's rotation relative to the
+    # chord, q_align and q_align conj(qa) qb = conj(frame) qb: [3, 3, X, Y, Z, B] each.
+    frame_q = qt.multiply(qa, qt.conjugate(q_align))
+    t1, t2 = qt.to_rotation_vector(torch.stack([q_align,
+                                                qt.multiply(qt.conjugate(frame_q), qb)],
                                                dim=1)).unbind(1)
     rest = 0.5 * voxel_size * (s_a + s_b)  # [3, X, Y, Z, B]
     e = length - rest
@@ -195,7 +197,7 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     m_b = m_b - (0.5 * rate_b) * damp_b
 
     # One rotation matrix turns the four vectors back to the world: [3, 4, 3, X, Y, Z, B].
-    to_world = qt.to_matrix(qt.multiply(qa, qt.conjugate(q_align))).unsqueeze(2)
+    to_world = qt.to_matrix(frame_q).unsqueeze(2)
     world = qt.apply(to_world, torch.stack([f_a, m_a, f_b, m_b], dim=1))
     shared = (history.voxel_strain if nu is None
               else volume.voxel_strain(body.strain_share, strain))

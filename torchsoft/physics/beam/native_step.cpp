@@ -210,13 +210,8 @@ inline Q4<T> mul(const Q4<T>& a, const Q4<T>& b) {
 }
 template <typename T>
 inline Q4<T> conj(const Q4<T>& a) { return {a.w, -a.x, -a.y, -a.z}; }
-// mul(a, b) and mul(b, conj(a)) for an `a` with a.x = 0 (the chord alignment): the same
-// sums with the zero terms dropped (equal up to the sign of a zero).
-template <typename T>
-inline Q4<T> mul_x0(const Q4<T>& a, const Q4<T>& b) {
-  return {a.w * b.w - (a.y * b.y + a.z * b.z), a.w * b.x + (a.y * b.z - a.z * b.y),
-          (a.w * b.y + b.w * a.y) + a.z * b.x, (a.w * b.z + b.w * a.z) - a.y * b.x};
-}
+// mul(b, conj(a)) for an `a` with a.x = 0 (the chord alignment): the same sums with the
+// zero terms dropped (equal up to the sign of a zero).
 template <typename T>
 inline Q4<T> mul_conj_x0(const Q4<T>& b, const Q4<T>& a) {
   return {b.w * a.w + (b.y * a.y + b.z * a.z), a.w * b.x + (b.z * a.y - b.y * a.z),
@@ -261,17 +256,19 @@ inline Q4<T> link_frame(const Q4<T>& q) {
 }
 
 // The rotation vector of a unit quaternion, as quaternion.to_rotation_vector: two half-angle
-// steps bring tan(phi/8) <= 0.199 into atan's series.
-template <typename T>
+// steps bring tan(phi/8) <= 0.199 into atan's series. X0: a quaternion whose x is +0 (the
+// chord alignment), its terms dropped: 0 * 0 + y * y is y * y bit for bit, and the x of
+// the result (0 times the factor) is left out.
+template <typename T, bool X0 = false>
 inline V3<T> rotvec(const Q4<T>& q, T tiny) {
   const T w = std::fabs(q.w);
-  const T s2 = (q.x * q.x + q.y * q.y) + q.z * q.z;
+  const T s2 = X0 ? q.y * q.y + q.z * q.z : (q.x * q.x + q.y * q.y) + q.z * q.z;
   if constexpr (sizeof(T) == 4) {  // one step to tan(phi/4) <= tan(pi/8), q taken as unit
+    // (1 + w)(1 + sqrt(1 + s2 / (1 + w)^2)) is (1 + w) + sqrt(2 (1 + w)) for |q| = 1
     const T a = (T)1 + w;
-    const T g = (T)1 + std::sqrt((T)1 + s2 / (a * a));
-    const T inv = (T)1 / (a * g);
+    const T inv = (T)1 / (a + std::sqrt((T)2 * a));
     const T factor = std::copysign((T)8 * series((s2 * inv) * inv, kAtanF32) * inv, q.w);
-    return {q.x * factor, q.y * factor, q.z * factor};
+    return {X0 ? (T)0 : q.x * factor, q.y * factor, q.z * factor};
   }
   const T r = std::sqrt(s2 + w * w);
   const T t1 = std::sqrt(s2) / (r + w);
@@ -282,7 +279,7 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
   const T rw = r + w;
   const T factor = std::copysign((T)16 * series(t3 * t3, kAtan) / (((rw > tiny ? rw : tiny) * g1) * g2),
                                  q.w);
-  return {q.x * factor, q.y * factor, q.z * factor};
+  return {X0 ? (T)0 : q.x * factor, q.y * factor, q.z * factor};
 }
 
 template <typename T>
@@ -714,8 +711,8 @@ struct Tile {
     // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
     // into arrays and then gives up on the float version.
     // 1. the chord in the a-end's link frame, its alignment with +x, and the frames:
-    //    al aligns the chord, p2 = al (qa* qb) is the b-end's rotation, wq = qa al* the
-    //    link frame's rotation back to the world
+    //    al aligns the chord, wq = qa al* is the link frame's rotation back to the world
+    //    and p2 = wq* qb the b-end's rotation in it
 #pragma GCC ivdep
     for (int64_t o = 0; o < n; ++o) {
       const int64_t ia = a0 + e0 + o, ib = b0_ + e0 + o;
@@ -723,16 +720,16 @@ struct Tile {
       const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
       const V3<T> dd = rotate_inverse(qa, V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
                                               X[2 * CN + ib] - X[2 * CN + ia]});
-      const Q4<T> rel = mul(conj(qa), qb);
       T len2 = (dd.x * dd.x + dd.y * dd.y) + dd.z * dd.z;
       len2 = len2 > tiny ? len2 : tiny;
       const T len = std::sqrt(len2);
       const T aw = len + dd.x, ay = dd.z, az = -dd.y;  // quaternion.align_to_x
-      T n2 = ((aw * aw + (T)0 * (T)0) + ay * ay) + az * az;
+      // its x term 0 * 0 dropped: aw * aw + 0 is aw * aw, bit for bit
+      T n2 = (aw * aw + ay * ay) + az * az;
       n2 = n2 > tiny ? n2 : tiny;
       const T ni = (T)1 / std::sqrt(n2);
       const Q4<T> al{aw * ni, (T)0, ay * ni, az * ni};
-      const Q4<T> p2 = mul_x0(al, rel), wq = mul_conj_x0(qa, al);
+      const Q4<T> wq = mul_conj_x0(qa, al), p2 = mul(conj(wq), qb);
       al_[o] = al.w; al_[RS + o] = al.y; al_[2 * RS + o] = al.z;
       p2_[o] = p2.w; p2_[RS + o] = p2.x; p2_[2 * RS + o] = p2.y; p2_[3 * RS + o] = p2.z;
       wq_[o] = wq.w; wq_[RS + o] = wq.x; wq_[2 * RS + o] = wq.y; wq_[3 * RS + o] = wq.z;
@@ -741,16 +738,18 @@ struct Tile {
     // 2. the ends' rotation vectors t1 (of al) and t2 (of p2)
 #pragma GCC ivdep
     for (int64_t o = 0; o < n; ++o) {
-      const V3<T> t1 = rotvec(Q4<T>{al_[o], (T)0, al_[RS + o], al_[2 * RS + o]}, tiny);
+      const V3<T> t1 = rotvec<T, true>(Q4<T>{al_[o], (T)0, al_[RS + o], al_[2 * RS + o]}, tiny);
       const V3<T> t2 = rotvec(Q4<T>{p2_[o], p2_[RS + o], p2_[2 * RS + o], p2_[3 * RS + o]}, tiny);
-      t1_[o] = t1.x; t1_[RS + o] = t1.y; t1_[2 * RS + o] = t1.z;
+      t1_[RS + o] = t1.y; t1_[2 * RS + o] = t1.z;
       t2_[o] = t2.x; t2_[RS + o] = t2.y; t2_[2 * RS + o] = t2.z;
     }
     // 3. the beam's forces and moments with damping, rotated back to the world
 #pragma GCC ivdep
     for (int64_t o = 0; o < n; ++o) {
       const int64_t e = e0 + o, ia = a0 + e, ib = b0_ + e;
-      const V3<T> t1{t1_[o], t1_[RS + o], t1_[2 * RS + o]};
+      // t1 turns about the chord's normal only (its x, like its history's, is zero: the
+      // terms with it are left out, equal but for the sign of a zero)
+      const V3<T> t1{(T)0, t1_[RS + o], t1_[2 * RS + o]};
       const V3<T> t2{t2_[o], t2_[RS + o], t2_[2 * RS + o]};
       const T len = len_[o];
       const T rest = halfL * (S[ia] + S[ib]);
@@ -772,18 +771,18 @@ struct Tile {
         fa_x = Ee * area * strain;
       }
       const T fa_y = -b2 * bz, fa_z = b2 * by;
-      V3<T> ma{a2 * (t2.x - t1.x), -b3 * (t1.y + by), -b3 * (t1.z + bz)};
+      V3<T> ma{a2 * t2.x, -b3 * (t1.y + by), -b3 * (t1.z + bz)};
       V3<T> mb{-ma.x, -b3 * (t2.y + by), -b3 * (t2.z + bz)};
       // damping on the half-changes since the last step
       const T de = (T)0.5 * (ex - he[e]);
-      const T r1x = (T)0.5 * (t1.x - h1[e]), r1y = (T)0.5 * (t1.y - h1[LA + e]),
+      const T r1y = (T)0.5 * (t1.y - h1[LA + e]),
               r1z = (T)0.5 * (t1.z - h1[2 * LA + e]);
       const T r2x = (T)0.5 * (t2.x - h2[e]), r2y = (T)0.5 * (t2.y - h2[LA + e]),
               r2z = (T)0.5 * (t2.z - h2[2 * LA + e]);
       const T r12y = r1y + r2y, r12z = r1z + r2z;
       const T qb2 = se * sq_b2, qb3 = se * sq_b3;
       const T px = se * sq_a1 * de, py = -qb2 * r12z, pz = qb2 * r12y;
-      const T tw = se * sq_a2 * (r2x - r1x);
+      const T tw = se * sq_a2 * r2x;
       const T Da = D[ia], Db = D[ib];
       const V3<T> fb{-fa_x - Db * px, -fa_y - Db * py, -fa_z - Db * pz};
       const V3<T> fa{fa_x + Da * px, fa_y + Da * py, fa_z + Da * pz};
@@ -798,7 +797,7 @@ struct Tile {
       const V3<T> Fa = apply(world, fa), Ma = apply(world, ma);
       const V3<T> Fb = apply(world, fb), Mb = apply(world, mb);
       he[e] = ex;
-      h1[e] = t1.x; h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
+      h1[LA + e] = t1.y; h1[2 * LA + e] = t1.z;
       h2[e] = t2.x; h2[LA + e] = t2.y; h2[2 * LA + e] = t2.z;
       // The ends onto the voxels in the eager order (step.gather_links): link axes x, y,
       // z in turn, rows in grid order, each voxel getting its -axis link's b-end before its

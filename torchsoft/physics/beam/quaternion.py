@@ -103,8 +103,9 @@ def to_rotation_vector(q: Tensor) -> Tensor:
     by |u|:
 
     - float32: tan(phi/2) = |u| / (1 + |w|) (q taken as unit), one step to
-      t = tan(phi/4) <= tan(pi/8), and atan's float32 polynomial there (relative error
-      3e-7): one square root and two divisions.
+      t = tan(phi/4) <= tan(pi/8), whose 1 + sqrt(1 + tan^2) is then 1 + sqrt(2 / (1 + |w|)),
+      and atan's float32 polynomial there (relative error 3e-7): one square root and one
+      division.
     - float64: tan(phi/2) = |u| / (|q| + |w|), two steps to t = tan(phi/8) <= 0.199,
       and 11 terms of atan's series.
     """
@@ -113,8 +114,8 @@ def to_rotation_vector(q: Tensor) -> Tensor:
     s2 = dot(u, u)
     if q.dtype == torch.float32:
         a = 1 + w
-        g = 1 + sqrt(1 + s2 / (a * a))
-        inv = 1 / (a * g)  # tan(phi / 4) / |u|
+        # (1 + w)(1 + sqrt(1 + s2 / (1 + w)^2)) = (1 + w) + sqrt(2 (1 + w)) for |q| = 1
+        inv = 1 / (a + sqrt(2 * a))  # tan(phi / 4) / |u|
         factor = 8 * series(s2 * inv * inv, _ATAN_F32) * inv
         return u * torch.copysign(factor, q[0])
     r = sqrt(s2 + w * w)
