@@ -292,7 +292,9 @@ struct Tile {
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
   std::vector<T> size, force, moment, stage;  // per step; per link row
   std::vector<T> box_row;
-  std::vector<T> clock_row;  // dt, act, sin, cos of each robot repeated along a row, [4][Z][nb]
+  // dt, act, sin, cos, dt / m and dt / I of each robot repeated along a row, [6][Z][nb]
+  static constexpr int64_t kClock = 6;
+  std::vector<T> clock_row;
   std::vector<int32_t> nf, ns, count, near;  // collision: the near list's cells
   std::vector<T> nk, nc;                     // and its pairs' stiffness and damping
   // Each robot's near list is kept in order of slack: the pair's distance when the list
@@ -362,7 +364,7 @@ struct Tile {
     for (int64_t i = 0; i < d.X; ++i)
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
-    clock_row.resize(4 * d.Z * nb); box_row.resize(6 * d.Z * nb);
+    clock_row.resize(kClock * d.Z * nb); box_row.resize(6 * d.Z * nb);
     if (a.neural) {
       auto load64 = [&](std::vector<double>& dst, const double* src, int64_t rows) {
         dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, real, nb);
@@ -818,13 +820,15 @@ struct Tile {
   void voxels() {
     const int64_t CN = C * nb;
     const T spin_decay = a.spin_decay;
-    const T m = a.m, inertia = a.inertia, halfL = (T)(0.5 * (double)a.L),
+    const T m = a.m, halfL = (T)(0.5 * (double)a.L),
             halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
     const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
-    const T* __restrict hr = clock_row.data();
-    // Along a row, element r = k nb + b: hr[r] is robot b's step, lo/hi[c][r] the box
-    // bounds of the row's voxels at lane b (reduced over k after the loop).
+    // Along a row, element r = k nb + b: hr[r] is robot b's step (hm[r], hI[r] that over m
+    // and over I), lo/hi[c][r] the box bounds of the row's voxels at lane b (reduced over
+    // k after the loop).
     const int64_t RL = a.d.Z * nb;
+    const T* __restrict hr = clock_row.data();
+    const T *__restrict hm = hr + 4 * RL, *__restrict hI = hr + 5 * RL;
     T* __restrict lo = box_row.data();
     T* __restrict hi = lo + 3 * RL;
     if (COLL) {
@@ -866,7 +870,7 @@ struct Tile {
             const bool stat_now = held | stops;
             fx = stat_now ? (T)0 : fx - kin * vx;
             fy = stat_now ? (T)0 : fy - kin * vy;
-            const T ax = sdt / m;
+            const T ax = mv[e] * hm[e];  // dt movable / m: movable is 0 or 1
             vx = (stat_now ? (T)0 : vx) + ax * fx;
             vy = (stat_now ? (T)0 : vy) + ax * fy;
             vz = vz + ax * fz;
@@ -886,7 +890,7 @@ struct Tile {
                               ? mu_d * normal / (speed > tiny ? speed : tiny) : (T)0;
             const T frx = -kin * vx, fry = -kin * vy;
             fx = fx + frx; fy = fy + fry;
-            const T ax = sdt / m;
+            const T ax = mv[e] * hm[e];  // dt movable / m: movable is 0 or 1
             vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
             const T work = (frx * vx + fry * vy) * sdt;
             const bool stops = halfm * (vx * vx + vy * vy) + work <= (T)0;
@@ -895,7 +899,7 @@ struct Tile {
             vy = stat_now ? (T)0 : vy;
             st[e] = stat_now;
           } else {
-            const T ax = sdt / m;
+            const T ax = mv[e] * hm[e];  // dt movable / m: movable is 0 or 1
             vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
           }
           v0[e] = vx; v1[e] = vy; v2[e] = vz;
@@ -941,7 +945,7 @@ struct Tile {
 #pragma GCC ivdep
       for (int64_t e = 0; e < RL; ++e) {
         if (VX1) {  // w <- (w + M dt / I)(1 - 10 c dt / I); q <- q + (dt/2)(0, w) q
-          const T rate = (hr[e] * mv[e]) / inertia;
+          const T rate = mv[e] * hI[e];  // (dt movable) / I, bit for bit
           const T decay = (T)1 - spin_decay * (gr[e] * hr[e]);
           const T nx = (w0[e] + rate * m0[e]) * decay;
           const T ny = (w1[e] + rate * m1[e]) * decay;
@@ -955,7 +959,7 @@ struct Tile {
           ty[e] = by + (((T)0 * by + bw * hy) + (hz * bx - hx * bz));
           tz[e] = bz + (((T)0 * bz + bw * hz) + (hx * by - hy * bx));
         } else {
-          const T rate = (hr[e] * mv[e]) / inertia;
+          const T rate = mv[e] * hI[e];  // (dt movable) / I, bit for bit
           const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
           const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
           const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
@@ -1001,7 +1005,8 @@ struct Tile {
       T* clk = clock_row.data();  // row k = 0 from the clock, then copied along the row
       for (int64_t b = 0; b < nb; ++b) {
         T &dt = clk[b], &act = clk[RL + b], &sn = clk[2 * RL + b], &cs = clk[3 * RL + b];
-        if (b >= real) { dt = act = sn = cs = (T)0; continue; }
+        T &dt_m = clk[4 * RL + b], &dt_i = clk[5 * RL + b];
+        if (b >= real) { dt = act = sn = cs = dt_m = dt_i = (T)0; continue; }
         const int64_t g = b0 + b;
         robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sn,
                     cs, act, dt);
@@ -1010,8 +1015,9 @@ struct Tile {
           robot_clock(step - 1, a.dt64[g], a.freq[g], a.settle, a.end_steps[g],
                       a.frozen[g] != 0, sn, cs, act, unused);
         }
+        dt_m = dt / a.m; dt_i = dt / a.inertia;  // once a robot, not once a voxel
       }
-      for (int64_t f = 0; f < 4; ++f)
+      for (int64_t f = 0; f < kClock; ++f)
         for (int64_t k = 1; k < d.Z; ++k)
           std::memcpy(clk + f * RL + k * nb, clk + f * RL, sizeof(T) * nb);
       // the voxels' rest sizes (the padding cells keep 1 and are never read)
