@@ -113,9 +113,15 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
              int64_t lanes) {
   for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * lanes, sizeof(T) * real);
 }
-// Robots per SIMD vector: 64-byte vectors (AVX-512).
+// Robots per SIMD vector: 64-byte vectors with AVX-512, 32-byte ones otherwise. A tile
+// pads its robots to whole vectors, so on AVX2 a tile whose running robots have dropped
+// to 8 or fewer (the end of a batch) computes 8 lanes, not 16.
 template <typename T>
+#ifdef __AVX512F__
 constexpr int64_t kVector = 64 / sizeof(T);
+#else
+constexpr int64_t kVector = 32 / sizeof(T);
+#endif
 
 // The series the eager path uses (quaternion.py), coefficients of z^0, z^1, ... as Python
 // floats (doubles), each cast to T as torch casts a scalar: atan(t)/t in z = t^2 to t^20
