@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import pytest
 import torch
@@ -258,7 +259,9 @@ def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch
     native.library.cache_clear()
     try:
         native.stage_seconds()  # reset the timers
+        start = time.perf_counter()
         timed = ts.simulate(bots, cfg)
+        wall = time.perf_counter() - start
         stages = native.stage_seconds()
     finally:
         monkeypatch.delenv(native.PROFILE_ENV)
@@ -266,7 +269,7 @@ def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch
     assert torch.equal(timed.fitness, plain.fitness)
     assert list(stages) == list(native.STAGES)
     assert all(t > 0 for t in stages.values()), stages  # self-collision stages included
-    # the link rows are the largest stage under either preset (VX1's ~100 near pairs a
-    # robot cost little since contacts check only the pairs that can touch)
-    assert stages["links"] == max(stages.values()), stages
+    # the stages are disjoint spans of the kernel's threads (no shares asserted: which
+    # stage is largest depends on the machine and its load)
+    assert sum(stages.values()) <= wall * torch.get_num_threads() * 1.001, (stages, wall)
     assert native.stage_seconds() is None  # the plain build has no timers
