@@ -39,6 +39,9 @@ from torchsoft.telemetry.voxels import (
     simulate_gaits,
 )
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # simulate.py beside this script
+from simulate import code_note  # noqa: E402
+
 
 def parse(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -143,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                       "equal": fitness == recorded, "recording": str(out)}, allow_nan=False))
     if fitness != recorded:
         print(f"error: replayed fitness {fitness!r} != recorded {recorded!r}", file=sys.stderr)
+        if (note := code_note(meta, sim, "replay")) is not None:
+            print(note, file=sys.stderr)
         return 1
     hold_web_viewer()
     return 0

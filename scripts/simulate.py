@@ -18,6 +18,7 @@ import sys
 
 import torchsoft as ts
 from torchsoft.physics.config import recorded_settings
+from torchsoft.physics.model import physics_code
 
 FIELDS = {f.name: f for f in dataclasses.fields(ts.SimConfig)}
 
@@ -69,6 +70,18 @@ def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str
     return line
 
 
+def code_note(metadata: dict, cfg: ts.SimConfig, script: str = "simulate") -> str | None:
+    """A line for when the file was evaluated by other physics code than this version's
+    (its ``physics_code`` differs), else None."""
+    recorded = metadata.get("physics_code")
+    if not isinstance(recorded, str) or recorded == physics_code(cfg):
+        return None
+    return (f"{script}: note: the file was evaluated by physics code {recorded}, this is "
+            f"{physics_code(cfg)}; the same physics may round differently, and a chaotic "
+            "gait's fitness can then move by a percent or more (the torchsoft version that "
+            "wrote the file replays it bit for bit)")
+
+
 def recorded_fitness(metadata: dict, batch: int) -> list[float | None] | None:
     """[B] the fitness the file records for its robots, if it records one per robot."""
     f = metadata.get("fitness")
@@ -93,6 +106,8 @@ def main(argv: list[str]) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(describe(cfg, stored, overrides, unknown), file=sys.stderr)
+    if (note := code_note(metadata, cfg)) is not None:
+        print(note, file=sys.stderr)
     recorded = recorded_fitness(metadata, robots.batch_size)
     for i in range(robots.batch_size):
         fit = float(res.fitness[i])

@@ -263,3 +263,31 @@ def test_sigkilled_script_relaunched_with_the_same_run_dir_equals_uninterrupted(
     assert kills >= 1
     assert history(killed) == history(reference)
     assert _champions(killed) == _champions(reference)
+
+
+def test_run_json_champions_and_checkpoints_record_the_physics_code(tmp_path, settings, toy):
+    import torchsoft as ts
+    from torchsoft.physics.model import physics_code
+
+    run_evolution(settings(generations=2, checkpoint_every=1), tmp_path, evaluate=toy)
+    code = physics_code(ts.SimConfig())
+    assert code.startswith("beam:") and len(code) == len("beam:") + 12
+    assert json.loads((tmp_path / "run.json").read_text())["physics_code"] == code
+    assert load_checkpoint(tmp_path)["physics_code"] == code
+    for path in (tmp_path / "champions").iterdir():
+        assert ts.load_robots_with_metadata(path)[1]["physics_code"] == code, path.name
+
+
+def test_resuming_on_other_physics_code_warns_and_names_both(tmp_path, settings, toy, caplog):
+    from torchsoft.evolution.checkpoint import save_checkpoint
+
+    run_evolution(settings(generations=2), tmp_path, evaluate=toy)
+    ckpt = load_checkpoint(tmp_path)
+    save_checkpoint(tmp_path, {**{k: v for k, v in ckpt.items()
+                                  if k not in ("format", "version")},
+                               "physics_code": "beam:000000000000"})
+    with caplog.at_level("WARNING", logger="torchsoft.evolution.run"):
+        run_evolution(settings(generations=3), tmp_path, evaluate=toy)
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("beam:000000000000" in m and "round differently" in m for m in warned), warned
+    assert load_checkpoint(tmp_path)["physics_code"] != "beam:000000000000"  # this code's now

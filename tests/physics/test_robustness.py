@@ -293,3 +293,34 @@ def test_simulate_script_reports_bad_input_without_a_traceback(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path),
                           "dt_fraction=-1"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 2 and "dt_fraction:" in out.stderr
+
+
+def test_simulate_script_says_when_the_file_was_evaluated_by_other_physics_code(tmp_path):
+    from torchsoft.physics.model import physics_code
+
+    bots = random_robots(1, (3, 3, 3), seed=2)
+    cfg = ts.SimConfig(settle_time=0.05, cycles=1.0)
+    sim = dataclasses.asdict(cfg)
+
+    def note_for(code):
+        path = ts.save_robots(tmp_path / "c.npz", bots,
+                              metadata={"sim": sim, "physics_code": code})
+        out = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), str(path)],
+                             capture_output=True, text=True, check=True, cwd=ROOT)
+        return out.stderr
+
+    assert "physics code" not in note_for(physics_code(cfg))
+    note = note_for("beam:000000000000")
+    assert "evaluated by physics code beam:000000000000, this is " + physics_code(cfg) in note
+
+
+def test_the_physics_code_follows_the_kernel_source_and_its_headers(tmp_path):
+    from torchsoft.physics import cpu_kernel
+
+    (tmp_path / "part.h").write_text("int f();\n")
+    source = tmp_path / "k.cpp"
+    source.write_text('#include "part.h"\nint g() { return f(); }\n')
+    before = cpu_kernel.source_digest(source)
+    assert before == cpu_kernel.source_digest(source) and len(before) == 12
+    (tmp_path / "part.h").write_text("int f(int);\n")
+    assert cpu_kernel.source_digest(source) != before

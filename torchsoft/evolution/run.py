@@ -52,6 +52,7 @@ from torchsoft.evolution.stops import DeadGenerations, Interrupted
 from torchsoft.evolution.streams import TrialStreams
 from torchsoft.genome import GenomeConfig
 from torchsoft.physics.config import recorded_settings
+from torchsoft.physics.model import physics_code
 from torchsoft.telemetry import HistoryWriter, Progress, RecordingSettings, TrialRecordings
 
 log = logging.getLogger(__name__)
@@ -200,7 +201,7 @@ def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, names,
                       "morph_id": int(pop.morph[t, j]), "fitness": float(pop.fitness[t, j]),
                       "age": int(pop.age()[t, j]), "protection": rules.protections[t],
                       "threshold": rules.thresholds[t], "resolution": rules.resolution,
-                      "sim": sim_fields},
+                      "sim": sim_fields, "physics_code": physics_code(sim)},
         )
 
 
@@ -268,6 +269,7 @@ def run_evolution(
     run_dir = Path(run_dir)
     identity = _identity(s, rules, sim)
     ckpt = _resumable(s, identity, run_dir)  # refused before anything is written
+    code = physics_code(sim)
     evaluate = evaluate or simulate_evaluator(sim)
     run_dir.mkdir(parents=True, exist_ok=True)
     seeds = tuple(seed for _ in s.treatments for seed in range(s.seed, s.seed + s.trials))
@@ -287,7 +289,7 @@ def run_evolution(
         "resolution": s.resolution,
         "seeds": list(seeds), "seed": s.seed, "trials": s.trials, "generations": s.generations,
         "population": s.population, "device": s.device, "model": sim.model,
-        "sim": identity["sim"],
+        "physics_code": code, "sim": identity["sim"],
         "genome": identity["genome"],
     })
 
@@ -336,6 +338,11 @@ def run_evolution(
         median_curve = list(ckpt["median"].numpy())
         resumed_from = pop.generation
         log.info("resuming from generation %d (the checkpoint in %s)", resumed_from, run_dir)
+        if ckpt.get("physics_code", code) != code:
+            log.warning("the checkpoint was made by physics code %s, this is %s: the same "
+                        "model may round differently, so the resumed run will not be the "
+                        "one an uninterrupted run on either code gives", ckpt["physics_code"],
+                        code)
     else:
         history.resume(0)
         pop, record = initial_population(streams, rules, evaluate)
@@ -351,6 +358,7 @@ def run_evolution(
         parts = history.commit()
         save_checkpoint(run_dir, {
             "identity": json.dumps(identity, default=list), "generation": pop.generation,
+            "physics_code": code,
             "population": pop.state_dict(), "streams": streams.state_dict(),
             "history_parts": parts,
             "best": torch.from_numpy(np.stack(best_curve)),

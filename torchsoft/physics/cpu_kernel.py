@@ -65,6 +65,14 @@ def _source_bytes(source: Path) -> bytes:
     return text + b"".join(_source_bytes(h) for h in headers)
 
 
+def source_digest(source: Path) -> str:
+    """12 hex digits of ``source`` with its local headers. Two torchsoft versions whose
+    kernel has the same digest compute the same numbers on any CPU (the flags allow no FMA
+    contraction and no fast-math, and the kernels call no libm); a different digest may
+    round differently."""
+    return hashlib.sha256(_source_bytes(source)).hexdigest()[:12]
+
+
 @functools.lru_cache(maxsize=8)
 def build(source: Path, defines: tuple[str, ...] = ()) -> ctypes.CDLL | None:
     """The compiled ``source`` (with ``-D`` for each of ``defines``), or None when no C++

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
+from torchsoft.physics import cpu_kernel
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
@@ -55,6 +56,17 @@ def build_model(robots: Robots, cfg: SimConfig) -> Model:
     from torchsoft.physics.lattice.model import LatticeModel
 
     return LatticeModel.build(robots, cfg)
+
+
+def physics_code(cfg: SimConfig) -> str:
+    """Which code evaluates ``cfg`` on the CPU: the model and its kernel's source digest,
+    e.g. 'beam:3f2a9c01d4e7' (the eager path mirrors the kernel bit for bit). Champions
+    record it, so a replay that differs can say whether the code changed."""
+    if cfg.model == "beam":
+        from torchsoft.physics.beam import native
+    else:
+        from torchsoft.physics.lattice import native
+    return f"{cfg.model}:{cpu_kernel.source_digest(native.SOURCE)}"
 
 
 def evaluation_steps(robots: Robots, cfg: SimConfig) -> Tensor:
