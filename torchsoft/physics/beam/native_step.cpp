@@ -354,7 +354,7 @@ struct Tile {
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
     load(mov, a.movable, C);
     size.assign(C * nb, (T)1); force.resize(3 * C * nb); moment.resize(3 * C * nb);
-    stage.assign(18 * d.Z * nb, (T)0);
+    stage.assign(17 * d.Z * nb, (T)0);  // links_row's 17 fields (the voxels' turns use 4)
     for (int dd = 0; dd < 3; ++dd)
       for (int64_t i = 0; i < d.X; ++i)
         for (int64_t j = 0; j < d.Y; ++j) {
@@ -703,7 +703,7 @@ struct Tile {
     const int64_t RS = a.d.Z * nb;  // one field of `stage`, [field][Z][nb]
     T *__restrict al_ = stage.data(), *__restrict p2_ = al_ + 3 * RS,
       *__restrict wq_ = p2_ + 4 * RS, *__restrict len_ = wq_ + 4 * RS,
-      *__restrict t1_ = len_ + RS, *__restrict t2_ = t1_ + 3 * RS;
+      *__restrict t1_ = len_ + RS, *__restrict t2_ = t1_ + 2 * RS;  // t1: y, z
     T *__restrict F = force.data(), *__restrict M = moment.data();
     const T tiny = (T)1e-30, halfL = (T)(0.5 * (double)a.L);
     const T area = a.area, ca2 = a.a2, cb2 = a.b2, cb3 = a.b3, sq_a1 = a.sq_a1, sq_a2 = a.sq_a2,
@@ -748,7 +748,7 @@ struct Tile {
     for (int64_t o = 0; o < n; ++o) {
       const V3<T> t1 = rotvec<T, true>(Q4<T>{al_[o], (T)0, al_[RS + o], al_[2 * RS + o]}, tiny);
       const V3<T> t2 = rotvec(Q4<T>{p2_[o], p2_[RS + o], p2_[2 * RS + o], p2_[3 * RS + o]}, tiny);
-      t1_[RS + o] = t1.y; t1_[2 * RS + o] = t1.z;
+      t1_[o] = t1.y; t1_[RS + o] = t1.z;
       t2_[o] = t2.x; t2_[RS + o] = t2.y; t2_[2 * RS + o] = t2.z;
     }
     // 3. the beam's forces and moments with damping, rotated back to the world
@@ -757,7 +757,7 @@ struct Tile {
       const int64_t e = e0 + o, ia = a0 + e, ib = b0_ + e;
       // t1 turns about the chord's normal only (its x, like its history's, is zero: the
       // terms with it are left out, equal but for the sign of a zero)
-      const V3<T> t1{(T)0, t1_[RS + o], t1_[2 * RS + o]};
+      const V3<T> t1{(T)0, t1_[o], t1_[RS + o]};
       const V3<T> t2{t2_[o], t2_[RS + o], t2_[2 * RS + o]};
       const T len = len_[o];
       const T rest = halfL * (S[ia] + S[ib]);
