@@ -72,11 +72,13 @@ def test_parallel_runs_each_item_on_the_pool():
 def test_parallel_waits_for_running_calls_before_raising():
     # Ctrl-C (or a failing call) must not return to the caller while a kernel still
     # writes into its tensors: the caller would free them under the kernel.
-    done = threading.Event()
+    started, done = threading.Event(), threading.Event()
 
     def call(kind):
-        if kind == "fail":
+        if kind == "fail":  # fails once the other call is surely running (not cancellable)
+            assert started.wait(5)
             raise KeyboardInterrupt
+        started.set()
         time.sleep(0.3)
         done.set()
 
