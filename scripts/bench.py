@@ -132,13 +132,21 @@ def main() -> None:
 
 
 def _cpu_name() -> str:
+    """The CPU's model name, with (on Linux x86) its family, model and widest vector
+    extension: VMs often report only "AMD EPYC", which covers CPUs twice apart in speed."""
     try:
+        info = {}
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            info.setdefault(key.strip(), value.strip())
     except OSError:
-        pass
-    return platform.processor()
+        return platform.processor()
+    name = info.get("model name") or platform.processor()
+    if "cpu family" in info and "model" in info:
+        flags = info.get("flags", "").split()
+        vector = next((v for v in ("avx512f", "avx2", "avx") if v in flags), "no AVX")
+        name += f" (family {info['cpu family']} model {info['model']}, {vector.upper()})"
+    return name
 
 
 def _cores() -> int:

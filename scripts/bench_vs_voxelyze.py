@@ -9,12 +9,13 @@ Each case is a batch of bodies: ``RxB`` random viable CPPN bodies of the evoluti
 initial population (scripts/bench.py's), ``leggedRxB`` random legged robots (sparse). For
 each, torchsoft runs the whole batch under both beam presets (``SimConfig()``, VX1-
 compatible, and ``SimConfig.voxelyze2()``), the paper's full evaluation (0.5 s settle + 20
-cycles), median of ``--repeats``; then, right after on the same machine, ``--workers``
-VX1 processes run the batch's first ``--vx1-robots`` bodies from the VXA files
-``ts.save_vxa`` writes (VX1's cost per body does not depend on the batch). The ratio is
-torchsoft's default preset against VX1, both in evaluations/s. Without ``--vx1`` (or when
-the binary is missing) only torchsoft's figures are printed. Build VX1 with
-``scripts/voxelyze/build_vx1.sh``.
+cycles), median of ``--repeats``. With VX1, each repeat of the default preset is followed
+at once by ``--workers`` VX1 processes on the batch's first ``--vx1-robots`` bodies, from
+the VXA files ``ts.save_vxa`` writes (VX1's cost per body does not depend on the batch):
+the two alternate, so a shared machine's drift reaches both alike. The ratio is the median
+of the repeats' ratios of torchsoft's default preset to VX1, both in evaluations/s.
+Without ``--vx1`` (or when the binary is missing) only torchsoft's figures are printed.
+Build VX1 with ``scripts/voxelyze/build_vx1.sh``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import os
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torchsoft.openmp  # noqa: F401  (before torch: idle OpenMP workers sleep)
@@ -57,16 +59,20 @@ def bodies(case: str) -> ts.Robots:
     return random_bodies(r, b)
 
 
-def time_torchsoft(robots: ts.Robots, cfg: ts.SimConfig, repeats: int) -> dict:
+def time_torchsoft(robots: ts.Robots, cfg: ts.SimConfig, repeats: int,
+                   between: Callable[[], None] | None = None) -> dict:
+    """The batch's evaluations/s (median of ``repeats``), calling ``between`` after each."""
     ts.simulate(robots[:1], cfg.replace(cycles=0.1))  # warm-up (kernel build)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         res = ts.simulate(robots, cfg)
         times.append(time.perf_counter() - t0)
+        if between is not None:
+            between()
     wall = statistics.median(times)
     return {"evaluations_per_s": round(robots.batch_size / wall, 2),
-            "wall_s": [round(t, 2) for t in times], "dt_s": float(res.dt.double().mean()),
+            "wall_s": [round(t, 4) for t in times], "dt_s": float(res.dt.double().mean()),
             "diverged": int(res.diverged.sum())}
 
 
@@ -74,14 +80,24 @@ def run_case(case: str, args: argparse.Namespace) -> dict:
     robots = bodies(case)
     out = {"case": case, "B": robots.batch_size,
            "voxels_per_robot": round(float(robots.present.flatten(1).sum(1).double().mean()), 1)}
-    for name, preset in PRESETS.items():
-        out[name] = time_torchsoft(robots, preset(), args.repeats)
-    if args.vx1:
-        n = min(args.vx1_robots, robots.batch_size)
+    n = min(args.vx1_robots, robots.batch_size)
+    vx1_walls: list[float] = []
+
+    def vx1_binary() -> None:
         _, wall = run_reference("vx1", args.vx1, robots[:n], ts.SimConfig(), args.workers)
+        vx1_walls.append(wall)
+
+    for name, preset in PRESETS.items():
+        between = vx1_binary if args.vx1 and name == "vx1" else None
+        out[name] = time_torchsoft(robots, preset(), args.repeats, between)
+    if args.vx1:
+        ratios = [(robots.batch_size / ours) / (n / theirs)
+                  for ours, theirs in zip(out["vx1"]["wall_s"], vx1_walls, strict=True)]
         out["vx1_binary"] = {"robots": n, "processes": args.workers,
-                             "evaluations_per_s": round(n / wall, 2)}
-        out["ratio_vs_vx1"] = round(out["vx1"]["evaluations_per_s"] / (n / wall), 2)
+                             "evaluations_per_s": round(n / statistics.median(vx1_walls), 2),
+                             "wall_s": [round(t, 4) for t in vx1_walls]}
+        out["ratio_vs_vx1"] = round(statistics.median(ratios), 2)
+        out["ratios_vs_vx1"] = [round(r, 2) for r in ratios]
     return out
 
 

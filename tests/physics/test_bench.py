@@ -45,3 +45,24 @@ def test_profile_beam_prints_every_stage_and_shares_of_the_wall_time(voxelyze):
         assert share["volume"] < 0.01
     assert sum(share.values()) == pytest.approx(1.0, abs=0.02)  # one thread: stages + rest
     assert share["links"] > 0 and case["stage_ns_per_robot_step"]["links"] > 0
+
+
+def test_the_cpu_is_named_with_its_family_model_and_vector_width(monkeypatch):
+    sys.path.insert(0, str(SCRIPT.parent))
+    import bench
+
+    cpuinfo = ("processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 23\nmodel\t\t: 1\n"
+               "model name\t: AMD EPYC\nflags\t\t: fpu sse avx avx2 fma\n\n"
+               "processor\t: 1\ncpu family\t: 23\nmodel\t\t: 1\nmodel name\t: AMD EPYC\n")
+
+    class FakePath:
+        def __init__(self, _):
+            pass
+
+        def read_text(self):
+            return cpuinfo
+
+    monkeypatch.setattr(bench, "Path", FakePath)
+    assert bench._cpu_name() == "AMD EPYC (family 23 model 1, AVX2)"
+    cpuinfo = cpuinfo.replace("avx2 fma", "avx2 avx512f fma")
+    assert bench._cpu_name() == "AMD EPYC (family 23 model 1, AVX512F)"

@@ -42,9 +42,14 @@ def test_a_bad_case_is_an_error_naming_the_field():
 
 @pytest.mark.skipif(not VX1, reason="set TORCHSOFT_VX1 to the paper-era voxelyze binary")
 def test_with_vx1_it_times_the_same_bodies_and_gives_the_ratio():
-    proc = run("--vx1", VX1, "--cases", "5x4", "--vx1-robots", "2", "--repeats", "1")
+    proc = run("--vx1", VX1, "--cases", "5x4", "--vx1-robots", "2", "--repeats", "3")
     assert proc.returncode == 0, proc.stderr
     case = json.loads(proc.stdout)["cases"][0]
     assert case["vx1_binary"]["robots"] == 2
-    expected = case["vx1"]["evaluations_per_s"] / case["vx1_binary"]["evaluations_per_s"]
-    assert abs(case["ratio_vs_vx1"] - expected) < 0.01 * expected + 0.01
+    # VX1 ran once after each of the default preset's repeats; the ratio is the repeats'
+    # median, each repeat's torchsoft evaluations/s over the VX1 run beside it
+    ours, theirs = case["vx1"]["wall_s"], case["vx1_binary"]["wall_s"]
+    assert len(ours) == len(theirs) == len(case["ratios_vs_vx1"]) == 3
+    for ratio, a, b in zip(case["ratios_vs_vx1"], ours, theirs, strict=True):
+        assert abs(ratio - (4 / a) / (2 / b)) < 0.01 * ratio + 0.01
+    assert case["ratio_vs_vx1"] == sorted(case["ratios_vs_vx1"])[1]
