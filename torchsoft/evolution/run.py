@@ -390,6 +390,14 @@ def run_evolution(
             recordings.finish(pop.generation, lambda: champions(pop, rules))
         history.merge()
     except KeyboardInterrupt as err:
+        # Ctrl-C may land between a checkpoint's atomic write and last_checkpoint's update:
+        # the file on disk is the truth
+        try:
+            on_disk = load_checkpoint(run_dir)
+        except (ValueError, OSError):
+            on_disk = None
+        if on_disk is not None:
+            last_checkpoint = int(on_disk["generation"])
         raise Interrupted(pop.generation, last_checkpoint) from err
     finally:
         history.close()
