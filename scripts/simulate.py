@@ -73,11 +73,11 @@ def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str
 def code_note(metadata: dict, cfg: ts.SimConfig, script: str = "simulate") -> str | None:
     """A line for when the file was evaluated by other physics code than this version's
     (its ``physics_code`` differs), else None."""
-    recorded = metadata.get("physics_code")
-    if not isinstance(recorded, str) or recorded == physics_code(cfg):
+    recorded, current = metadata.get("physics_code"), physics_code(cfg)
+    if not isinstance(recorded, str) or recorded == current:
         return None
     return (f"{script}: note: the file was evaluated by physics code {recorded}, this is "
-            f"{physics_code(cfg)}; the same physics may round differently, and a chaotic "
+            f"{current}; the same physics may round differently, and a chaotic "
             "gait's fitness can then move by a percent or more (the torchsoft version that "
             "wrote the file replays it bit for bit)")
 

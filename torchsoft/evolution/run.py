@@ -188,8 +188,9 @@ def trial_names(s: EvolveSettings) -> tuple[str, ...]:
 
 
 def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, names,
-                   sim: ts.SimConfig, tag: str) -> None:
-    """Each trial's fittest robot as ``champions/<name>-<tag>.npz`` (ts.save_robots)."""
+                   sim: ts.SimConfig, code: str, tag: str) -> None:
+    """Each trial's fittest robot as ``champions/<name>-<tag>.npz`` (ts.save_robots), with
+    the settings ``sim`` and the physics code ``code`` it was evaluated with."""
     best = pop.best()  # [T]
     robots = champions(pop, rules)
     sim_fields = {k: v for k, v in dataclasses.asdict(sim).items()}
@@ -201,7 +202,7 @@ def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, names,
                       "morph_id": int(pop.morph[t, j]), "fitness": float(pop.fitness[t, j]),
                       "age": int(pop.age()[t, j]), "protection": rules.protections[t],
                       "threshold": rules.thresholds[t], "resolution": rules.resolution,
-                      "sim": sim_fields, "physics_code": physics_code(sim)},
+                      "sim": sim_fields, "physics_code": code},
         )
 
 
@@ -369,7 +370,7 @@ def run_evolution(
     last_checkpoint = pop.generation if ckpt is not None else -1
     try:
         if ckpt is None:
-            save_champions(pop, rules, run_dir, seeds, names, sim, "gen-000000")
+            save_champions(pop, rules, run_dir, seeds, names, sim, code, "gen-000000")
         while pop.generation < s.generations:
             pop, record = generation_step(pop, streams, rules, evaluate)
             account(record, pop)
@@ -379,13 +380,14 @@ def run_evolution(
             progress.update(pop.generation, float(np.nanmax(b)) if np.isfinite(b).any()
                             else float("nan"), record.evaluations)
             if pop.generation % champion_every == 0:
-                save_champions(pop, rules, run_dir, seeds, names, sim, f"gen-{pop.generation:06d}")
+                save_champions(pop, rules, run_dir, seeds, names, sim, code,
+                               f"gen-{pop.generation:06d}")
             if pop.generation % s.checkpoint_every == 0:
                 checkpoint()
                 last_checkpoint = pop.generation
         if last_checkpoint != pop.generation:
             checkpoint()
-        save_champions(pop, rules, run_dir, seeds, names, sim, "final")
+        save_champions(pop, rules, run_dir, seeds, names, sim, code, "final")
         if recordings is not None:
             recordings.finish(pop.generation, lambda: champions(pop, rules))
         history.merge()
