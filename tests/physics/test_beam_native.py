@@ -138,6 +138,9 @@ def test_a_robot_is_bit_identical_alone_and_in_a_large_batch(preset):
     cfg = PRESETS[preset](model="beam", settle_time=0.02, cycles=0.3)
     for dtype in ("float32", "float64"):
         together = ts.simulate(crowd, cfg.replace(dtype=dtype, backend="native"))
+        # 13 robots: a tile of 13 lanes, whole vectors and a remainder
+        few = ts.simulate(crowd[28:41], cfg.replace(dtype=dtype, backend="native"))
+        assert torch.equal(few.fitness, together.fitness[28:41])
         for b in (0, 41, 69):
             alone = ts.simulate(crowd[b], cfg.replace(dtype=dtype, backend="native"))
             assert torch.equal(alone.fitness, together.fitness[b:b + 1])

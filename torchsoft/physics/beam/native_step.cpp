@@ -96,9 +96,9 @@ struct Args {
   double half_m, half_i;   // m / 2, I / 2 in float64, for that energy
 };
 
-// A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot that
-// fill the last SIMD vector (they are frozen and never written back), so that every vector
-// loop runs whole vectors with no scalar tail.
+// A tile's rows hold `lanes` robots: its `real` ones and, in a tile of fewer robots than a
+// SIMD vector holds, copies of its first robot that fill the vector (they are frozen and
+// never written back).
 template <typename T>
 void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
             int64_t lanes) {
@@ -114,8 +114,13 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
   for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * lanes, sizeof(T) * real);
 }
 // Robots per SIMD vector: 64-byte vectors with AVX-512, 32-byte ones otherwise. A tile
-// pads its robots to whole vectors, so on AVX2 a tile whose running robots have dropped
-// to 8 or fewer (the end of a batch) computes 8 lanes, not 16.
+// has at least one vector's lanes, and otherwise exactly its robots: a row of n links of a
+// 13-robot tile is 13 n elements, whole vectors and a remainder that the compiler's
+// epilogue computes with the same IEEE operations lane by lane (no FMA contraction), so a
+// robot's result does not depend on its tile. Padding to whole vectors instead (16 lanes
+// for 13 robots) cost 16% more link time at R = 10, B = 25 on two threads (tiles of 13 and
+// 12). A tile needs a whole vector's lanes for the link rows' order of additions
+// (links_row).
 template <typename T>
 #ifdef __AVX512F__
 constexpr int64_t kVector = 64 / sizeof(T);
@@ -291,10 +296,13 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
 template <typename T>
 struct Tile {
   const Args<T>& a;
-  int64_t b0, real, nb, C, NL, P;  // nb: lanes, `real` robots padded to whole vectors
+  int64_t b0, real, nb, C, NL, P;  // nb: lanes, the `real` robots or one vector's
   int64_t cap = 0;                   // slots held per lane by the near-list arrays
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
-  std::vector<uint8_t> stat, present;
+  std::vector<uint8_t> present;
+  // the floor's static flags and the voxels' presence as 0 or 1 in T: the vector loops
+  // then mix no byte lanes with float lanes
+  std::vector<T> stat, filled;
   std::vector<T> lE, lsE, damp, gc, gcr, fk, fc, amp, sph, cph, mov;  // fields
   std::vector<T> size, force, moment, stage;  // per step; per link row
   std::vector<T> box_row;
@@ -319,6 +327,7 @@ struct Tile {
   struct NearPair { T slack; int32_t p, i, j; T k, c; };
   std::vector<NearPair> fresh;  // one robot's near list while rebuild_near sorts it
   std::vector<std::vector<FarPair>> far;
+  std::vector<FarPair> far_all;  // rebuild_near's room for every candidate of a robot
   std::vector<T> xref, xnear, margin2, box, far_box;  // boxes: [lo|hi][3][nb], bound_box
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
   static constexpr int64_t kChunk = 4096;
@@ -338,7 +347,7 @@ struct Tile {
   neural::Nets nets;  // the closed-loop controller's networks (a.neural)
 
   Tile(const Args<T>& args, int64_t b0_, int64_t real_)
-      : a(args), b0(b0_), real(real_), nb((real_ + kVector<T> - 1) / kVector<T> * kVector<T>) {
+      : a(args), b0(b0_), real(real_), nb(real_ > kVector<T> ? real_ : kVector<T>) {
     const Dims& d = a.d;
     C = d.cells(); NL = d.links(); P = d.P;
     const int64_t B = d.B;
@@ -347,8 +356,16 @@ struct Tile {
     };
     load(x, a.x, 3 * C); load(v, a.v, 3 * C); load(q, a.q, 4 * C); load(w, a.w, 3 * C);
     load(ext, a.ext, 3 * NL); load(ra, a.rot_a, 9 * NL); load(rb, a.rot_b, 9 * NL);
-    stat.resize(C * nb); gather(a.stat, stat.data(), C, B, b0, real, nb);
     present.resize(C * nb); gather(a.present, present.data(), C, B, b0, real, nb);
+    {
+      std::vector<uint8_t> st8(C * nb);
+      gather(a.stat, st8.data(), C, B, b0, real, nb);
+      stat.resize(C * nb); filled.resize(C * nb);
+      for (int64_t r = 0; r < C * nb; ++r) {
+        stat[r] = st8[r] != 0 ? (T)1 : (T)0;
+        filled[r] = present[r] != 0 ? (T)1 : (T)0;
+      }
+    }
     load(lE, a.link_E, 3 * NL); load(lsE, a.link_sE, 3 * NL);
     load(damp, a.damp, C); load(gc, a.gc, C); load(gcr, a.gcr, C); load(fk, a.fk, C);
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
@@ -408,7 +425,11 @@ struct Tile {
     const int64_t B = a.d.B;
     scatter(x.data(), a.x, 3 * C, B, b0, real, nb); scatter(v.data(), a.v, 3 * C, B, b0, real, nb);
     scatter(q.data(), a.q, 4 * C, B, b0, real, nb); scatter(w.data(), a.w, 3 * C, B, b0, real, nb);
-    scatter(stat.data(), a.stat, C, B, b0, real, nb);
+    {
+      std::vector<uint8_t> st8(C * nb);
+      for (int64_t r = 0; r < C * nb; ++r) st8[r] = stat[r] != (T)0;
+      scatter(st8.data(), a.stat, C, B, b0, real, nb);
+    }
     scatter(ext.data(), a.ext, 3 * NL, B, b0, real, nb);
     scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
     if (a.vol) scatter(vs.data(), a.vs, 3 * C, B, b0, real, nb);
@@ -496,13 +517,13 @@ struct Tile {
       for (int64_t o = e_lo; o < e_hi; o += nb)
         for (int comp = 0; comp < 3; ++comp) {
           const T *X_ = X0 + comp * CN + o, *N_ = ref_x + comp * CN + o;
-          const uint8_t* pr = present.data() + o;
+          const T* pr = filled.data() + o;
           T *l = lo + comp * nb, *h = hi + comp * nb;
 #pragma omp simd
           for (int64_t b = 0; b < nb; ++b) {
             const T d = X_[b] - N_[b];
-            l[b] = (pr[b] != 0) & (d < l[b]) ? d : l[b];
-            h[b] = (pr[b] != 0) & (d > h[b]) ? d : h[b];
+            l[b] = (pr[b] != (T)0) & (d < l[b]) ? d : l[b];
+            h[b] = (pr[b] != (T)0) & (d > h[b]) ? d : h[b];
           }
         }
   }
@@ -570,18 +591,38 @@ struct Tile {
       };
       std::vector<FarPair>& fl = far[b];
       if (!far_ok[b] || !(diagonal2(far_box.data(), b) <= moved2)) {
-        fl.clear();
         const int64_t valid = a.cand_count[b0 + b];
+        if ((int64_t)far_all.size() < valid) far_all.resize(valid);
+        FarPair* __restrict kept = far_all.data();
+        int64_t n_kept = 0;
         uint8_t* __restrict fg = flag.data();
-        for (int64_t p0 = 0; p0 < valid; p0 += kChunk) {  // flags in a vector loop, then gather
-          const int64_t n_ = valid - p0 < kChunk ? valid - p0 : kChunk;
-          const int32_t *__restrict f0 = first + p0, *__restrict s0 = second + p0;
+        // The candidates come in runs that share their first voxel i (candidates() lists
+        // them in (i, j) order): per run, i's centre is loaded once and only the second
+        // voxels' are gathered; the flags come from a vector loop, and the pairs within
+        // the far radius are kept without a branch (14% of them at R = 10: a branch on
+        // each would mispredict often).
+        for (int64_t p0 = 0; p0 < valid;) {
+          const int32_t i = first[p0];
+          const int64_t p1 = std::upper_bound(first + p0, first + valid, i) - first;
+          const T xi = px_[i], yi = py_[i], zi = pz_[i];
+          for (int64_t c0 = p0; c0 < p1; c0 += kChunk) {
+            const int64_t n_ = p1 - c0 < kChunk ? p1 - c0 : kChunk;
+            const int32_t* __restrict s0 = second + c0;
 #pragma omp simd
-          for (int64_t p = 0; p < n_; ++p) fg[p] = dist2(f0[p], s0[p]) < far2;
-          for (int64_t p = 0; p < n_; ++p)
-            if (fg[p]) fl.push_back({(int32_t)(p0 + p), f0[p], s0[p], a.c_k[row + p0 + p],
-                                     a.c_c[row + p0 + p]});
+            for (int64_t p = 0; p < n_; ++p) {
+              const int32_t j = s0[p];
+              const T dx = px_[j] - xi, dy = py_[j] - yi, dz = pz_[j] - zi;
+              fg[p] = (dx * dx + dy * dy) + dz * dz < far2;
+            }
+            const T *__restrict ck = a.c_k + row + c0, *__restrict cc = a.c_c + row + c0;
+            for (int64_t p = 0; p < n_; ++p) {
+              kept[n_kept] = {(int32_t)(c0 + p), i, s0[p], ck[p], cc[p]};
+              n_kept += fg[p];
+            }
+          }
+          p0 = p1;
         }
+        fl.assign(kept, kept + n_kept);
         for (int64_t c = 0; c < C; ++c) {
           xref[c * nb + b] = px[c]; xref[CN + c * nb + b] = py[c]; xref[2 * CN + c * nb + b] = pz[c];
         }
@@ -685,11 +726,16 @@ struct Tile {
   }
 
   // One link axis over one row of Z links for all robots: forces, moments, history; then
-  // each link's two ends added onto its voxels. The row goes through three short vector
-  // loops (frame and chord; the two rotation vectors; forces) that pass their results
-  // through `stage`: written as one loop, a link's long chain of dependent sqrt, div and
-  // polynomial steps leaves the cores idle (it is latency-bound, not throughput-bound),
-  // while the iterations of a short loop overlap. The arithmetic is the same either way.
+  // each link's two ends added onto its voxels. The row goes through four short vector
+  // loops (the chord and its alignment; the frames; the two rotation vectors; forces)
+  // that pass their results through `stage`. A link's chains of dependent sqrt, div and
+  // polynomial steps are latency-bound: in a long loop body the instructions that wait on
+  // them fill the out-of-order scheduler and the next iteration cannot start (llvm-mca,
+  // znver3: the chord and frame loop took 110 cycles a vector where its throughput allows
+  // 31), while a short loop's iterations overlap. So the chord's sqrt-sqrt-div chain has a
+  // loop of its own, and the frames (qa al*, its conjugate times qb) are formed in the
+  // next, from the link-frame quaternions loaded again. The arithmetic is the same either
+  // way, bit for bit.
   template <int DAX, bool VOL, bool VX1>
   void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
     const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
@@ -718,14 +764,12 @@ struct Tile {
     const int64_t e0 = k_lo * nb, n = (k_hi - k_lo) * nb;
     // ivdep, not omp simd: GCC privatises the quaternion temporaries of an omp simd loop
     // into arrays and then gives up on the float version.
-    // 1. the chord in the a-end's link frame, its alignment with +x, and the frames:
-    //    al aligns the chord, wq = qa al* is the link frame's rotation back to the world
-    //    and p2 = wq* qb the b-end's rotation in it
+    // 1. the chord in the a-end's link frame, its length and al, the rotation that aligns
+    //    it with +x
 #pragma GCC ivdep
     for (int64_t o = 0; o < n; ++o) {
       const int64_t ia = a0 + e0 + o, ib = b0_ + e0 + o;
       const Q4<T> qa = link_frame<DAX>(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]});
-      const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
       const V3<T> dd = rotate_inverse(qa, V3<T>{X[ib] - X[ia], X[CN + ib] - X[CN + ia],
                                               X[2 * CN + ib] - X[2 * CN + ia]});
       T len2 = (dd.x * dd.x + dd.y * dd.y) + dd.z * dd.z;
@@ -736,14 +780,22 @@ struct Tile {
       T n2 = (aw * aw + ay * ay) + az * az;
       n2 = n2 > tiny ? n2 : tiny;
       const T ni = (T)1 / std::sqrt(n2);
-      const Q4<T> al{aw * ni, (T)0, ay * ni, az * ni};
-      const Q4<T> wq = mul_conj_x0(qa, al), p2 = mul(conj(wq), qb);
-      al_[o] = al.w; al_[RS + o] = al.y; al_[2 * RS + o] = al.z;
-      p2_[o] = p2.w; p2_[RS + o] = p2.x; p2_[2 * RS + o] = p2.y; p2_[3 * RS + o] = p2.z;
-      wq_[o] = wq.w; wq_[RS + o] = wq.x; wq_[2 * RS + o] = wq.y; wq_[3 * RS + o] = wq.z;
+      al_[o] = aw * ni; al_[RS + o] = ay * ni; al_[2 * RS + o] = az * ni;
       len_[o] = len;
     }
-    // 2. the ends' rotation vectors t1 (of al) and t2 (of p2)
+    // 2. the frames: wq = qa al* is the link frame's rotation back to the world and
+    //    p2 = wq* qb the b-end's rotation in it
+#pragma GCC ivdep
+    for (int64_t o = 0; o < n; ++o) {
+      const int64_t ia = a0 + e0 + o, ib = b0_ + e0 + o;
+      const Q4<T> qa = link_frame<DAX>(Q4<T>{Qd[ia], Qd[CN + ia], Qd[2 * CN + ia], Qd[3 * CN + ia]});
+      const Q4<T> qb = link_frame<DAX>(Q4<T>{Qd[ib], Qd[CN + ib], Qd[2 * CN + ib], Qd[3 * CN + ib]});
+      const Q4<T> al{al_[o], (T)0, al_[RS + o], al_[2 * RS + o]};
+      const Q4<T> wq = mul_conj_x0(qa, al), p2 = mul(conj(wq), qb);
+      p2_[o] = p2.w; p2_[RS + o] = p2.x; p2_[2 * RS + o] = p2.y; p2_[3 * RS + o] = p2.z;
+      wq_[o] = wq.w; wq_[RS + o] = wq.x; wq_[2 * RS + o] = wq.y; wq_[3 * RS + o] = wq.z;
+    }
+    // 3. the ends' rotation vectors t1 (of al) and t2 (of p2)
 #pragma GCC ivdep
     for (int64_t o = 0; o < n; ++o) {
       const V3<T> t1 = rotvec<T, true>(Q4<T>{al_[o], (T)0, al_[RS + o], al_[2 * RS + o]}, tiny);
@@ -751,7 +803,7 @@ struct Tile {
       t1_[o] = t1.y; t1_[RS + o] = t1.z;
       t2_[o] = t2.x; t2_[RS + o] = t2.y; t2_[2 * RS + o] = t2.z;
     }
-    // 3. the beam's forces and moments with damping, rotated back to the world
+    // 4. the beam's forces and moments with damping, rotated back to the world
 #pragma GCC ivdep
     for (int64_t o = 0; o < n; ++o) {
       const int64_t e = e0 + o, ia = a0 + e, ib = b0_ + e;
@@ -810,8 +862,8 @@ struct Tile {
       // The ends onto the voxels in the eager order (step.gather_links): link axes x, y,
       // z in turn, rows in grid order, each voxel getting its -axis link's b-end before its
       // own link's a-end. Along a z row the b-end of link k is the a-end of link k + 1, one
-      // whole SIMD vector later (nb is a multiple of the vector): the vector loop keeps
-      // that order.
+      // vector later or more (nb is at least a vector's lanes): the vector loop and its
+      // epilogue keep that order.
       F[ia] += Fa.x; F[CN + ia] += Fa.y; F[2 * CN + ia] += Fa.z;
       M[ia] += Ma.x; M[CN + ia] += Ma.y; M[2 * CN + ia] += Ma.z;
       F[ib] += Fb.x; F[CN + ib] += Fb.y; F[2 * CN + ib] += Fb.z;
@@ -850,8 +902,8 @@ struct Tile {
               *__restrict sz = size.data() + e_lo, *__restrict fkv = fk.data() + e_lo,
               *__restrict fcv = fc.data() + e_lo;
       const T* __restrict n0 = COLL ? xnear.data() + e_lo : x0;
-      uint8_t* __restrict st = stat.data() + e_lo;
-      const uint8_t* __restrict pr = present.data() + e_lo;
+      T* __restrict st = stat.data() + e_lo;
+      const T* __restrict pr = filled.data() + e_lo;
 #pragma omp simd
       for (int64_t e = 0; e < RL; ++e) {
           T fx = f0[e], fy = f1[e], fz = f2[e];
@@ -862,7 +914,7 @@ struct Tile {
           T vx = v0[e], vy = v1[e], vz = v2[e];
           if (FLOOR && VX1) {  // step.translate_vx1
             const T depth = halfL * sz[e] - x2[e];
-            const bool touching = (depth > (T)0) & (pr[e] != 0);
+            const bool touching = (depth > (T)0) & (pr[e] != (T)0);
             const T normal = fkv[e] * depth;
             fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
             const bool at_rest = (vx == (T)0) & (vy == (T)0);
@@ -880,15 +932,15 @@ struct Tile {
             vx = (stat_now ? (T)0 : vx) + ax * fx;
             vy = (stat_now ? (T)0 : vy) + ax * fy;
             vz = vz + ax * fz;
-            st[e] = stat_now;
+            st[e] = stat_now ? (T)1 : (T)0;
           } else if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
             const T depth = halfL * sz[e] - x2[e];
-            const bool touching = (depth >= (T)0) & (pr[e] != 0);
+            const bool touching = (depth >= (T)0) & (pr[e] != (T)0);
             const T normal = fkv[e] * depth;
             fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
             const T lim = mu_s * normal;
             const bool breaks = fx * fx + fy * fy > lim * lim;
-            const bool was_static = (st[e] != 0) & touching;
+            const bool was_static = (st[e] != (T)0) & touching;
             bool stat_now = was_static & !breaks;
             const bool sliding = touching & !was_static;
             const T speed = std::sqrt(vx * vx + vy * vy);
@@ -903,7 +955,7 @@ struct Tile {
             stat_now = touching & (stat_now | stops);
             vx = stat_now ? (T)0 : vx;
             vy = stat_now ? (T)0 : vy;
-            st[e] = stat_now;
+            st[e] = stat_now ? (T)1 : (T)0;
           } else {
             const T ax = mv[e] * hm[e];  // dt movable / m: movable is 0 or 1
             vx = vx + ax * fx; vy = vy + ax * fy; vz = vz + ax * fz;
@@ -912,7 +964,7 @@ struct Tile {
           const T px = x0[e] + sdt * vx, py = x1[e] + sdt * vy, pz = x2[e] + sdt * vz;
           x0[e] = px; x1[e] = py; x2[e] = pz;
           if (COLL) {
-            const bool in = pr[e] != 0;
+            const bool in = pr[e] != (T)0;
             const T dx = px - n0[e], dy = py - n0[CN + e], dz = pz - n0[2 * CN + e];
             lo[e] = in & (dx < lo[e]) ? dx : lo[e];
             lo[RL + e] = in & (dy < lo[RL + e]) ? dy : lo[RL + e];
