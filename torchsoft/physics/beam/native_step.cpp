@@ -327,7 +327,7 @@ struct Tile {
   struct NearPair { T slack; int32_t p, i, j; T k, c; };
   std::vector<NearPair> fresh;  // one robot's near list while rebuild_near sorts it
   std::vector<std::vector<FarPair>> far;
-  std::vector<FarPair> far_all;  // rebuild_near's room for every candidate of a robot
+  std::vector<int32_t> far_all;  // rebuild_near's room for every candidate of a robot
   std::vector<T> xref, xnear, margin2, box, far_box;  // boxes: [lo|hi][3][nb], bound_box
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
   static constexpr int64_t kChunk = 4096;
@@ -593,14 +593,14 @@ struct Tile {
       if (!far_ok[b] || !(diagonal2(far_box.data(), b) <= moved2)) {
         const int64_t valid = a.cand_count[b0 + b];
         if ((int64_t)far_all.size() < valid) far_all.resize(valid);
-        FarPair* __restrict kept = far_all.data();
+        int32_t* __restrict kept = far_all.data();
         int64_t n_kept = 0;
         uint8_t* __restrict fg = flag.data();
         // The candidates come in runs that share their first voxel i (candidates() lists
         // them in (i, j) order): per run, i's centre is loaded once and only the second
-        // voxels' are gathered; the flags come from a vector loop, and the pairs within
-        // the far radius are kept without a branch (14% of them at R = 10: a branch on
-        // each would mispredict often).
+        // voxels' are gathered; the flags come from a vector loop, and the indices of the
+        // pairs within the far radius are kept without a branch (14% of them at R = 10: a
+        // branch on each would mispredict often), one store a candidate.
         for (int64_t p0 = 0; p0 < valid;) {
           const int32_t i = first[p0];
           const int64_t p1 = std::upper_bound(first + p0, first + valid, i) - first;
@@ -614,15 +614,18 @@ struct Tile {
               const T dx = px_[j] - xi, dy = py_[j] - yi, dz = pz_[j] - zi;
               fg[p] = (dx * dx + dy * dy) + dz * dz < far2;
             }
-            const T *__restrict ck = a.c_k + row + c0, *__restrict cc = a.c_c + row + c0;
             for (int64_t p = 0; p < n_; ++p) {
-              kept[n_kept] = {(int32_t)(c0 + p), i, s0[p], ck[p], cc[p]};
+              kept[n_kept] = (int32_t)(c0 + p);
               n_kept += fg[p];
             }
           }
           p0 = p1;
         }
-        fl.assign(kept, kept + n_kept);
+        fl.resize(n_kept);
+        for (int64_t f = 0; f < n_kept; ++f) {
+          const int32_t p = kept[f];
+          fl[f] = {p, first[p], second[p], a.c_k[row + p], a.c_c[row + p]};
+        }
         for (int64_t c = 0; c < C; ++c) {
           xref[c * nb + b] = px[c]; xref[CN + c * nb + b] = py[c]; xref[2 * CN + c * nb + b] = pz[c];
         }
