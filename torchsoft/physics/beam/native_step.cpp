@@ -21,6 +21,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 // Built with -DTORCHSOFT_PROFILE (native.library() under TORCHSOFT_PROFILE=1), the step
@@ -899,17 +900,20 @@ struct Tile {
     for (const auto& [e_lo, e_hi] : cell_rows) {
       T *__restrict x0 = x.data() + e_lo, *__restrict x1 = x0 + CN, *__restrict x2 = x1 + CN;
       T *__restrict v0 = v.data() + e_lo, *__restrict v1 = v0 + CN, *__restrict v2 = v1 + CN;
-      const T *__restrict f0 = force.data() + e_lo, *__restrict f1 = f0 + CN,
-              *__restrict f2 = f1 + CN;
+      T *__restrict f0 = force.data() + e_lo, *__restrict f1 = f0 + CN, *__restrict f2 = f1 + CN;
       const T *__restrict gcv = gc.data() + e_lo, *__restrict mv = mov.data() + e_lo,
               *__restrict sz = size.data() + e_lo, *__restrict fkv = fk.data() + e_lo,
               *__restrict fcv = fc.data() + e_lo;
       const T* __restrict n0 = COLL ? xnear.data() + e_lo : x0;
       T* __restrict st = stat.data() + e_lo;
       const T* __restrict pr = filled.data() + e_lo;
-#pragma omp simd
-      for (int64_t e = 0; e < RL; ++e) {
+      // CONTACT false: the voxel cannot touch the floor, whose terms then fold away (no sqrt
+      // nor div; the same values, bit for bit, as the full update gives a voxel that does
+      // not touch)
+      auto update = [&](const int64_t e, auto contact) __attribute__((always_inline)) {
+          constexpr bool CONTACT = decltype(contact)::value;
           T fx = f0[e], fy = f1[e], fz = f2[e];
+          f0[e] = f1[e] = f2[e] = (T)0;  // for the next step's links and contacts
           fx = (fx + gx) - gcv[e] * v0[e];
           fy = (fy + gy) - gcv[e] * v1[e];
           fz = (fz + gz) - gcv[e] * v2[e];
@@ -917,7 +921,7 @@ struct Tile {
           T vx = v0[e], vy = v1[e], vz = v2[e];
           if (FLOOR && VX1) {  // step.translate_vx1
             const T depth = halfL * sz[e] - x2[e];
-            const bool touching = (depth > (T)0) & (pr[e] != (T)0);
+            const bool touching = CONTACT && (depth > (T)0) & (pr[e] != (T)0);
             const T normal = fkv[e] * depth;
             fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
             const bool at_rest = (vx == (T)0) & (vy == (T)0);
@@ -938,7 +942,7 @@ struct Tile {
             st[e] = stat_now ? (T)1 : (T)0;
           } else if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
             const T depth = halfL * sz[e] - x2[e];
-            const bool touching = (depth >= (T)0) & (pr[e] != (T)0);
+            const bool touching = CONTACT && (depth >= (T)0) & (pr[e] != (T)0);
             const T normal = fkv[e] * depth;
             fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
             const T lim = mu_s * normal;
@@ -976,7 +980,33 @@ struct Tile {
             hi[RL + e] = in & (dy > hi[RL + e]) ? dy : hi[RL + e];
             hi[2 * RL + e] = in & (dz > hi[2 * RL + e]) ? dz : hi[2 * RL + e];
           }
+      };
+      using Yes = std::true_type;
+      using No = std::false_type;
+      if (!FLOOR) {
+#pragma omp simd
+        for (int64_t e = 0; e < RL; ++e) update(e, No());
+        continue;
       }
+      // One SIMD vector of voxels at a time, with the floor's terms only where one of them
+      // touches it: in most vectors (all but the lowest layers) none does.
+      constexpr int64_t V = kVector<T>;
+      int64_t e0 = 0;
+      for (; e0 + V <= RL; e0 += V) {
+        int any = 0;
+#pragma omp simd reduction(| : any)
+        for (int64_t e = e0; e < e0 + V; ++e)
+          any |= (int)((VX1 ? halfL * sz[e] - x2[e] > (T)0 : halfL * sz[e] - x2[e] >= (T)0) &
+                       (pr[e] != (T)0));
+        if (any) {
+#pragma omp simd
+          for (int64_t e = e0; e < e0 + V; ++e) update(e, Yes());
+        } else {
+#pragma omp simd
+          for (int64_t e = e0; e < e0 + V; ++e) update(e, No());
+        }
+      }
+      for (int64_t e = e0; e < RL; ++e) update(e, Yes());
     }
     if (COLL) {
       T *__restrict blo = box.data(), *__restrict bhi = blo + 3 * nb;
@@ -994,9 +1024,8 @@ struct Tile {
     // rotation: w += dt movable / I (M - c_rot w); q <- normalize(quat(w dt) q)
     for (const auto& [e_lo, e_hi] : cell_rows) {
       T *__restrict w0 = w.data() + e_lo, *__restrict w1 = w0 + CN, *__restrict w2 = w1 + CN;
-      const T *__restrict m0 = moment.data() + e_lo, *__restrict m1 = m0 + CN,
-              *__restrict m2 = m1 + CN, *__restrict gr = gcr.data() + e_lo,
-              *__restrict mv = mov.data() + e_lo;
+      T *__restrict m0 = moment.data() + e_lo, *__restrict m1 = m0 + CN, *__restrict m2 = m1 + CN;
+      const T *__restrict gr = gcr.data() + e_lo, *__restrict mv = mov.data() + e_lo;
       T *__restrict q0 = q.data() + e_lo, *__restrict q1 = q0 + CN, *__restrict q2 = q1 + CN,
         *__restrict q3 = q2 + CN;
       // two vector loops, as the link rows (links_row): the turn's quaternion, then the
@@ -1005,12 +1034,14 @@ struct Tile {
         *__restrict tz = ty + RL;
 #pragma GCC ivdep
       for (int64_t e = 0; e < RL; ++e) {
+        const T mx = m0[e], my = m1[e], mz = m2[e];
+        m0[e] = m1[e] = m2[e] = (T)0;  // for the next step's links
         if (VX1) {  // w <- (w + M dt / I)(1 - 10 c dt / I); q <- q + (dt/2)(0, w) q
           const T rate = mv[e] * hI[e];  // (dt movable) / I, bit for bit
           const T decay = (T)1 - spin_decay * (gr[e] * hr[e]);
-          const T nx = (w0[e] + rate * m0[e]) * decay;
-          const T ny = (w1[e] + rate * m1[e]) * decay;
-          const T nz = (w2[e] + rate * m2[e]) * decay;
+          const T nx = (w0[e] + rate * mx) * decay;
+          const T ny = (w1[e] + rate * my) * decay;
+          const T nz = (w2[e] + rate * mz) * decay;
           w0[e] = nx; w1[e] = ny; w2[e] = nz;
           const T hh = (T)0.5 * hr[e];
           const T hx = hh * nx, hy = hh * ny, hz = hh * nz;
@@ -1021,9 +1052,9 @@ struct Tile {
           tz[e] = bz + (((T)0 * bz + bw * hz) + (hx * by - hy * bx));
         } else {
           const T rate = mv[e] * hI[e];  // (dt movable) / I, bit for bit
-          const T nx = w0[e] + rate * (m0[e] - gr[e] * w0[e]);
-          const T ny = w1[e] + rate * (m1[e] - gr[e] * w1[e]);
-          const T nz = w2[e] + rate * (m2[e] - gr[e] * w2[e]);
+          const T nx = w0[e] + rate * (mx - gr[e] * w0[e]);
+          const T ny = w1[e] + rate * (my - gr[e] * w1[e]);
+          const T nz = w2[e] + rate * (mz - gr[e] * w2[e]);
           w0[e] = nx; w1[e] = ny; w2[e] = nz;
           const T rx = nx * hr[e], ry = ny * hr[e], rz = nz * hr[e];
           const T h2 = (T)0.25 * ((rx * rx + ry * ry) + rz * rz);  // (|w dt| / 2)^2
@@ -1094,8 +1125,6 @@ struct Tile {
           out[r] = s_ > (T)0.1 ? s_ : (T)0.1;  // step.MIN_SIZE
         }
       }
-      std::fill(force.begin(), force.end(), (T)0);
-      std::fill(moment.begin(), moment.end(), (T)0);
       STAGE_END(0)
       if (a.vol) volume_terms();
       STAGE_END(6)
