@@ -57,6 +57,36 @@ def test_spans_cover_every_item_once_over_the_threads(monkeypatch):
         assert len(spans) == min(3, count)
 
 
+def test_balanced_spans_cover_the_items_once_and_cut_at_equal_cost():
+    for count, parts in ((1, 2), (3, 2), (10, 4), (25, 2), (7, 7)):
+        spans = cpu_kernel.balanced([None] * count, parts, offset=5)
+        assert [i for lo, hi in spans for i in range(lo, hi)] == list(range(5, 5 + count))
+        assert len(spans) == min(parts, count)
+        assert max(hi - lo for lo, hi in spans) - min(hi - lo for lo, hi in spans) <= 1
+    # thirteen robots that cost 56 a step and twelve that cost 42.5: the first span takes
+    # eleven of them, where the two halves' costs meet (616 and 622)
+    assert cpu_kernel.balanced([56.0] * 13 + [42.5] * 12, 2) == [(0, 11), (11, 25)]
+    assert cpu_kernel.balanced([5.0, 1, 1, 1, 1, 1], 2) == [(0, 1), (1, 6)]
+
+
+def test_tiles_of_a_small_batch_follow_the_measured_cost(monkeypatch):
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 2)
+    tiles = cpu_kernel.Tiles([100] * 20, tile=16)
+    assert tiles.at(0) == [(0, 10, 100), (10, 10, 100)]  # nothing measured: by count
+
+    def call(b0: int, nb: int, steps: int) -> None:  # the first ten robots cost 3x
+        time.sleep(1e-4 * steps * sum(3 if b < 10 else 1 for b in range(b0, b0 + nb)))
+
+    for _ in range(4):
+        tiles.run(call, 0, 10)
+    (b0, nb, _), (b1, nb1, _) = tiles.at(0)
+    assert b0 == 0 and b1 == nb and nb + nb1 == 20
+    assert 5 <= nb <= 8  # the balanced cut is at 6.7 robots of cost 3 to 13.3 of cost 1
+    seen = []
+    tiles.run(lambda b0, nb, steps: seen.extend(range(b0, b0 + nb)), 0, 10)
+    assert sorted(seen) == list(range(20))  # every robot once
+
+
 def test_parallel_runs_each_item_on_the_pool():
     seen, names = [], set()
 

@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
@@ -126,11 +127,18 @@ class Tiles:
 
     Callers sort robots by duration, so the finished robots are a prefix. While more than
     ``tile`` per thread run, the tiles are the fixed ones (at most ``tile`` robots, a
-    multiple of the thread count of them), the first trimmed to its running robots; below
-    that, the running robots are split evenly, one tile per thread, so that small batches
-    keep every thread busy to the end. A robot's arithmetic does not depend on its tile,
-    so re-tiling changes no result.
+    multiple of the thread count of them), the first trimmed to its running robots, and
+    the pool's threads take them in turn. Below that, the running robots are split into one
+    tile per thread, so that small batches keep every thread busy to the end, and split by
+    cost: robots differ in how much self-collision upkeep a step takes (a fast mover
+    rebuilds its near list more often), so each robot's cost is estimated from the time
+    its tile took on the calls before (the tile's seconds a robot-step, smoothed) and the
+    cut falls where the threads' estimates are equal. (On 25 robots at R = 10, split 13
+    and 12 by count, the first tile took 1.4x as long as the second each call.) A robot's
+    arithmetic does not depend on its tile, so re-tiling changes no result.
     """
+
+    SMOOTHING = 0.5  # weight of the latest call in a robot's cost estimate
 
     def __init__(self, end_steps: list[int], tile: int = 32):
         self.threads = max(1, torch.get_num_threads())
@@ -142,29 +150,63 @@ class Tiles:
         size = max(1, -(-B // count))
         self._fixed = [(b0, min(size, B - b0)) for b0 in range(0, B, size)]
         self._tilings: dict[int, list[tuple[int, int, int]]] = {}
+        self.cost: list[float | None] = [None] * B  # seconds a robot-step, once measured
 
     def at(self, k0: int) -> list[tuple[int, int, int]]:
         """Tiles (b0, nb, last step) of the robots still running at step k0."""
         first = bisect.bisect_right(self.ends, k0) if self._sorted else 0
-        if first not in self._tilings:
-            B = len(self.ends)
-            live = B - first
-            if live > self.tile * self.threads:
+        B = len(self.ends)
+        live = B - first
+        if live > self.tile * self.threads:
+            if first not in self._tilings:
                 spans = [(max(b0, first), b0 + nb) for b0, nb in self._fixed if b0 + nb > first]
-            else:
-                size = -(-live // self.threads) if live else 1
-                spans = [(b0, min(b0 + size, B)) for b0 in range(first, B, size)]
-            self._tilings[first] = [(b0, b1 - b0, max(self.ends[b0:b1])) for b0, b1 in spans]
-        return self._tilings[first]
+                self._tilings[first] = [(b0, b1 - b0, max(self.ends[b0:b1])) for b0, b1 in spans]
+            return self._tilings[first]
+        spans = balanced(self.cost[first:], self.threads, first)
+        return [(b0, b1 - b0, max(self.ends[b0:b1])) for b0, b1 in spans]
 
     def run(self, call: Callable[[int, int, int], None], k0: int, n: int) -> None:
         """``call(b0, nb, steps)`` for every tile with steps left, on the thread pool."""
+        tiles = self.at(k0)
+        timed = len(tiles) <= self.threads  # one tile a thread: the split is cost-balanced
+
         def one(b0: int, nb: int, last: int) -> None:
             steps = min(n, last - k0)
-            if steps > 0:
-                call(b0, nb, steps)
+            if steps <= 0:
+                return
+            start = time.perf_counter()
+            call(b0, nb, steps)
+            if timed:
+                per = (time.perf_counter() - start) / (steps * nb)
+                w = self.SMOOTHING
+                for b in range(b0, b0 + nb):
+                    old = self.cost[b]
+                    self.cost[b] = per if old is None else w * per + (1 - w) * old
 
-        parallel(one, self.at(k0), self.threads)
+        parallel(one, tiles, self.threads)
+
+
+def balanced(cost: list[float | None], parts: int, offset: int = 0) -> list[tuple[int, int]]:
+    """At most ``parts`` contiguous [lo, hi) spans (shifted by ``offset``) that cover
+    ``len(cost)`` items, cut where the running sum of their costs crosses each multiple of
+    the total over ``parts`` (items not yet measured cost their span's mean, or 1)."""
+    count = len(cost)
+    parts = max(1, min(parts, count))
+    known = [c for c in cost if c is not None]
+    fill = sum(known) / len(known) if known else 1.0
+    weights = [fill if c is None else c for c in cost]
+    total = sum(weights)
+    cuts, acc = [0], 0.0
+    for i, w in enumerate(weights):
+        # cut before item i when the sum so far passes the next share by more than half of
+        # item i, leaving at least one item for each part still to come
+        share = total * len(cuts) / parts
+        if (len(cuts) < parts and i > cuts[-1] and acc + w / 2 > share
+                and count - i >= parts - len(cuts)):
+            cuts.append(i)
+        acc += w
+    cuts.append(count)
+    return [(offset + lo, offset + hi) for lo, hi in zip(cuts, cuts[1:], strict=False)]
 
 
 def spans(count: int) -> list[tuple[int, int]]:
