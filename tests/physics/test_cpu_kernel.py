@@ -58,6 +58,7 @@ def test_spans_cover_every_item_once_over_the_threads(monkeypatch):
 
 
 def test_balanced_spans_cover_the_items_once_and_cut_at_equal_cost():
+    assert cpu_kernel.balanced([], 2) == []
     for count, parts in ((1, 2), (3, 2), (10, 4), (25, 2), (7, 7)):
         spans = cpu_kernel.balanced([None] * count, parts, offset=5)
         assert [i for lo, hi in spans for i in range(lo, hi)] == list(range(5, 5 + count))

@@ -191,6 +191,8 @@ def balanced(cost: list[float | None], parts: int, offset: int = 0) -> list[tupl
     ``len(cost)`` items, cut where the running sum of their costs crosses each multiple of
     the total over ``parts`` (items not yet measured cost their span's mean, or 1)."""
     count = len(cost)
+    if count == 0:
+        return []
     parts = max(1, min(parts, count))
     known = [c for c in cost if c is not None]
     fill = sum(known) / len(known) if known else 1.0
