@@ -115,13 +115,12 @@ void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t 
   for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * lanes, sizeof(T) * real);
 }
 // Robots per SIMD vector: 64-byte vectors with AVX-512, 32-byte ones otherwise. A tile
-// has at least one vector's lanes, and otherwise exactly its robots: a row of n links of a
-// 13-robot tile is 13 n elements, whole vectors and a remainder that the compiler's
-// epilogue computes with the same IEEE operations lane by lane (no FMA contraction), so a
-// robot's result does not depend on its tile. Padding to whole vectors instead (16 lanes
-// for 13 robots) cost 16% more link time at R = 10, B = 25 on two threads (tiles of 13 and
-// 12). A tile needs a whole vector's lanes for the link rows' order of additions
-// (links_row).
+// has at least one vector's lanes (for the link rows' order of additions, links_row), and
+// either exactly its robots or that padded to whole vectors, whichever its link rows make
+// cheaper (Tile::lanes): a row of n links of a 13-robot tile is 13 n elements, whole
+// vectors and a remainder that the compiler's epilogue computes with the same IEEE
+// operations lane by lane (no FMA contraction), so a robot's result does not depend on its
+// tile either way.
 template <typename T>
 #ifdef __AVX512F__
 constexpr int64_t kVector = 64 / sizeof(T);
@@ -297,7 +296,7 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
 template <typename T>
 struct Tile {
   const Args<T>& a;
-  int64_t b0, real, nb, C, NL, P;  // nb: lanes, the `real` robots or one vector's
+  int64_t b0, real, nb = 0, C, NL, P;  // nb: lanes (lanes()), `real` robots and any filler
   int64_t cap = 0;                   // slots held per lane by the near-list arrays
   std::vector<T> x, v, q, w, ext, ra, rb;  // state
   std::vector<uint8_t> present;
@@ -347,11 +346,23 @@ struct Tile {
   std::vector<std::pair<int64_t, int64_t>> cell_rows;
   neural::Nets nets;  // the closed-loop controller's networks (a.neural)
 
-  Tile(const Args<T>& args, int64_t b0_, int64_t real_)
-      : a(args), b0(b0_), real(real_), nb(real_ > kVector<T> ? real_ : kVector<T>) {
+  Tile(const Args<T>& args, int64_t b0_, int64_t real_) : a(args), b0(b0_), real(real_) {
     const Dims& d = a.d;
     C = d.cells(); NL = d.links(); P = d.P;
     const int64_t B = d.B;
+    for (int dd = 0; dd < 3; ++dd)
+      for (int64_t i = 0; i < d.X; ++i)
+        for (int64_t j = 0; j < d.Y; ++j) {
+          int64_t k_lo = d.Z, k_hi = 0;
+          for (int64_t k = 0; k < d.Z; ++k) {
+            const T* e = a.link_E + (dd * NL + (i * d.Y + j) * d.Z + k) * B + b0;
+            bool any = false;
+            for (int64_t b = 0; b < real; ++b) any = any || e[b] > (T)0;
+            if (any) { k_lo = k < k_lo ? k : k_lo; k_hi = k + 1; }
+          }
+          if (k_lo < k_hi) runs.push_back({dd, i, j, k_lo, k_hi});
+        }
+    nb = lanes();
     auto load = [&](std::vector<T>& dst, const T* src, int64_t rows) {
       dst.resize(rows * nb); gather(src, dst.data(), rows, B, b0, real, nb);
     };
@@ -373,18 +384,6 @@ struct Tile {
     load(mov, a.movable, C);
     size.assign(C * nb, (T)1); force.resize(3 * C * nb); moment.resize(3 * C * nb);
     stage.assign(17 * d.Z * nb, (T)0);  // links_row's 17 fields (the voxels' turns use 4)
-    for (int dd = 0; dd < 3; ++dd)
-      for (int64_t i = 0; i < d.X; ++i)
-        for (int64_t j = 0; j < d.Y; ++j) {
-          int64_t k_lo = d.Z, k_hi = 0;
-          for (int64_t k = 0; k < d.Z; ++k) {
-            const T* e = lE.data() + (dd * NL + (i * d.Y + j) * d.Z + k) * nb;
-            bool any = false;
-            for (int64_t b = 0; b < nb; ++b) any = any || e[b] > (T)0;
-            if (any) { k_lo = k < k_lo ? k : k_lo; k_hi = k + 1; }
-          }
-          if (k_lo < k_hi) runs.push_back({dd, i, j, k_lo, k_hi});
-        }
     for (int64_t i = 0; i < d.X; ++i)
       for (int64_t j = 0; j < d.Y; ++j)
         cell_rows.push_back({d.cell(i, j, 0) * nb, d.cell(i, j, d.Z) * nb});
@@ -420,6 +419,26 @@ struct Tile {
       need.assign(nb, 0); box.assign(6 * nb, (T)0); far_box.assign(6 * nb, (T)0);
       px.resize(C); py.resize(C); pz.resize(C);
     }
+  }
+
+  // The tile's lanes: its robots, or that padded to whole vectors where the link rows'
+  // remainders would cost more. A row of k links on nb lanes is nb k elements: whole
+  // vectors and a remainder that the loops' scalar epilogue computes element by element,
+  // each element costing about 1.2 vectors (AVX2 EPYC, one thread, the link stage: 13
+  // dense R=10 bodies ran 4% faster unpadded, whose rows are 9-10 links; 15 legged R=10
+  // robots 6-12% and 13 legged R=5 ones 15-25% faster padded to 16 lanes, their rows being
+  // short; 1.2 chooses each of them right).
+  int64_t lanes() const {
+    constexpr int64_t V = kVector<T>;
+    if (real <= V) return V;
+    const int64_t padded = (real + V - 1) / V * V;
+    double exact = 0, whole = 0;
+    for (const Run& r : runs) {
+      const int64_t n = real * (r.k_hi - r.k_lo);
+      exact += (double)(n / V) + 1.2 * (double)(n % V);
+      whole += (double)(padded * (r.k_hi - r.k_lo) / V);
+    }
+    return exact < whole ? real : padded;
   }
 
   void store() {
