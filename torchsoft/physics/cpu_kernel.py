@@ -69,8 +69,9 @@ def _source_bytes(source: Path) -> bytes:
 def source_digest(source: Path) -> str:
     """12 hex digits of ``source`` with its local headers. Two torchsoft versions whose
     kernel has the same digest compute the same numbers on any CPU (the flags allow no FMA
-    contraction and no fast-math, and the kernels call no libm); a different digest may
-    round differently."""
+    contraction and no fast-math; the only libm calls are each robot's actuation sin and
+    cos in float64, robot_clock.h, rounded to the state's dtype, so they agree wherever
+    the C library's sin and cos do); a different digest may round differently."""
     return hashlib.sha256(_source_bytes(source)).hexdigest()[:12]
 
 
