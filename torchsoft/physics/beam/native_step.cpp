@@ -97,9 +97,8 @@ struct Args {
   double half_m, half_i;   // m / 2, I / 2 in float64, for that energy
 };
 
-// A tile's rows hold `lanes` robots: its `real` ones and, in a tile of fewer robots than a
-// SIMD vector holds, copies of its first robot that fill the vector (they are frozen and
-// never written back).
+// A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot up to
+// the tile's lane count (Tile::lanes; they are frozen and never written back).
 template <typename T>
 void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
             int64_t lanes) {
