@@ -190,7 +190,8 @@ class Tiles:
 def balanced(cost: list[float | None], parts: int, offset: int = 0) -> list[tuple[int, int]]:
     """At most ``parts`` contiguous [lo, hi) spans (shifted by ``offset``) that cover
     ``len(cost)`` items, cut where the running sum of their costs crosses each multiple of
-    the total over ``parts`` (items not yet measured cost their span's mean, or 1)."""
+    the total over ``parts`` (items not yet measured cost the mean of the measured ones,
+    or 1 when none is)."""
     count = len(cost)
     if count == 0:
         return []

@@ -928,6 +928,11 @@ struct Tile {
       // CONTACT false: the voxel cannot touch the floor, whose terms then fold away (no sqrt
       // nor div; the same values, bit for bit, as the full update gives a voxel that does
       // not touch)
+      // whether voxel e touches the floor (VX1: strictly below half its size; VX2: at it)
+      auto touches = [&](const int64_t e) __attribute__((always_inline)) {
+        const T depth = halfL * sz[e] - x2[e];
+        return (VX1 ? depth > (T)0 : depth >= (T)0) & (pr[e] != (T)0);
+      };
       auto update = [&](const int64_t e, auto contact) __attribute__((always_inline)) {
           constexpr bool CONTACT = decltype(contact)::value;
           T fx = f0[e], fy = f1[e], fz = f2[e];
@@ -939,7 +944,7 @@ struct Tile {
           T vx = v0[e], vy = v1[e], vz = v2[e];
           if (FLOOR && VX1) {  // step.translate_vx1
             const T depth = halfL * sz[e] - x2[e];
-            const bool touching = CONTACT && (depth > (T)0) & (pr[e] != (T)0);
+            const bool touching = CONTACT && touches(e);
             const T normal = fkv[e] * depth;
             fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
             const bool at_rest = (vx == (T)0) & (vy == (T)0);
@@ -960,7 +965,7 @@ struct Tile {
             st[e] = stat_now ? (T)1 : (T)0;
           } else if (FLOOR) {  // bools combine with & and |: no branches in the vector loop
             const T depth = halfL * sz[e] - x2[e];
-            const bool touching = CONTACT && (depth >= (T)0) & (pr[e] != (T)0);
+            const bool touching = CONTACT && touches(e);
             const T normal = fkv[e] * depth;
             fz = fz + (touching ? normal - fcv[e] * vz : (T)0);
             const T lim = mu_s * normal;
@@ -1014,8 +1019,7 @@ struct Tile {
         int any = 0;
 #pragma omp simd reduction(| : any)
         for (int64_t e = e0; e < e0 + V; ++e)
-          any |= (int)((VX1 ? halfL * sz[e] - x2[e] > (T)0 : halfL * sz[e] - x2[e] >= (T)0) &
-                       (pr[e] != (T)0));
+          any |= (int)touches(e);
         if (any) {
 #pragma omp simd
           for (int64_t e = e0; e < e0 + V; ++e) update(e, Yes());
