@@ -276,3 +276,52 @@ def test_the_profiled_kernel_times_every_stage_and_changes_no_result(monkeypatch
     # stage is largest depends on the machine and its load)
     assert sum(stages.values()) <= wall * torch.get_num_threads() * 1.001, (stages, wall)
     assert native.stage_seconds() is None  # the plain build has no timers
+
+
+def test_the_kernels_divergence_checks_flag_what_contain_flags_and_halt_those_robots():
+    bots = random_robots(5, (3, 3, 2), seed=3, fill=0.9)
+    cfg = ts.SimConfig(model="beam", backend="native")
+    model = BeamModel.build(bots, cfg)
+    state = model.advance(model.rest_state(), torch.zeros(5, dtype=torch.bool), 0, 20)
+    x, v = state.x.clone(), state.v.clone()
+    v[2, 0, 1, 0, 1] = torch.nan  # robot 1: a non-finite entry
+    x[0, 0, 0, 0, 3] += 10 * L  # robot 3: a link strained past max_strain (2), far
+    bad = dataclasses.replace(state, x=x, v=v)
+    expected = [False, True, False, True, False]
+    _, flagged = model.contain(dataclasses.replace(bad, x=x.clone(), v=v.clone()),
+                               torch.zeros(5, dtype=torch.bool))
+    assert flagged.tolist() == expected  # the reference: Python's test
+
+    def run(frozen, n, check_every):  # the kernel advances the state in place: a copy,
+        # and a fresh stepper (it keeps near lists between calls)
+        copy = dataclasses.replace(
+            bad, x=x.clone(), v=v.clone(), q=bad.q.clone(), w=bad.w.clone(),
+            static=bad.static.clone(), history=type(bad.history)(
+                *(t.clone() for t in dataclasses.astuple(bad.history))))
+        stepper = native.NativeStepper(model.body, cfg, model.pairs)
+        return stepper.run(copy, frozen, 20, n, check_every=check_every,
+                           max_strain=cfg.max_strain)
+
+    _, halted = run(torch.zeros(5, dtype=torch.bool), 7, 1000)
+    assert not halted.any()  # no multiple of 1000 in steps 21..27, no robot's end
+    frozen = torch.tensor([True, False, False, False, False])
+    # checked at steps 21 and 42 (the link snaps back to half its strain a step)
+    after, halted = run(frozen, 30, 21)
+    assert halted.tolist() == [True, *expected[1:]]  # the frozen stay frozen
+    once, _ = run(torch.zeros(5, dtype=torch.bool), 1, 21)  # a halted robot stops at 21
+    assert torch.equal(after.x[..., 3], once.x[..., 3])
+    assert not torch.equal(after.x[..., 2], once.x[..., 2])  # the others went on
+
+
+def test_native_and_eager_runs_flag_the_same_unstable_robots():
+    soft = random_robots(4, (3, 3, 2), seed=6, fill=0.9)
+    hard = torch.where(soft.material > 0, 3, 0)
+    mixed = torch.where(torch.tensor([0, 1, 0, 1]).view(4, 1, 1, 1).bool(), hard, soft.material)
+    bots = dataclasses.replace(soft, material=mixed)
+    base = ts.SimConfig(model="beam", cycles=1.0, settle_time=0.05, check_every=64,
+                        dtype="float64")
+    cfg = base.replace(dt=float(ts.simulate(soft[0], base.replace(cycles=0.0)).dt[0]))
+    eager = ts.simulate(bots, cfg.replace(backend="eager"))
+    fused = ts.simulate(bots, cfg.replace(backend="native"))
+    assert fused.diverged.tolist() == eager.diverged.tolist() == [False, True, False, True]
+    torch.testing.assert_close(fused.fitness, eager.fitness, rtol=0, atol=1e-9)

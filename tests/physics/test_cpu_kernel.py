@@ -75,7 +75,7 @@ def test_tiles_of_a_small_batch_follow_the_measured_cost(monkeypatch):
     tiles = cpu_kernel.Tiles([100] * 20, tile=16)
     assert tiles.at(0) == [(0, 10, 100), (10, 10, 100)]  # nothing measured: by count
 
-    def call(b0: int, nb: int, steps: int) -> None:  # the first ten robots cost 3x
+    def call(b0: int, nb: int, k: int, steps: int) -> None:  # the first ten cost 3x
         time.sleep(1e-4 * steps * sum(3 if b < 10 else 1 for b in range(b0, b0 + nb)))
 
     for _ in range(4):
@@ -84,8 +84,35 @@ def test_tiles_of_a_small_batch_follow_the_measured_cost(monkeypatch):
     assert b0 == 0 and b1 == nb and nb + nb1 == 20
     assert 5 <= nb <= 8  # the balanced cut is at 6.7 robots of cost 3 to 13.3 of cost 1
     seen = []
-    tiles.run(lambda b0, nb, steps: seen.extend(range(b0, b0 + nb)), 0, 10)
+    tiles.run(lambda b0, nb, k, steps: seen.extend(range(b0, b0 + nb)), 0, 10)
     assert sorted(seen) == list(range(20))  # every robot once
+
+
+def test_a_small_batch_runs_in_segments_and_a_large_one_each_tile_to_its_end(monkeypatch):
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 2)
+    seg = cpu_kernel.Tiles.SEGMENT
+    small = cpu_kernel.Tiles([seg // 2] * 10 + [3 * seg] * 10, tile=16)
+    calls = []
+    small.run(lambda b0, nb, k, steps: calls.append((b0, nb, k, steps)), 0, 3 * seg + 7)
+    steps = {b: 0 for b in range(20)}
+    for b0, nb, k, n in calls:
+        assert k % seg == 0 and n <= seg  # re-cut every SEGMENT steps
+        for b in range(b0, b0 + nb):
+            steps[b] += n
+    # robots run at least to their end, in whole calls of their tiles, never past the call
+    assert all(seg // 2 <= steps[b] <= seg for b in range(10))
+    assert all(steps[b] == 3 * seg for b in range(10, 20))
+    ends = [100 + 10 * b for b in range(100)]  # eight tiles of 13 robots (the last 9)
+    large = cpu_kernel.Tiles(ends, tile=16)
+    calls = []
+    monkeypatch.setattr(cpu_kernel, "parallel",
+                        lambda one, items, threads=None: [one(*t) for t in items])
+    large.run(lambda b0, nb, k, steps: calls.append((b0, nb, k, steps)), 0, 10**4)
+    assert sorted(b for b0, nb, _, _ in calls for b in range(b0, b0 + nb)) == list(range(100))
+    for b0, nb, k, n in calls:  # one call a tile, to its longest robot's end
+        assert k == 0 and n == max(ends[b0:b0 + nb])
+    work = [nb * n for _, nb, _, n in calls]
+    assert work == sorted(work, reverse=True)  # the longest first
 
 
 def test_parallel_runs_each_item_on_the_pool():

@@ -81,7 +81,8 @@ class SimConfig:
         amplitude: muscle linear size change, s(t) = 1 + amplitude*sin(...).
         fitness: 'xy' (planar centre-of-mass distance) or 'x' (signed +x distance).
         max_strain: an edge strained beyond this marks the robot diverged.
-        check_every: steps between divergence checks.
+        check_every: steps between divergence checks (a robot is checked at its last
+            step too).
         device: 'cpu', 'cuda' or 'cuda:N'.
         dtype: 'float32' or 'float64'.
         backend: 'eager' (tensor ops, the reference, any device), 'native' (the fused

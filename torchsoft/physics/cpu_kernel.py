@@ -140,6 +140,7 @@ class Tiles:
     """
 
     SMOOTHING = 0.5  # weight of the latest call in a robot's cost estimate
+    SEGMENT = 256  # steps between the re-cuts of a small batch
 
     def __init__(self, end_steps: list[int], tile: int = 32):
         self.threads = max(1, torch.get_num_threads())
@@ -166,25 +167,36 @@ class Tiles:
         spans = balanced(self.cost[first:], self.threads, first)
         return [(b0, b1 - b0, max(self.ends[b0:b1])) for b0, b1 in spans]
 
-    def run(self, call: Callable[[int, int, int], None], k0: int, n: int) -> None:
-        """``call(b0, nb, steps)`` for every tile with steps left, on the thread pool."""
-        tiles = self.at(k0)
-        timed = len(tiles) <= self.threads  # one tile a thread: the split is cost-balanced
+    def run(self, call: Callable[[int, int, int, int], None], k0: int, n: int) -> None:
+        """``call(b0, nb, k, steps)`` for every tile with steps left in [k0, k0 + n), on the
+        thread pool: while there are more tiles than threads, each tile in one call, the
+        longest first (the threads take them in turn, so the last to start are the
+        shortest and the threads finish together); otherwise in segments of SEGMENT steps,
+        the robots re-cut by their measured cost before each."""
+        k, end = k0, k0 + n
+        while k < end:
+            tiles = self.at(k)
+            timed = len(tiles) <= self.threads  # one tile a thread: the split is by cost
+            stop = min(end, k + self.SEGMENT) if timed else end
+            tiles = sorted(tiles, key=lambda t, k=k, stop=stop: -(min(stop, t[2]) - k) * t[1])
+            parallel(functools.partial(self._one, call, k, stop, timed), tiles, self.threads)
+            k = stop
 
-        def one(b0: int, nb: int, last: int) -> None:
-            steps = min(n, last - k0)
-            if steps <= 0:
-                return
-            start = time.perf_counter()
-            call(b0, nb, steps)
-            if timed:
-                per = (time.perf_counter() - start) / (steps * nb)
-                w = self.SMOOTHING
-                for b in range(b0, b0 + nb):
-                    old = self.cost[b]
-                    self.cost[b] = per if old is None else w * per + (1 - w) * old
-
-        parallel(one, tiles, self.threads)
+    def _one(self, call: Callable[[int, int, int, int], None], k: int, stop: int,
+             timed: bool, b0: int, nb: int, last: int) -> None:
+        """One tile's call from step k to ``stop`` (or its last robot's end), timed into
+        its robots' cost estimates when ``timed``."""
+        steps = min(stop, last) - k
+        if steps <= 0:
+            return
+        start = time.perf_counter()
+        call(b0, nb, k, steps)
+        if timed:
+            per = (time.perf_counter() - start) / (steps * nb)
+            w = self.SMOOTHING
+            for b in range(b0, b0 + nb):
+                old = self.cost[b]
+                self.cost[b] = per if old is None else w * per + (1 - w) * old
 
 
 def balanced(cost: list[float | None], parts: int, offset: int = 0) -> list[tuple[int, int]]:

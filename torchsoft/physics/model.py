@@ -6,6 +6,7 @@ evaluation (settle, events, divergence, fitness) through this small surface only
     model.dt, model.end_steps, model.settle_steps, model.exists   [B] per robot
     state = model.rest_state()            every robot at rest on the floor
     state = model.advance(state, frozen, k0, n)   n steps from step k0
+    state, diverged = model.run(state, diverged, k0, n)   the same, with divergence checks
     model.center_of_mass(state)           [3, B] float64
     model.voxel_centers(state)            [3, X, Y, Z, B], NaN where empty
     state, diverged = model.contain(state, diverged)
@@ -41,10 +42,26 @@ class Model(Protocol):
 
     def rest_state(self) -> Any: ...
     def advance(self, state: Any, frozen: Tensor, k0: int, n: int) -> Any: ...
+    def run(self, state: Any, diverged: Tensor, k0: int, n: int) -> tuple[Any, Tensor]: ...
     def center_of_mass(self, state: Any) -> Tensor: ...
     def voxel_centers(self, state: Any) -> Tensor: ...
     def contain(self, state: Any, diverged: Tensor) -> tuple[Any, Tensor]: ...
     def frame(self, state: Any) -> dict[str, Tensor]: ...
+
+
+def run_checked(model: Model, state: Any, diverged: Tensor, k0: int, n: int,
+                check_every: int) -> tuple[Any, Tensor]:
+    """``model.run`` from ``advance`` and ``contain``: n steps from step k0, the diverged
+    robots frozen, with ``contain`` at every multiple of ``check_every`` on the way (a
+    robot that diverges is reset and frozen there)."""
+    k, end = k0, k0 + n
+    while k < end:
+        stop = min(end, (k // check_every + 1) * check_every)
+        state = model.advance(state, diverged, k, stop - k)
+        k = stop
+        if k % check_every == 0:
+            state, diverged = model.contain(state, diverged)
+    return state, diverged
 
 
 def build_model(robots: Robots, cfg: SimConfig) -> Model:

@@ -180,16 +180,16 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
     last = int(model.end_steps.max()) if B else 0
     if record_every is not None:
         last = max(last, (frames - 1) * record_every)
-    events = settle_marks | set(range(0, last + 1, cfg.check_every)) | {last}
+    events = settle_marks | {last}  # (the divergence checks run inside model.run)
     if record_every is not None:
         events |= set(range(0, last + 1, record_every))
     recorded: list[dict[str, Tensor]] = []
     times = []
     k = 0
     for event in sorted(e for e in events if 0 <= e <= last):
-        state = model.advance(state, diverged, k, event - k)
+        state, diverged = model.run(state, diverged, k, event - k)
         k = event
-        if k > 0 and (k % cfg.check_every == 0 or k == last):
+        if k == last and k % cfg.check_every != 0:  # (run checked at multiples)
             state, diverged = model.contain(state, diverged)
         if k in settle_marks:
             com_settle = torch.where(model.settle_steps == k, model.center_of_mass(state),

@@ -25,6 +25,7 @@ from torchsoft.physics.beam.neural import (
 )
 from torchsoft.physics.beam.step import BeamState, make_step, rest_state
 from torchsoft.physics.config import SimConfig
+from torchsoft.physics.model import run_checked
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
 
@@ -158,6 +159,25 @@ class BeamModel:
                 state = self._after_step(state, net, k * dt64, running, size)
         return state
 
+    def run(self, state: BeamState, diverged: Tensor, k0: int, n: int
+            ) -> tuple[BeamState, Tensor]:
+        """Advance from step k0 by n steps, the diverged robots ([B] bool) frozen, checking
+        for divergence (``contain``'s test) every cfg.check_every steps and resetting and
+        freezing the robots that fail. The native kernel checks inside its calls, each
+        robot also at its last step (its state stays so after: the same robots fail as at
+        a later check), so that a call spans the whole evaluation."""
+        if self.backend != "native":
+            return run_checked(self, state, diverged, k0, n, self.cfg.check_every)
+        if self._native is None:
+            self._native = native.NativeStepper(self.body, self.cfg, self.pairs,
+                                                neural=self.neural)
+        state, halted = self._native.run(state, diverged, k0, n,
+                                         check_every=self.cfg.check_every,
+                                         max_strain=self.cfg.max_strain)
+        if bool((halted & ~diverged).any()):
+            state = self._reset(state, halted)
+        return state, halted
+
     def _after_step(self, state: BeamState, net: NeuralState, t: Tensor, running: Tensor,
                     size: Tensor) -> BeamState:
         """The networks' update after the step starting at t ([B] s), then, under VX1, the
@@ -214,6 +234,10 @@ class BeamModel:
         if not bool((bad & ~diverged).any()):  # nothing new: the frozen ones are at rest
             return state, diverged
         diverged = diverged | bad
+        return self._reset(state, diverged), diverged
+
+    def _reset(self, state: BeamState, diverged: Tensor) -> BeamState:
+        """The diverged robots ([B] bool) back at rest."""
         rest = self.rest_state()
 
         def reset(now, initial):
@@ -224,11 +248,10 @@ class BeamModel:
                                             getattr(rest.history, f.name))
                               for f in dataclasses.fields(state.history)})
         net = None if state.neural is None else state.neural.reset(diverged, rest.neural)
-        state = BeamState(x=reset(state.x, rest.x), v=reset(state.v, rest.v),
-                          q=reset(state.q, rest.q), w=reset(state.w, rest.w),
-                          static=reset(state.static, rest.static), history=history,
-                          neural=net)
-        return state, diverged
+        return BeamState(x=reset(state.x, rest.x), v=reset(state.v, rest.v),
+                         q=reset(state.q, rest.q), w=reset(state.w, rest.w),
+                         static=reset(state.static, rest.static), history=history,
+                         neural=net)
 
     def frame(self, state: BeamState) -> dict[str, Tensor]:
         """One trace frame: voxel centres [3, X, Y, Z, B] and orientations [4, X, Y, Z, B]."""

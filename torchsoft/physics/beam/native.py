@@ -177,6 +177,15 @@ class NativeStepper:
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
         """The state n steps after step k0 (its tensors are advanced in place)."""
+        return self.run(state, frozen, k0, n, check_every=0)[0]
+
+    def run(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int, *,
+            check_every: int, max_strain: float = 0.0) -> tuple[BeamState, torch.Tensor]:
+        """The state n steps after step k0 (its tensors are advanced in place), and [B] bool
+        the robots frozen then: those given, and those the kernel's divergence checks
+        halted (with check_every > 0: every check_every steps and at each robot's last step,
+        a non-finite state or a link strain past max_strain, as BeamModel.contain tests).
+        A halted robot keeps the state it failed in; the caller resets it."""
         h = state.history
         s = [t.contiguous() for t in (state.x, state.v, state.q, state.w)]
         static = state.static.contiguous()
@@ -189,9 +198,9 @@ class NativeStepper:
         out = BeamState(x=s[0], v=s[1], q=s[2], w=s[3], static=static,
                         history=type(h)(extension=hist[0], rot_a=hist[1], rot_b=hist[2],
                                         voxel_strain=hist[3]), neural=net)
+        frozen_u8 = frozen.to(torch.uint8, copy=True).contiguous()  # the kernel writes to it
         if n <= 0:
-            return out
-        frozen_u8 = frozen.to(torch.uint8).contiguous()
+            return out, frozen_u8.bool()
         tensors = [*s, static, *hist[:3], self._near, self._count, self._near_x, *self._keep,
                    frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume,
                    self._reach]
@@ -200,12 +209,12 @@ class NativeStepper:
                         *self._neural, net.energy]
         ptrs = (ctypes.c_void_p * (len(tensors) + 10 * (net is None)))(
             *[t.data_ptr() for t in tensors])  # null network pointers for phase robots
-        scal = (ctypes.c_double * (len(self._scal) + 1))(*self._scal,
-                                                         1.0 if self._fresh else 0.0)
+        scal = (ctypes.c_double * (len(self._scal) + 3))(
+            *self._scal, float(check_every), max_strain, 1.0 if self._fresh else 0.0)
         self._fresh = False
 
-        def call(b0: int, nb: int, steps: int) -> None:
-            self._fn(self._dims, ptrs, scal, k0, steps, b0, nb)
+        def call(b0: int, nb: int, k: int, steps: int) -> None:
+            self._fn(self._dims, ptrs, scal, k, steps, b0, nb)
 
         self._tiles.run(call, k0, n)
-        return out
+        return out, frozen_u8.bool()

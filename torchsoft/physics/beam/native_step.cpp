@@ -74,7 +74,7 @@ struct Args {
   const int32_t *cand_first, *cand_second, *cand_count;  // robot-major [B][P], [B]
   const double *dt64, *freq;  // [B]
   const int64_t* end_steps;   // [B]
-  const uint8_t* frozen;      // [B]
+  uint8_t* frozen;            // [B] in and out: the divergence checks halt robots
   const T* margin2;           // [B] collision.near_margin
   const T* reach;             // [B] collision.contact_reach
   T* vs;                      // [3][C][B] state: strains shared onto the voxels (volume.py)
@@ -85,6 +85,10 @@ struct Args {
   T watch2, far2, moved2, envelope;
   T nu, one_minus_nu, minus_nu, e_hat;  // the volumetric stress (volume.py)
   bool floor, collide, vol, fresh;  // fresh: build the near lists at the first step
+  // the divergence checks (check_diverged): every check_every steps (0: none) and at each
+  // robot's last step, a robot with a non-finite state or a link strained past max_strain
+  int64_t check_every;
+  T max_strain;
   // VX1 (voxcad-code-2014, step.py): its axial strain over L, floor friction, rotation
   // (spin_decay = 10 / I) and one-step actuation lag
   bool vx1;
@@ -1191,8 +1195,47 @@ struct Tile {
       }
       if (grip) neural::grip_after<T>(nets, nb, C, cell_rows, x.data(), v.data());
       if (a.neural) network_updates(step);
+      if (a.check_every > 0) check_diverged(step + 1);
       STAGE_END(4)
     }
+  }
+
+  // The robots due a divergence check with their state at step k (every check_every
+  // steps, and at the robot's last step: its state stays so after), as simulate.py's
+  // model.contain checks them; one that fails is halted (frozen) for the rest of the call,
+  // and the caller resets it. A robot's check reads its own lane only.
+  void check_diverged(int64_t k) {
+    const bool periodic = k % a.check_every == 0;
+    for (int64_t b = 0; b < real; ++b) {
+      const int64_t g = b0 + b;
+      if (a.frozen[g] != 0 || !(periodic || k == a.end_steps[g])) continue;
+      if (diverged(b)) a.frozen[g] = 1;
+    }
+  }
+
+  // Whether lane b's state holds a non-finite entry, or a link strained past max_strain:
+  // |length / L - 1|, with the length between the two voxel centres (model.max_strain).
+  bool diverged(int64_t b) const {
+    const int64_t CN = C * nb;
+    for (const std::vector<T>* f : {&x, &v, &w})
+      for (int64_t e = b; e < 3 * CN; e += nb)
+        if (!std::isfinite((*f)[e])) return true;
+    for (int64_t e = b; e < 4 * CN; e += nb)
+      if (!std::isfinite(q[e])) return true;
+    const Dims& d = a.d;
+    const int64_t stride[3] = {d.CY() * d.CZ(), d.CZ(), 1};
+    const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
+    for (const Run& r : runs) {
+      const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
+      for (int64_t k = r.k_lo; k < r.k_hi; ++k) {
+        if (!(lE[(r.d * NL + l0 + k) * nb + b] > (T)0)) continue;
+        const int64_t i0 = (ca + k) * nb + b, i1 = i0 + stride[r.d] * nb;
+        const T dx = X0[i1] - X0[i0], dy = X1[i1] - X1[i0], dz = X2[i1] - X2[i0];
+        const T strain = std::fabs(std::sqrt((dx * dx + dy * dy) + dz * dz) / a.L - (T)1);
+        if (strain > a.max_strain) return true;
+      }
+    }
+    return false;
   }
 
   // The closed-loop controller's sizes 1 + a out (beam/neural.neural_size), at least 0.1.
@@ -1254,7 +1297,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.present = (const uint8_t*)p[i++];
   a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++];
   a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
-  a.end_steps = (const int64_t*)p[i++]; a.frozen = (const uint8_t*)p[i++];
+  a.end_steps = (const int64_t*)p[i++]; a.frozen = (uint8_t*)p[i++];
   a.margin2 = (const T*)p[i++];
   a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
   a.cand_count = (const int32_t*)p[i++];
@@ -1277,6 +1320,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
   a.vx1 = sc[j++] != 0.0; a.spin_decay = (T)sc[j++];
   a.neural = sc[j++] != 0.0; a.half_m = sc[j++]; a.half_i = sc[j++];
+  a.check_every = (int64_t)sc[j++]; a.max_strain = (T)sc[j++];
   a.fresh = sc[j++] != 0.0;
   STAGE_START
   Tile<T> tile(a, b0, nb);

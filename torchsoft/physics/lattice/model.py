@@ -24,6 +24,7 @@ from torchsoft.physics.lattice.lattice import (
     spring_sums,
 )
 from torchsoft.physics.lattice.step import make_step
+from torchsoft.physics.model import run_checked
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
 
@@ -174,6 +175,10 @@ class LatticeModel:
         if self._advance is None:  # built once per chunk (the native kernel packs its tiles)
             self._advance = _stepper(self.lat, self.cfg, self.backend)
         return self._advance(state[0], state[1], frozen, k0, n)
+
+    def run(self, state: State, diverged: Tensor, k0: int, n: int) -> tuple[State, Tensor]:
+        """``advance`` with ``contain`` every cfg.check_every steps (model.run_checked)."""
+        return run_checked(self, state, diverged, k0, n, self.cfg.check_every)
 
     def center_of_mass(self, state: State) -> Tensor:
         """[3, B] mass-weighted mean node position, in float64, with a running (sequential)

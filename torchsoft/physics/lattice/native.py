@@ -65,7 +65,7 @@ class NativeStepper:
         ptrs = (ctypes.c_void_p * 16)(x.data_ptr(), v.data_ptr(),
                                       *[t.data_ptr() for t in self._keep], frozen_u8.data_ptr())
 
-        def call(b0: int, nb: int, steps: int) -> None:
-            self._fn(self._dims, ptrs, self._scal, k0, steps, b0, nb)
+        def call(b0: int, nb: int, k: int, steps: int) -> None:
+            self._fn(self._dims, ptrs, self._scal, k, steps, b0, nb)
 
         self._tiles.run(call, k0, n)
