@@ -225,6 +225,46 @@ def test_contacts_do_not_depend_on_the_watch_radius(monkeypatch, preset):
     assert torch.equal(default, wide)
 
 
+@pytest.mark.parametrize("margin", [0.1, 6.0])
+def test_far_lists_of_any_margin_give_the_eager_paths_contacts(monkeypatch, margin):
+    # A far list holds the candidates within watch + FAR_MARGIN and is rescanned from all
+    # candidates (by the runs of candidate_runs) once the robot's displacements span
+    # 0.98 FAR_MARGIN: with a thin margin the folding hairpins rescan often, with a wide
+    # one never; either way the near lists, and so the contacts, are the eager path's.
+    monkeypatch.setattr(native, "FAR_MARGIN", margin)
+    bots = hairpins()
+    cfg = ts.SimConfig(model="beam", dtype="float64", settle_time=0.4, cycles=0.0)
+
+    def run(backend: str) -> torch.Tensor:
+        model = BeamModel.build(bots, cfg.replace(backend=backend))
+        state = model.rest_state()
+        for k in range(0, 900, 50):
+            state = model.advance(state, torch.zeros(2, dtype=torch.bool), k, 50)
+        return state.x
+
+    torch.testing.assert_close(run("native"), run("eager"), rtol=0, atol=1e-10 * L)
+
+
+def test_candidate_runs_bound_each_first_voxels_candidates():
+    bots = ts.Robots.cat([random_robots(4, (4, 3, 3), seed=18, fill=0.7),
+                          random_robots(1, (4, 3, 3), seed=19, fill=0.0)])  # one empty
+    pairs = native.candidate_pairs(bots, ts.SimConfig(model="beam"))
+    first = pairs.first.T.contiguous()  # [B, P]
+    count = pairs.valid.sum(0).int().contiguous()
+    B, P = first.shape
+    cells = 5 * 4 * 4
+    runs = torch.full((B, cells + 1), -1, dtype=torch.int32)
+    native.library().torchsoft_beam_candidate_runs(first.data_ptr(), count.data_ptr(), B, P,
+                                                   cells, runs.data_ptr())
+    for b in range(B):
+        mine = first[b, : int(count[b])].long()
+        assert bool((mine[1:] >= mine[:-1]).all())  # sorted by first voxel
+        expected = torch.searchsorted(mine, torch.arange(cells + 1))  # candidates below c
+        assert torch.equal(runs[b].long(), expected)
+    assert int(count[-1]) == 0 and bool((runs[-1] == 0).all())
+    assert int(count[:-1].min()) > 0
+
+
 def test_auto_falls_back_to_eager_with_a_warning_when_the_kernel_does_not_build(monkeypatch):
     monkeypatch.setattr(native, "available", lambda: False)
     beam_model._warn_fallback.cache_clear()

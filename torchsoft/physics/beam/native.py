@@ -53,6 +53,10 @@ def library() -> ctypes.CDLL | None:
                    ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
                    ctypes.c_void_p]
     fn.restype = None
+    fn = lib.torchsoft_beam_candidate_runs
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
+                   ctypes.c_int64, ctypes.c_void_p]
+    fn.restype = None
     return lib
 
 
@@ -74,7 +78,7 @@ def stage_seconds() -> dict[str, float] | None:
 # A robot's far list holds the candidates within WATCH_RADIUS + FAR_MARGIN voxel lengths
 # when it was made, and is remade once its voxels' displacement box has a diagonal of
 # 0.98 FAR_MARGIN (native_step.cpp, rebuild_near).
-FAR_MARGIN = 2.0
+FAR_MARGIN = 3.0
 PAIR_TERMS_ROBOTS = 32  # robots per pair_terms call in candidate_pairs (its temporaries)
 
 
@@ -135,12 +139,21 @@ class NativeStepper:
             cand = [pairs.stiffness.T.to(dtype), pairs.damping.T.to(dtype)]  # [B, P]
             # robot-major for the near-list rebuilds (valid entries come first); no copies
             # of native.candidate_pairs' arrays, which are robot-major already
-            by_robot = [pairs.first.T.int(), pairs.second.T.int(), pairs.valid.sum(0).int()]
+            by_robot = [pairs.first.T.int().contiguous(), pairs.second.T.int(),
+                        pairs.valid.sum(0).int().contiguous()]
         else:
             P = 0
             empty = torch.zeros((0, B), dtype=torch.int32)
             cand = [empty.T.to(dtype), empty.T.to(dtype)]
             by_robot = [empty.T, empty.T, torch.zeros(B, dtype=torch.int32)]
+        # where each robot's runs of candidates with one first voxel start (the far-list
+        # scans' bounds): [B, cells + 1]
+        cells = (X + 1) * (Y + 1) * (Z + 1)
+        runs = torch.zeros((B, cells + 1), dtype=torch.int32)
+        if collide:
+            lib.torchsoft_beam_candidate_runs(by_robot[0].data_ptr(), by_robot[2].data_ptr(),
+                                              B, P, cells, runs.data_ptr())
+        by_robot.append(runs)
         self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
         self._count = torch.zeros(B, dtype=torch.int32)
         self._near_x = torch.zeros_like(body.rest_x)  # [3, X+1, Y+1, Z+1, B]

@@ -72,6 +72,8 @@ struct Args {
   const uint8_t* present;                                             // [C][B]
   const T *c_k, *c_c;                                  // robot-major [B][P]
   const int32_t *cand_first, *cand_second, *cand_count;  // robot-major [B][P], [B]
+  const int32_t* cand_runs;  // [B][C + 1]: robot b's candidates with first voxel c are
+                             // cand_runs[b][c] .. cand_runs[b][c + 1] - 1 (candidate_runs)
   const double *dt64, *freq;  // [B]
   const int64_t* end_steps;   // [B]
   uint8_t* frozen;            // [B] in and out: the divergence checks halt robots
@@ -576,9 +578,9 @@ struct Tile {
   // The near lists of the robots that `need` one: the candidates whose centres lie within
   // the watch radius, in candidate order (collision.near_list). Scanning every candidate
   // (10^5 per robot at 10^3 voxels) would dominate, so each robot keeps a "far" list, the
-  // candidates within watch + 2 L when it was made, and filters only that while the box of
-  // its voxel displacements since has a diagonal below 1.96 L: a pair off the far list is
-  // then still more than watch + 0.04 L away, so it cannot be near. A robot's lists depend
+  // candidates within watch + 3 L when it was made (native.FAR_MARGIN), and filters only
+  // that while the box of its voxel displacements since has a diagonal below 2.94 L: a pair
+  // off the far list is then still more than watch + 0.06 L away, so it cannot be near. A robot's lists depend
   // on its own state only.
   void rebuild_near() {
     const int64_t CN = C * nb;
@@ -620,13 +622,15 @@ struct Tile {
         int64_t n_kept = 0;
         uint8_t* __restrict fg = flag.data();
         // The candidates come in runs that share their first voxel i (candidates() lists
-        // them in (i, j) order): per run, i's centre is loaded once and only the second
+        // them in (i, j) order; where each run starts is cand_runs, so that no scan reads
+        // the first voxels): per run, i's centre is loaded once and only the second
         // voxels' are gathered; the flags come from a vector loop, and the indices of the
         // pairs within the far radius are kept without a branch (14% of them at R = 10: a
         // branch on each would mispredict often), one store a candidate.
-        for (int64_t p0 = 0; p0 < valid;) {
-          const int32_t i = first[p0];
-          const int64_t p1 = std::upper_bound(first + p0, first + valid, i) - first;
+        const int32_t* __restrict runs = a.cand_runs + (b0 + b) * (C + 1);
+        for (int32_t i = 0; i < C; ++i) {
+          const int64_t p0 = runs[i], p1 = runs[i + 1];
+          if (p0 == p1) continue;
           const T xi = px_[i], yi = py_[i], zi = pz_[i];
           for (int64_t c0 = p0; c0 < p1; c0 += kChunk) {
             const int64_t n_ = p1 - c0 < kChunk ? p1 - c0 : kChunk;
@@ -642,7 +646,6 @@ struct Tile {
               n_kept += fg[p];
             }
           }
-          p0 = p1;
         }
         fl.resize(n_kept);
         for (int64_t f = 0; f < n_kept; ++f) {
@@ -1301,6 +1304,7 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.margin2 = (const T*)p[i++];
   a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
   a.cand_count = (const int32_t*)p[i++];
+  a.cand_runs = (const int32_t*)p[i++];
   a.vs = (T*)p[i++]; a.share = (const T*)p[i++]; a.tension = (const T*)p[i++];
   a.reach = (const T*)p[i++];
   a.nh1 = (double*)p[i++]; a.nh2 = (double*)p[i++]; a.nout = (double*)p[i++];
@@ -1409,6 +1413,23 @@ static int64_t candidates(const int64_t* dims, const uint8_t* present, int64_t b
 
 // candidates() for robots [b_lo, b_hi): given `counts`, their counts into counts[b]; else
 // their pairs into rows b of first and second ([B][P], robot-major).
+// Where each robot's runs of candidates with the same first voxel start, from its valid
+// candidates (sorted by first voxel, as candidates() lists them): runs[b][c] for c in
+// [0, cells] is the number of robot b's candidates whose first voxel is below c.
+extern "C" void torchsoft_beam_candidate_runs(const int32_t* first, const int32_t* count,
+                                              int64_t B, int64_t P, int64_t cells,
+                                              int32_t* runs) {
+  for (int64_t b = 0; b < B; ++b) {
+    const int32_t* f = first + b * P;
+    int32_t* r = runs + b * (cells + 1);
+    int64_t p = 0;
+    for (int64_t c = 0; c <= cells; ++c) {
+      while (p < count[b] && f[p] < c) ++p;
+      r[c] = (int32_t)p;
+    }
+  }
+}
+
 extern "C" void torchsoft_beam_candidates(const int64_t* dims, const uint8_t* present,
                                           int64_t b_lo, int64_t b_hi, int64_t depth,
                                           int64_t P, int64_t* counts, int32_t* first,
