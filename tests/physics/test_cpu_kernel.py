@@ -48,18 +48,9 @@ def test_the_first_build_says_so_in_one_line_and_a_cached_one_is_silent(tmp_path
                    f"about 10 s) into {tmp_path / 'cache'}"]
 
 
-def test_spans_cover_every_item_once_over_the_threads(monkeypatch):
-    monkeypatch.setattr(torch, "get_num_threads", lambda: 3)
-    for count in (0, 1, 2, 7, 750):
-        spans = cpu_kernel.spans(count)
-        covered = [i for lo, hi in spans for i in range(lo, hi)]
-        assert covered == list(range(count))
-        assert len(spans) == min(3, count)
-
-
 def test_balanced_spans_cover_the_items_once_and_cut_at_equal_cost():
     assert cpu_kernel.balanced([], 2) == []
-    for count, parts in ((1, 2), (3, 2), (10, 4), (25, 2), (7, 7)):
+    for count, parts in ((1, 2), (3, 2), (4, 3), (10, 4), (25, 2), (7, 7), (750, 2)):
         spans = cpu_kernel.balanced([None] * count, parts, offset=5)
         assert [i for lo, hi in spans for i in range(lo, hi)] == list(range(5, 5 + count))
         assert len(spans) == min(parts, count)

@@ -225,13 +225,6 @@ def balanced(cost: list[float | None], parts: int, offset: int = 0) -> list[tupl
     return [(offset + lo, offset + hi) for lo, hi in zip(cuts, cuts[1:], strict=False)]
 
 
-def spans(count: int) -> list[tuple[int, int]]:
-    """[lo, hi) ranges that split ``count`` items evenly over ``torch.get_num_threads()``."""
-    parts = max(1, min(torch.get_num_threads(), count))
-    size = -(-count // parts) if count else 1
-    return [(lo, min(lo + size, count)) for lo in range(0, count, size)]
-
-
 def parallel(call: Callable[..., None], items: list[tuple], threads: int | None = None
              ) -> None:
     """``call(*item)`` for every item, on the kernels' thread pool with at most ``threads``

@@ -94,7 +94,8 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
     fn = lib.torchsoft_beam_candidates
     depth = collision.link_depth(cfg)
     counts = torch.zeros(B, dtype=torch.int64)
-    spans = cpu_kernel.spans(B)  # robots split over the threads (ctypes drops the GIL)
+    # robots split evenly over the threads (ctypes drops the GIL)
+    spans = cpu_kernel.balanced([None] * B, torch.get_num_threads())
     cpu_kernel.parallel(lambda lo, hi: fn(dims, present.data_ptr(), lo, hi, depth, 0,
                                           counts.data_ptr(), None, None), spans)
     P = int(counts.max()) if B else 0
