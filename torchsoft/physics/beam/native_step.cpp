@@ -580,8 +580,8 @@ struct Tile {
   // (10^5 per robot at 10^3 voxels) would dominate, so each robot keeps a "far" list, the
   // candidates within watch + 3 L when it was made (native.FAR_MARGIN), and filters only
   // that while the box of its voxel displacements since has a diagonal below 2.94 L: a pair
-  // off the far list is then still more than watch + 0.06 L away, so it cannot be near. A robot's lists depend
-  // on its own state only.
+  // off the far list is then still more than watch + 0.06 L away, so it cannot be near. A
+  // robot's lists depend on its own state only.
   void rebuild_near() {
     const int64_t CN = C * nb;
     const T *X0 = x.data(), *X1 = X0 + CN, *X2 = X1 + CN;
@@ -1411,8 +1411,6 @@ static int64_t candidates(const int64_t* dims, const uint8_t* present, int64_t b
   return count;
 }
 
-// candidates() for robots [b_lo, b_hi): given `counts`, their counts into counts[b]; else
-// their pairs into rows b of first and second ([B][P], robot-major).
 // Where each robot's runs of candidates with the same first voxel start, from its valid
 // candidates (sorted by first voxel, as candidates() lists them): runs[b][c] for c in
 // [0, cells] is the number of robot b's candidates whose first voxel is below c.
@@ -1430,6 +1428,8 @@ extern "C" void torchsoft_beam_candidate_runs(const int32_t* first, const int32_
   }
 }
 
+// candidates() for robots [b_lo, b_hi): given `counts`, their counts into counts[b]; else
+// their pairs into rows b of first and second ([B][P], robot-major).
 extern "C" void torchsoft_beam_candidates(const int64_t* dims, const uint8_t* present,
                                           int64_t b_lo, int64_t b_hi, int64_t depth,
                                           int64_t P, int64_t* counts, int32_t* first,
