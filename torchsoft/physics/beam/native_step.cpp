@@ -332,11 +332,11 @@ struct Tile {
   struct NearPair { T slack; int32_t p, i, j; T k, c; };
   std::vector<NearPair> fresh;  // one robot's near list while rebuild_near sorts it
   std::vector<std::vector<FarPair>> far;
-  std::vector<int32_t> far_all;  // rebuild_near's room for every candidate of a robot
   std::vector<T> xref, xnear, margin2, box, far_box;  // boxes: [lo|hi][3][nb], bound_box
   std::vector<T> px, py, pz;  // one robot's voxel centres while its lists are rebuilt
   static constexpr int64_t kChunk = 4096;
   std::vector<uint8_t> flag = std::vector<uint8_t>(kChunk);
+  std::vector<int32_t> kept_chunk = std::vector<int32_t>(kChunk);  // the offsets a chunk keeps
   bool collide = false;
   std::vector<uint8_t> need;
   // the volumetric stress: the strains shared onto the voxels (state), their weights and
@@ -608,7 +608,7 @@ struct Tile {
       far_box[3 * nb + b] = hi0; far_box[4 * nb + b] = hi1; far_box[5 * nb + b] = hi2;
       // and its candidates, robot-major
       const int64_t row = (b0 + b) * P;  // this robot's candidates, robot-major
-      const int32_t *__restrict first = a.cand_first + row, *__restrict second = a.cand_second + row;
+      const int32_t* __restrict second = a.cand_second + row;
       const T *__restrict px_ = px.data(), *__restrict py_ = py.data(), *__restrict pz_ = pz.data();
       auto dist2 = [&](int32_t i, int32_t j) {
         const T dx = px_[j] - px_[i], dy = py_[j] - py_[i], dz = pz_[j] - pz_[i];
@@ -616,17 +616,16 @@ struct Tile {
       };
       std::vector<FarPair>& fl = far[b];
       if (!far_ok[b] || !(diagonal2(far_box.data(), b) <= moved2)) {
-        const int64_t valid = a.cand_count[b0 + b];
-        if ((int64_t)far_all.size() < valid) far_all.resize(valid);
-        int32_t* __restrict kept = far_all.data();
-        int64_t n_kept = 0;
+        int32_t* __restrict kept = kept_chunk.data();
         uint8_t* __restrict fg = flag.data();
+        fl.clear();
         // The candidates come in runs that share their first voxel i (candidates() lists
         // them in (i, j) order; where each run starts is cand_runs, so that no scan reads
         // the first voxels): per run, i's centre is loaded once and only the second
         // voxels' are gathered; the flags come from a vector loop, and the indices of the
         // pairs within the far radius are kept without a branch (14% of them at R = 10: a
-        // branch on each would mispredict often), one store a candidate.
+        // branch on each would mispredict often), one store a candidate; then the chunk's
+        // kept pairs join the far list while their second voxels are still in cache.
         const int32_t* __restrict runs = a.cand_runs + (b0 + b) * (C + 1);
         for (int32_t i = 0; i < C; ++i) {
           const int64_t p0 = runs[i], p1 = runs[i + 1];
@@ -641,16 +640,16 @@ struct Tile {
               const T dx = px_[j] - xi, dy = py_[j] - yi, dz = pz_[j] - zi;
               fg[p] = (dx * dx + dy * dy) + dz * dz < far2;
             }
+            int64_t n_kept = 0;
             for (int64_t p = 0; p < n_; ++p) {
-              kept[n_kept] = (int32_t)(c0 + p);
+              kept[n_kept] = (int32_t)p;
               n_kept += fg[p];
             }
+            for (int64_t f = 0; f < n_kept; ++f) {
+              const int64_t p = c0 + kept[f];
+              fl.push_back({(int32_t)p, i, s0[kept[f]], a.c_k[row + p], a.c_c[row + p]});
+            }
           }
-        }
-        fl.resize(n_kept);
-        for (int64_t f = 0; f < n_kept; ++f) {
-          const int32_t p = kept[f];
-          fl[f] = {p, first[p], second[p], a.c_k[row + p], a.c_c[row + p]};
         }
         for (int64_t c = 0; c < C; ++c) {
           xref[c * nb + b] = px[c]; xref[CN + c * nb + b] = py[c]; xref[2 * CN + c * nb + b] = pz[c];
