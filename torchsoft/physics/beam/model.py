@@ -122,10 +122,7 @@ class BeamModel:
     def advance(self, state: BeamState, frozen: Tensor, k0: int, n: int) -> BeamState:
         """Advance from step k0 by n steps; frozen robots ([B] bool) do not move."""
         if self.backend == "native":
-            if self._native is None:  # built once per chunk (it packs the candidate pairs)
-                self._native = native.NativeStepper(self.body, self.cfg, self.pairs,
-                                                    neural=self.neural)
-            return self._native.advance(state, frozen, k0, n)
+            return self._stepper().advance(state, frozen, k0, n)
         body, cfg = self.body, self.cfg
         dt64, f64 = body.dt.double(), body.frequency.double()
         lag = actuation_lag(cfg)
@@ -168,15 +165,19 @@ class BeamModel:
         a later check), so that a call spans the whole evaluation."""
         if self.backend != "native":
             return run_checked(self, state, diverged, k0, n, self.cfg.check_every)
-        if self._native is None:
-            self._native = native.NativeStepper(self.body, self.cfg, self.pairs,
-                                                neural=self.neural)
-        state, halted = self._native.run(state, diverged, k0, n,
-                                         check_every=self.cfg.check_every,
-                                         max_strain=self.cfg.max_strain)
+        state, halted = self._stepper().run(state, diverged, k0, n,
+                                            check_every=self.cfg.check_every,
+                                            max_strain=self.cfg.max_strain)
         if bool((halted & ~diverged).any()):
             state = self._reset(state, halted)
         return state, halted
+
+    def _stepper(self) -> native.NativeStepper:
+        """The native kernel's stepper, built once per chunk (it packs the candidate pairs)."""
+        if self._native is None:
+            self._native = native.NativeStepper(self.body, self.cfg, self.pairs,
+                                                neural=self.neural)
+        return self._native
 
     def _after_step(self, state: BeamState, net: NeuralState, t: Tensor, running: Tensor,
                     size: Tensor) -> BeamState:

@@ -140,21 +140,12 @@ class NativeStepper:
             cand = [pairs.stiffness.T.to(dtype), pairs.damping.T.to(dtype)]  # [B, P]
             # robot-major for the near-list rebuilds (valid entries come first); no copies
             # of native.candidate_pairs' arrays, which are robot-major already
-            by_robot = [pairs.first.T.int().contiguous(), pairs.second.T.int(),
-                        pairs.valid.sum(0).int().contiguous()]
+            by_robot = [pairs.first.T.int(), pairs.second.T.int(), pairs.valid.sum(0).int()]
         else:
             P = 0
             empty = torch.zeros((0, B), dtype=torch.int32)
             cand = [empty.T.to(dtype), empty.T.to(dtype)]
             by_robot = [empty.T, empty.T, torch.zeros(B, dtype=torch.int32)]
-        # where each robot's runs of candidates with one first voxel start (the far-list
-        # scans' bounds): [B, cells + 1]
-        cells = (X + 1) * (Y + 1) * (Z + 1)
-        runs = torch.zeros((B, cells + 1), dtype=torch.int32)
-        if collide:
-            lib.torchsoft_beam_candidate_runs(by_robot[0].data_ptr(), by_robot[2].data_ptr(),
-                                              B, P, cells, runs.data_ptr())
-        by_robot.append(runs)
         self._near = torch.zeros((P, B), dtype=torch.int32)  # near list: candidate slots
         self._count = torch.zeros(B, dtype=torch.int32)
         self._near_x = torch.zeros_like(body.rest_x)  # [3, X+1, Y+1, Z+1, B]
@@ -170,6 +161,15 @@ class NativeStepper:
             body.dt.double(), body.frequency.double(), body.end_steps.long())]
         self._volume = [body.strain_share.contiguous(), body.tension.to(dtype).contiguous()]
         self._by_robot = [t.contiguous() for t in by_robot]
+        # where each robot's runs of candidates with one first voxel start (the far-list
+        # scans' bounds): [B, cells + 1]
+        cells = (X + 1) * (Y + 1) * (Z + 1)
+        runs = torch.zeros((B, cells + 1), dtype=torch.int32)
+        if collide:
+            first, _, count = self._by_robot
+            lib.torchsoft_beam_candidate_runs(first.data_ptr(), count.data_ptr(), B, P, cells,
+                                              runs.data_ptr())
+        self._by_robot.append(runs)
         self._neural = None if neural is None else [t.contiguous() for t in (
             neural.synapses, neural.bonds, neural.bond_count, neural.interval)]
         self._dims = (ctypes.c_int64 * 5)(X, Y, Z, B, P)
