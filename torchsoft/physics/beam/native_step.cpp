@@ -104,20 +104,27 @@ struct Args {
 };
 
 // A tile's rows hold `lanes` robots: its `real` ones, then copies of its first robot up to
-// the tile's lane count (Tile::lanes; they are frozen and never written back).
-template <typename T>
-void gather(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
+// the tile's lane count (Tile::lanes; they are frozen and never written back). Between two
+// types the values are flags (the floor's static flags: bytes outside, 0 or 1 in T inside,
+// so that the vector loops mix no byte lanes with float lanes): nonzero becomes 1.
+template <typename S, typename D>
+void copy_row(const S* src, D* dst, int64_t n) {
+  if constexpr (std::is_same_v<S, D>) std::memcpy(dst, src, sizeof(D) * n);
+  else for (int64_t b = 0; b < n; ++b) dst[b] = src[b] != (S)0 ? (D)1 : (D)0;
+}
+template <typename S, typename D>
+void gather(const S* src, D* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
             int64_t lanes) {
   for (int64_t r = 0; r < rows; ++r) {
-    T* row = dst + r * lanes;
-    std::memcpy(row, src + r * B + b0, sizeof(T) * real);
+    D* row = dst + r * lanes;
+    copy_row(src + r * B + b0, row, real);
     for (int64_t b = real; b < lanes; ++b) row[b] = row[0];
   }
 }
-template <typename T>
-void scatter(const T* src, T* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
+template <typename S, typename D>
+void scatter(const S* src, D* dst, int64_t rows, int64_t B, int64_t b0, int64_t real,
              int64_t lanes) {
-  for (int64_t r = 0; r < rows; ++r) std::memcpy(dst + r * B + b0, src + r * lanes, sizeof(T) * real);
+  for (int64_t r = 0; r < rows; ++r) copy_row(src + r * lanes, dst + r * B + b0, real);
 }
 // Robots per SIMD vector: 64-byte vectors with AVX-512, 32-byte ones otherwise. A tile
 // has at least one vector's lanes (for the link rows' order of additions, links_row), and
@@ -374,15 +381,8 @@ struct Tile {
     load(x, a.x, 3 * C); load(v, a.v, 3 * C); load(q, a.q, 4 * C); load(w, a.w, 3 * C);
     load(ext, a.ext, 3 * NL); load(ra, a.rot_a, 9 * NL); load(rb, a.rot_b, 9 * NL);
     present.resize(C * nb); gather(a.present, present.data(), C, B, b0, real, nb);
-    {
-      std::vector<uint8_t> st8(C * nb);
-      gather(a.stat, st8.data(), C, B, b0, real, nb);
-      stat.resize(C * nb); filled.resize(C * nb);
-      for (int64_t r = 0; r < C * nb; ++r) {
-        stat[r] = st8[r] != 0 ? (T)1 : (T)0;
-        filled[r] = present[r] != 0 ? (T)1 : (T)0;
-      }
-    }
+    filled.resize(C * nb); gather(a.present, filled.data(), C, B, b0, real, nb);
+    stat.resize(C * nb); gather(a.stat, stat.data(), C, B, b0, real, nb);
     load(lE, a.link_E, 3 * NL); load(lsE, a.link_sE, 3 * NL);
     load(damp, a.damp, C); load(gc, a.gc, C); load(gcr, a.gcr, C); load(fk, a.fk, C);
     load(fc, a.fc, C); load(amp, a.amp, C); load(sph, a.sph, C); load(cph, a.cph, C);
@@ -450,11 +450,7 @@ struct Tile {
     const int64_t B = a.d.B;
     scatter(x.data(), a.x, 3 * C, B, b0, real, nb); scatter(v.data(), a.v, 3 * C, B, b0, real, nb);
     scatter(q.data(), a.q, 4 * C, B, b0, real, nb); scatter(w.data(), a.w, 3 * C, B, b0, real, nb);
-    {
-      std::vector<uint8_t> st8(C * nb);
-      for (int64_t r = 0; r < C * nb; ++r) st8[r] = stat[r] != (T)0;
-      scatter(st8.data(), a.stat, C, B, b0, real, nb);
-    }
+    scatter(stat.data(), a.stat, C, B, b0, real, nb);
     scatter(ext.data(), a.ext, 3 * NL, B, b0, real, nb);
     scatter(ra.data(), a.rot_a, 9 * NL, B, b0, real, nb); scatter(rb.data(), a.rot_b, 9 * NL, B, b0, real, nb);
     if (a.vol) scatter(vs.data(), a.vs, 3 * C, B, b0, real, nb);
