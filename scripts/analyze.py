@@ -249,7 +249,7 @@ def draw_run_figures(
             g = s.resolve(gen)
             row_m, row_f, row_l = [], [], []
             for i in np.argsort(-best, kind="stable")[: args.top]:
-                c = champion_at(champions, int(s.seeds[i]), g)
+                c = champion_at(champions, int(s.seeds[i]), g, treatment=t)
                 if c is None:
                     continue
                 row_m.append(c.material)

@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from torchsoft.analysis import find_run_dirs, read_history, read_run_info, read_run_infos
+from torchsoft.analysis import (
+    champion_at,
+    find_run_dirs,
+    read_champions,
+    read_history,
+    read_run_info,
+    read_run_infos,
+)
 from torchsoft.analysis.runs import Treatment
 from torchsoft.analysis.summary import summarize_runs
 from torchsoft.evolution.run import run_evolution
@@ -13,6 +23,7 @@ from torchsoft.evolution.run import run_evolution
 from ..evolution.conftest import tiny, toy_fitness
 
 MIXED = ["none", {"protection": "morph", "threshold": 0.1}, "control"]
+ROOT = Path(__file__).resolve().parents[2]
 EXPECTED = [Treatment("control", None, 4), Treatment("morph", 0.1, 4),
             Treatment("none", None, 4)]
 
@@ -65,3 +76,36 @@ def test_summaries_of_a_mixed_run_equal_those_of_its_runs_alone(runs):
         assert np.array_equal(a.best_morph_age, b.best_morph_age, equal_nan=True)
     assert not np.array_equal(mixed[EXPECTED[1]].age0_mean, mixed[EXPECTED[2]].age0_mean,
                               equal_nan=True)
+
+
+def test_each_treatment_has_its_own_champions(runs):
+    """A mixed run saves each seed once per treatment: champion_at, given the
+    treatment, returns that treatment's robot, the same one its run alone saved."""
+    mixed = read_champions([runs / "mixed"])
+    for t in EXPECTED:
+        alone = read_champions([runs / "single" / t.protection])
+        for seed in (3, 4):
+            mine = champion_at(mixed, seed, 6, treatment=t)
+            ref = champion_at(alone, seed, 6)
+            assert mine is not None and mine.belongs_to(t)
+            assert mine.fitness == ref.fitness
+            assert np.array_equal(mine.material, ref.material)
+    assert len({champion_at(mixed, 3, 6, treatment=t).path for t in EXPECTED}) == 3
+
+
+def test_morphology_figures_show_each_treatments_bodies(runs, tmp_path, monkeypatch):
+    """analyze.py draws, for each treatment of a mixed run, that treatment's champions
+    (before the fix all three figures showed the best champion of each seed)."""
+    spec = importlib.util.spec_from_file_location("analyze_script", ROOT / "scripts" / "analyze.py")
+    analyze = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(analyze)
+    drawn = {}
+    monkeypatch.setattr(analyze, "plot_morphology_grid",
+                        lambda materials, fitness, path, **kw: drawn.update({path.name: fitness}))
+    assert analyze.main([str(runs / "mixed"), "--out", str(tmp_path), "--generations", "6",
+                         "--resamples", "50", "--ci-points", "2"]) == 0
+    summaries = summarize_runs(read_run_infos(runs / "mixed"))
+    assert len(drawn) == 3
+    for t, s in summaries.items():
+        want = sorted(s.best_at(6).tolist(), reverse=True)
+        assert drawn[f"morphologies_{analyze.slug(t.label)}.png"] == [want], t
