@@ -58,12 +58,18 @@ def _cpu_id() -> str:
 _LOCAL_INCLUDE = re.compile(rb'^\s*#include\s+"([^"]+)"', re.MULTILINE)
 
 
+def local_sources(source: Path) -> list[Path]:
+    """``source`` and the local headers it includes (``#include "..."``, recursively, in
+    include order): the files a kernel's build and digest read, which a wheel must ship."""
+    headers = [source.parent / name.decode()
+               for name in _LOCAL_INCLUDE.findall(source.read_bytes())]
+    return [source, *(p for h in headers for p in local_sources(h))]
+
+
 def _source_bytes(source: Path) -> bytes:
-    """The source with the local headers it includes (``#include "..."``, recursively),
-    so that editing a header rebuilds every kernel that uses it."""
-    text = source.read_bytes()
-    headers = [source.parent / name.decode() for name in _LOCAL_INCLUDE.findall(text)]
-    return text + b"".join(_source_bytes(h) for h in headers)
+    """The source with its local headers, so that editing a header rebuilds every kernel
+    that uses it."""
+    return b"".join(p.read_bytes() for p in local_sources(source))
 
 
 def source_digest(source: Path) -> str:

@@ -1,0 +1,1 @@
+"""Batched explicit voxel-spring physics (see docs/physics.md)."""

@@ -1,0 +1,1 @@
+"""The beam model: Voxelyze's rigid voxels joined by beam elements (docs/beam.md)."""

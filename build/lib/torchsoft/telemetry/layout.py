@@ -1,0 +1,158 @@
+"""The blueprints stored in the recordings: what a ``trial-<seed>.rrd`` opens to.
+
+Two rows. Top: the fitness curves, the rainbow waterfall and the Pareto front. Bottom:
+the best morphology and the champions' gaits, one lane each. The time panel is pinned to
+the ``generation`` timeline and follows its end, so a file opens on its last generation
+with every view filled. (Not paused: Rerun 0.41's blueprint has no time cursor, and a
+viewer told to start paused starts at generation 0, as headless Chromium shows, even
+when a paused blueprint is sent after the data. ``scripts/view.py`` opens recordings
+paused at their last generation through the viewer's control API instead:
+:mod:`torchsoft.telemetry.desktop`.) Switch to ``sim_time`` to play the gaits.
+
+The waterfall and the treatments' plots span the run's generations with a margin either
+side, so that the first and the newest generation stand clear of the borders; the
+fitness curves have a legend of series names. Rerun's time-series plots have no axis titles, so
+each view's name says what its axes are, short enough for a 1280-pixel-wide window
+(:data:`TITLE_CHARS`). The waterfall and the Pareto front are 2D charts with their own
+axes (:mod:`torchsoft.telemetry.chart`), each view framed to its chart's box, and their
+points name the individual they are on hover. 3D views draw a floor grid of one voxel
+per line.
+
+A run of several treatments also writes ``treatments.rrd`` (:func:`treatments_blueprint`):
+every trial's best fitness, one view per treatment side by side, and each treatment's
+median over its trials in one view.
+"""
+
+from __future__ import annotations
+
+import math
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from torchsoft.telemetry import chart
+from torchsoft.telemetry.voxels import LANE_GAP, VIEW_ELEVATION
+
+MATERIALS = "red muscle, cyan passive, grey hard"
+# The longest view name that fits a third of a 1280-pixel-wide window (with its icons).
+TITLE_CHARS = 44
+FITNESS = "fitness (voxel lengths) by generation"
+WATERFALL = "waterfall: fitness, colour = morphology"
+PARETO = "Pareto front: fitness by age"
+BEST = f"best: {MATERIALS}"
+GAITS = "champion gaits, one lane each: switch the timeline to sim_time to play them"
+
+
+def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
+              lane_length: float = 0.0) -> rrb.Blueprint:
+    """The layout of a trial's recording.
+
+    Args:
+        voxel_size: metres (the floor grid's spacing).
+        grid: R, voxels per side: frames the best-morphology camera on the R x R x R box
+            (``None``: the viewer frames it).
+        lanes: gait lanes expected, and lane_length: their expected length in voxels; with
+            ``grid`` they frame the gait camera (0: the viewer frames it).
+    """
+    everything = rrb.VisibleTimeRange("generation", start=rrb.TimeRangeBoundary.infinite(),
+                                      end=rrb.TimeRangeBoundary.cursor_relative())
+    floor = rrb.LineGrid3D(visible=True, spacing=voxel_size, color=(200, 200, 200, 255))
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                # No fixed x range: the view is also where the gaits' distances play on
+                # sim_time, and a time axis's range applies to whichever timeline is on.
+                rrb.TimeSeriesView(origin="/fitness", name=FITNESS,
+                                   # The curves start low and rise: the top left is free.
+                                   plot_legend=rrb.PlotLegend(corner="LeftTop",
+                                                              visible=True)),
+                # Every generation up to the cursor; on sim_time (rows at 0), all of them.
+                rrb.Spatial2DView(origin="/waterfall", name=WATERFALL, visual_bounds=chart_box(),
+                                  time_ranges=[everything, rrb.VisibleTimeRange(
+                                      "sim_time", start=rrb.TimeRangeBoundary.infinite(),
+                                      end=rrb.TimeRangeBoundary.infinite())]),
+                rrb.Spatial2DView(origin="/pareto", name=PARETO, visual_bounds=chart_box()),
+            ),
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="/best", name=BEST, line_grid=floor,
+                                  eye_controls=box_eye(grid, voxel_size)),
+                rrb.Spatial3DView(origin="/gait", name=GAITS, line_grid=floor,
+                                  eye_controls=lanes_eye(grid, lanes, lane_length, voxel_size)),
+                column_shares=[1, 2],
+            ),
+        ),
+        time_panel(),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def treatments_blueprint(labels: list[str], generations: int | None = None) -> rrb.Blueprint:
+    """The layout of ``treatments.rrd``: a view of every trial's best fitness per treatment
+    (``/best/<label>``), side by side, above one view of each treatment's median
+    (``/median``)."""
+    axis = generation_axis(generations)
+    legend = rrb.PlotLegend(corner="LeftTop", visible=True)
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(*[rrb.TimeSeriesView(origin=f"/best/{label}",
+                                                name=f"{label}: best fitness by generation",
+                                                axis_x=axis, plot_legend=legend)
+                             for label in labels]),
+            rrb.TimeSeriesView(origin="/median", name="median over trials of the best fitness "
+                               "(voxel lengths), by treatment", axis_x=axis,
+                               plot_legend=legend),
+        ),
+        time_panel(),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def chart_box() -> rrb.VisualBounds2D:
+    """A 2D view framed to a chart (:mod:`torchsoft.telemetry.chart`)."""
+    return rrb.VisualBounds2D(x_range=chart.BOUNDS_X, y_range=chart.BOUNDS_Y)
+
+
+def time_panel() -> rrb.TimePanel:
+    """Pinned to ``generation``, following its end (see the module docstring)."""
+    return rrb.TimePanel(timeline="generation", play_state="following", state="collapsed")
+
+
+def generation_axis(generations: int | None) -> rrb.TimeAxis | None:
+    """The generations 0..G with a margin of 3% (at least one generation) either side."""
+    if generations is None:
+        return None
+    margin = chart.generation_margin(generations)
+    return rrb.TimeAxis(view_range=rr.TimeRange(
+        start=rr.TimeRangeBoundary.absolute(seq=-margin),
+        end=rr.TimeRangeBoundary.absolute(seq=generations + margin)))
+
+
+def box_eye(grid: int | None, voxel_size: float) -> rrb.EyeControls3D | None:
+    """An orbit camera on the R x R x R box, from the front left and above, far enough
+    that the whole box and its label fit a short, wide panel."""
+    if grid is None:
+        return None
+    side = grid * voxel_size
+    target = (0.5 * side, 0.5 * side, 0.4 * side)
+    position = (target[0] + 1.6 * side, target[1] - 2.6 * side, target[2] + 1.9 * side)
+    return rrb.EyeControls3D(position=position, look_target=target, eye_up=(0, 0, 1))
+
+
+def lanes_eye(grid: int | None, lanes: int, length: float,
+               voxel_size: float) -> rrb.EyeControls3D | None:
+    """A camera from the side of the lanes (travel runs left to right), VIEW_ELEVATION up, far
+    enough for ``lanes`` lanes of ``length`` voxels (an estimate: double-click the view to
+    frame what is there)."""
+    if grid is None or lanes <= 0:
+        return None
+    # Lanes stack along +y, each as deep as a body plus what its height hides behind it.
+    depth = grid * (1 + 1 / math.tan(math.radians(VIEW_ELEVATION))) + LANE_GAP
+    across = lanes * depth * voxel_size
+    along = (length + grid + 6) * voxel_size  # from the labels to past the end
+    target = (0.5 * along - (0.5 * grid + 5) * voxel_size, 0.55 * across, 0.0)
+    distance = max(0.9 * along, 1.3 * across, 5 * grid * voxel_size)
+    up, back = math.sin(math.radians(VIEW_ELEVATION)), math.cos(math.radians(VIEW_ELEVATION))
+    position = (target[0], target[1] - back * distance, up * distance)
+    return rrb.EyeControls3D(position=position, look_target=target, eye_up=(0, 0, 1))
