@@ -4,11 +4,12 @@
         [--wait 45] [--chromium /usr/bin/chromium]
 
 It serves the file with the rerun CLI's web viewer on 127.0.0.1 (free ports), opens it
-in Chromium with software WebGL (SwiftShader), waits ``--wait`` seconds for the viewer to
-load and draw, and writes a PNG. Needs the ``viewer`` extra (playwright's Python package)
-and a Chromium; playwright's own browser download is not used. ``--crop`` writes smaller
-PNGs of named panels too (see :data:`PANELS`), e.g. for the README. It prints JSON with
-the PNG's path and each panel's "ink" (:func:`panel_ink`).
+in Chromium with software WebGL (SwiftShader), waits until the viewer has drawn (the page
+has stopped changing, at most ``--wait`` seconds) and writes a PNG. Needs the ``viewer``
+extra (playwright's Python package) and a Chromium; playwright's own browser download is
+not used. ``--crop`` writes smaller PNGs of named panels too (see :data:`PANELS`), e.g.
+for the README. It prints JSON with the PNG's path and each panel's "ink"
+(:func:`panel_ink`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import urllib.parse
 import urllib.request
 from pathlib import Path
 
+from torchsoft.telemetry.steady import steady_screenshot
 from torchsoft.telemetry.viewer import stop_process_group
 
 # The stored blueprint's panels as fractions (left, top, right, bottom) of the viewport
@@ -99,7 +101,7 @@ def serve(rrd: Path, rerun: str):
 
 
 def screenshot(rrd: Path, out: Path, *, size: tuple[int, int] = (1600, 1000),
-               wait_s: float = 45.0, chromium: str = "/usr/bin/chromium",
+               wait_s: float = 90.0, chromium: str = "/usr/bin/chromium",
                rerun: str | None = None) -> Path:
     """Write a PNG of ``rrd`` opened fresh in the web viewer; returns ``out``."""
     from playwright.sync_api import sync_playwright
@@ -117,9 +119,14 @@ def screenshot(rrd: Path, out: Path, *, size: tuple[int, int] = (1600, 1000),
             page = browser.new_context(viewport={"width": size[0], "height": size[1]}).new_page()
             page.goto(url)
             page.wait_for_selector("canvas", timeout=60_000)
-            time.sleep(wait_s)
+            # Steady for 3 s: under software WebGL the viewer loads, then draws, in bursts.
+            png, steady = steady_screenshot(page.screenshot, timeout=wait_s, interval=1.0,
+                                            repeats=4)
+            if not steady:
+                print(f"screenshot: the page was still changing after {wait_s:g} s",
+                      file=sys.stderr)
             out.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(out))
+            out.write_bytes(png)
         finally:
             browser.close()
     return out
@@ -149,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("rrd", type=Path)
     p.add_argument("--out", type=Path, default=None, help="PNG path (default: next to the rrd)")
     p.add_argument("--size", default="1600x1000", help="viewport WIDTHxHEIGHT in pixels")
-    p.add_argument("--wait", type=float, default=45.0, help="seconds to let the viewer load")
+    p.add_argument("--wait", type=float, default=90.0,
+                   help="seconds to wait at most for the viewer to draw")
     p.add_argument("--chromium", default="/usr/bin/chromium")
     p.add_argument("--crop", nargs="*", default=[], choices=sorted(PANELS),
                    help="also write these panels as separate PNGs")

@@ -9,9 +9,11 @@ replays). ``rerun trial-1.rrd`` opens a recording too, but playing: a stored blu
 cannot place the time cursor, and this can (torchsoft.telemetry.desktop). By default it
 starts a desktop viewer that stays open after this command ends; ``--connect`` uses one
 already running (``rerun`` started with its default port, or ``log.viewer=spawn``).
-``--headless`` runs the viewer without a window (it needs a Vulkan driver, e.g. Mesa's
-software one, ``apt install mesa-vulkan-drivers``) and, with ``--screenshot``, writes
-what it shows to a PNG, then quits.
+The viewer started here listens on 127.0.0.1 only. ``--headless`` runs it without a
+window (it needs a Vulkan driver, e.g. Mesa's software one, ``apt-get install
+mesa-vulkan-drivers``) and, with ``--screenshot``, writes what it shows to a PNG once the
+panels have drawn (the picture has stopped changing), then quits. The first recording
+given (a run's first trial) is the one shown.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -27,7 +30,15 @@ sys.path.insert(0, str(HERE.parent))  # this checkout's torchsoft
 from rerun.experimental import ViewerClient  # noqa: E402
 
 from torchsoft.telemetry.desktop import open_paused, recording_files  # noqa: E402
-from torchsoft.telemetry.viewer import GRPC_PORT  # noqa: E402
+from torchsoft.telemetry.steady import steady_screenshot  # noqa: E402
+from torchsoft.telemetry.viewer import (  # noqa: E402
+    GRPC_PORT,
+    HOST,
+    ViewerStartError,
+    spawn_desktop_viewer,
+    stop_process_group,
+    viewer_failure,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,12 +68,17 @@ def main(argv: list[str] | None = None) -> int:
               "machine with a screen (`rerun --web-viewer FILE.rrd` serves a browser one)",
               file=sys.stderr)
         return 2
+    process, log = None, None
     try:
         if args.connect:
             client = ViewerClient.connect(args.connect)
         else:
-            client = ViewerClient.spawn(headless=args.headless, port=args.port,
-                                        hide_welcome_screen=True)
+            log = tempfile.TemporaryFile() if args.headless else None
+            process = spawn_desktop_viewer(args.port, headless=args.headless, stderr=log)
+            client = ViewerClient.connect(f"rerun+http://{HOST}:{args.port}/proxy")
+    except ViewerStartError as err:
+        print(f"error: no viewer: {_reason(log) or err}", file=sys.stderr)
+        return 1
     except Exception as err:  # noqa: BLE001 (the viewer's own message says why)
         print(f"error: no viewer: {err}", file=sys.stderr)
         return 1
@@ -75,17 +91,26 @@ def main(argv: list[str] | None = None) -> int:
             print(f"paused at generation {', '.join(map(str, last))}; press play or click "
                   "the timeline to move")
         if args.screenshot is not None:
+            png, steady = steady_screenshot(client.take_screenshot, timeout=90)
             args.screenshot.parent.mkdir(parents=True, exist_ok=True)
-            client.save_screenshot(str(args.screenshot.resolve()))
-            print(f"wrote {args.screenshot}")
-    except (TimeoutError, RuntimeError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
+            args.screenshot.write_bytes(png)
+            note = "" if steady else " (still changing after 90 s)"
+            print(f"wrote {args.screenshot}{note}")
+    except (TimeoutError, RuntimeError, ValueError, ConnectionError) as err:
+        print(f"error: {_reason(log) or err}", file=sys.stderr)
         return 1
     finally:
-        if args.headless:
-            client.quit()
+        if process is not None and args.headless:
+            stop_process_group(process)
     return 0
 
+
+def _reason(log) -> str | None:
+    """What the headless viewer's log says killed it, in one line (None if unknown)."""
+    if log is None:
+        return None
+    log.seek(0)
+    return viewer_failure(log.read().decode(errors="replace"))
 
 if __name__ == "__main__":
     sys.exit(main())

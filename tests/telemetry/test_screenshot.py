@@ -1,8 +1,9 @@
 """A fresh recording opened in Rerun's web viewer in headless Chromium shows every panel.
 
-The browser test is slow (about a minute and a half: a tiny run, then ~45 s for the
-viewer to load under software WebGL). Needs the ``viewer`` extra (playwright) and a Chromium at
-/usr/bin/chromium (or $CHROMIUM); skipped without them.
+The browser test is slow (a tiny run, then the viewer loads and draws under software
+WebGL, up to two minutes; the screenshot is taken once the page has stopped changing).
+Needs the ``viewer`` extra (playwright) and a Chromium at /usr/bin/chromium (or $CHROMIUM);
+skipped without them.
 """
 
 import importlib.util
@@ -46,7 +47,7 @@ def test_every_panel_of_a_fresh_recording_renders_on_first_open(tmp_path):
         log=LogSettings(progress="off", gait_every=3, gait_frames=20)), tmp_path)
     size = (1600, 1000)
     png = screenshot_rrd.screenshot(tmp_path / "trial-2.rrd", tmp_path / "shot.png",
-                                    size=size, wait_s=45, chromium=CHROMIUM, rerun=RERUN)
+                                    size=size, wait_s=120, chromium=CHROMIUM, rerun=RERUN)
     ink = screenshot_rrd.panel_ink(png, size)
     assert set(ink) == {"fitness", "waterfall", "pareto", "best", "gaits"}
     empty = {name: v for name, v in ink.items() if v < 0.0005}

@@ -78,6 +78,11 @@ def open_paused(client: ViewerClient, files: list[Path], *, timeout: float = 60.
             continue
         client.set_time(TIMELINE, sequence=int(last), play_state="paused", recording=store_id)
         paused[store_id] = int(last)
-    if opened:
+    if opened:  # show the first file's recording, and wait until the viewer does
         client.set_location(ready[opened[0]].location)
+        while client.get_state().active_recording != opened[0]:
+            if time.monotonic() > end:
+                raise TimeoutError(f"the viewer did not switch to {files[0]} within "
+                                   f"{timeout:.0f} s")
+            time.sleep(0.1)
     return paused

@@ -1,7 +1,9 @@
 """Opening recordings: always to a file, and optionally to a live viewer (``log.viewer``).
 
 * ``none``: headless, the ``.rrd`` file only (the default);
-* ``spawn``: also stream to a desktop viewer started here (``rerun`` on the PATH);
+* ``spawn``: also stream to a desktop viewer started here (``rerun`` on the PATH), its
+  gRPC server on 127.0.0.1 (:func:`spawn_desktop_viewer`; Rerun's own ``rr.spawn``
+  listens on every interface);
 * ``web``: also stream to a web viewer served on 127.0.0.1 by the rerun CLI, and log the
   URL to open. The server is a child process, so it can outlive the run's streams:
   :func:`hold_web_viewer` keeps it up after the run until Ctrl-C (on a terminal) or says
@@ -152,6 +154,61 @@ def stop_process_group(process: subprocess.Popen) -> None:
         time.sleep(0.2)  # the wrapper is gone; give its children the signal's moment
 
 
+class ViewerStartError(RuntimeError):
+    """The desktop viewer did not start or died; the message is one line that says why."""
+
+
+NO_VULKAN = ("the headless viewer found no Vulkan driver to draw with; install Mesa's "
+             "software one: apt-get install mesa-vulkan-drivers")
+
+
+def viewer_command(port: int, *, headless: bool = False) -> list[str]:
+    """The desktop viewer's command line: its gRPC server bound to 127.0.0.1 on ``port``."""
+    rerun = rerun_binary()
+    if rerun is None:
+        raise ViewerStartError("the rerun CLI (from rerun-sdk) is not installed")
+    return [rerun, "--bind", HOST, "--port", str(port), "--hide-welcome-screen",
+            *(["--headless"] if headless else [])]
+
+
+def spawn_desktop_viewer(port: int, *, headless: bool = False, stderr=None,
+                         timeout: float = 30.0) -> subprocess.Popen:
+    """Start Rerun's desktop viewer listening on 127.0.0.1:``port`` and wait until it
+    accepts connections. A windowed viewer runs in its own session, so it stays open
+    after this program ends; stop a headless one with :func:`stop_process_group`.
+
+    Args:
+        stderr: where the viewer's log goes (a file object, ``subprocess.DEVNULL``); None
+            inherits this process's.
+    Raises:
+        ViewerStartError: no rerun CLI, the port is taken, or the viewer exited or did not
+            listen within ``timeout`` seconds.
+    """
+    if _in_use(port):
+        raise ViewerStartError(f"port {port} on {HOST} is in use (another viewer?); use "
+                               "--connect to drive it, or --port for another")
+    process = subprocess.Popen(viewer_command(port, headless=headless),
+                               stdout=subprocess.DEVNULL, stderr=stderr,
+                               start_new_session=True)
+    end = time.monotonic() + timeout
+    while not _in_use(port):
+        if process.poll() is not None:
+            raise ViewerStartError(f"the viewer exited at start (code {process.returncode})")
+        if time.monotonic() > end:
+            stop_process_group(process)
+            raise ViewerStartError(f"the viewer did not listen on {HOST}:{port} within "
+                                   f"{timeout:.0f} s")
+        time.sleep(0.1)
+    return process
+
+
+def viewer_failure(log: str) -> str | None:
+    """The one-line reason a viewer's log gives for its death, if it names a known one."""
+    if "Failed to get render context" in log or "No suitable GPU adapter" in log:
+        return NO_VULKAN
+    return None
+
+
 _web: WebViewer | None = None
 
 
@@ -183,8 +240,11 @@ def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blu
     check_viewer(viewer)
     streams = []
     url = f"rerun+http://{HOST}:{GRPC_PORT}/proxy"
-    if viewer == "spawn":
-        rr.spawn(port=GRPC_PORT, connect=False)
+    if viewer == "spawn" and not _in_use(GRPC_PORT):  # else: a viewer is already there
+        try:
+            spawn_desktop_viewer(GRPC_PORT)
+        except ViewerStartError as err:
+            raise ValueError(f"log.viewer: 'spawn': {err}") from None
     if viewer == "web":
         if _web is None or not _web.running:
             _web = WebViewer(*ports)
