@@ -76,6 +76,7 @@ from torchsoft.analysis import (
     write_csv,
     write_generations_csv,
 )
+from torchsoft.analysis.report import FEW_TRIALS
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -118,6 +119,10 @@ def _generation_list(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"not a generation or list of them: {text!r}") from None
 
 
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
 def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
     """Show a warning as one ``analyze: warning: ...`` line (no category, no source line)."""
     print(f"analyze: warning: {message}", file=sys.stderr if file is None else file)
@@ -149,9 +154,10 @@ def analyze(args: argparse.Namespace) -> int:
             summaries = read_generations_csv(args.from_csv)
             source = f"{len(args.from_csv)} CSV file(s)"
         else:
-            runs = [info for d in find_run_dirs(args.paths) for info in read_run_infos(d)]
+            dirs = find_run_dirs(args.paths)
+            runs = [info for d in dirs for info in read_run_infos(d)]
             summaries = summarize_runs(runs, waterfall_seed=args.waterfall_trial)
-            source = f"{len(runs)} run(s)"
+            source = _count(len(dirs), "run directory", "run directories")
         check_generations(summaries, args.generations, "--generations")
         if args.within:
             check_generations(summaries, args.within, "--within")
@@ -160,12 +166,17 @@ def analyze(args: argparse.Namespace) -> int:
         return 2
     out = args.out or (args.from_csv[0].parent if from_csv else args.paths[0]) / "analysis"
     out.mkdir(parents=True, exist_ok=True)
-    print(f"read {source}, {sum(len(s.seeds) for s in summaries.values())} trial(s) "
-          f"in {time.perf_counter() - start:.1f} s")
+    trials = sum(len(s.seeds) for s in summaries.values())
+    print(f"read {source}: {_count(len(summaries), 'treatment', 'treatments')}, "
+          f"{_count(trials, 'trial', 'trials')} in {time.perf_counter() - start:.1f} s")
     for t, s in summaries.items():
         if len(s.seeds) < 2:
             warnings.warn(f"{t.label}: one trial gives no statistics (no bootstrap CI, no "
                           "rank-sum p-value); run several, e.g. trials=10", stacklevel=1)
+        elif len(s.seeds) < FEW_TRIALS and len(summaries) > 1:
+            warnings.warn(f"{t.label}: {len(s.seeds)} trials are too few to compare "
+                          f"treatments (2 vs 2 cannot give p below 1/3); run at least "
+                          f"{FEW_TRIALS} per treatment", stacklevel=1)
     ci = dict(confidence=args.confidence, n_resamples=args.resamples, seed=args.seed)
 
     results = results_rows(summaries, args.generations[-1], **ci)

@@ -1,8 +1,9 @@
-"""Hand-made trial histories with known answers, and the plain-loop reference of SPEC §5's
-lineage overtakes that the vectorised count must equal."""
+"""Hand-made trial histories with known answers, the plain-loop reference of the lineage
+overtakes that the vectorised count must equal, and a brute-force rank-sum p."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import defaultdict
 
@@ -121,3 +122,27 @@ def reference_overtakes(h: History, child_kind: int, side_kind: int) -> list[tup
                 out.append((p, c, g))
                 break
     return out
+
+
+def reference_rank_sum_p(x, y) -> float:
+    """The reference p of torchsoft's rank-sum test: for at most 8 values a side, the
+    two-sided exact p of the Mann-Whitney U over every split of the pooled values into
+    samples of the same sizes (ties count a half), 2 min(P(U >= u), P(U <= u)) capped at
+    1; above that, scipy's normal approximation (ranksums)."""
+    from scipy import stats
+
+    x = [v for v in np.asarray(x, dtype=float) if np.isfinite(v)]
+    y = [v for v in np.asarray(y, dtype=float) if np.isfinite(v)]
+    if max(len(x), len(y)) > 8:
+        return float(stats.ranksums(x, y).pvalue)
+    both = x + y
+
+    def u(idx):
+        rest = [both[j] for j in range(len(both)) if j not in idx]
+        return sum((both[i] > b) + 0.5 * (both[i] == b) for i in idx for b in rest)
+
+    observed = u(set(range(len(x))))
+    splits = [u(set(c)) for c in itertools.combinations(range(len(both)), len(x))]
+    ge = sum(s >= observed - 1e-9 for s in splits) / len(splits)
+    le = sum(s <= observed + 1e-9 for s in splits) / len(splits)
+    return min(1.0, 2 * min(ge, le))

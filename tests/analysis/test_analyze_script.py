@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from scipy import stats
 
+from .helpers import reference_rank_sum_p
 from .synthetic import simulate_history, write_champions, write_run_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -126,9 +126,9 @@ def test_analyze_numbers_match_the_rows(analysed):
     for r in pvalues:
         if r["test"] == "between":
             g = int(r["a_generation"])
-            want = stats.ranksums(at(r["a"], g), at(r["b"], g)).pvalue
+            want = reference_rank_sum_p(at(r["a"], g), at(r["b"], g))
         else:
-            want = stats.ranksums(at(r["a"], 2), at(r["a"], 11)).pvalue
+            want = reference_rank_sum_p(at(r["a"], 2), at(r["a"], 11))
         assert float(r["p"]) == pytest.approx(want, rel=1e-9), r
         checked += 1
     assert checked == 9

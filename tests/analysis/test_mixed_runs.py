@@ -109,3 +109,17 @@ def test_morphology_figures_show_each_treatments_bodies(runs, tmp_path, monkeypa
     for t, s in summaries.items():
         want = sorted(s.best_at(6).tolist(), reverse=True)
         assert drawn[f"morphologies_{analyze.slug(t.label)}.png"] == [want], t
+
+
+def test_analyze_says_what_it_read_and_gives_a_verdict(runs, tmp_path, capsys):
+    spec = importlib.util.spec_from_file_location("analyze_script", ROOT / "scripts" / "analyze.py")
+    analyze = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(analyze)
+    assert analyze.main([str(runs / "mixed"), "--out", str(tmp_path), "--generations", "6",
+                         "--resamples", "50", "--ci-points", "2"]) == 0
+    out, err = capsys.readouterr()
+    assert "read 1 run directory: 3 treatments, 6 trials in" in out
+    assert err.count("2 trials are too few to compare treatments") == 3
+    verdicts = [line for line in out.splitlines() if line.startswith("- generation 6: ")]
+    assert len(verdicts) == 3  # one per pair
+    assert all("exact" in v and "too few trials to tell" in v for v in verdicts)

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from scipy import stats
 
 from tests.evolution.conftest import toy_fitness  # the physics stand-in of the evolution tests
 from torchsoft.analysis import (
@@ -34,7 +33,7 @@ from torchsoft.analysis.runs import Treatment
 from torchsoft.evolution.run import run_evolution
 from torchsoft.evolution.settings import EvolveSettings, LogSettings
 
-from .helpers import found, reference_overtakes
+from .helpers import found, reference_overtakes, reference_rank_sum_p
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = (4, 5, 6)
@@ -152,7 +151,7 @@ def test_analyze_script_on_the_real_multirun(multirun, tmp_path):
         a = [best[r["a"]][seed, g] for seed in SEEDS]
         b = [best[r["b"]][seed, g] for seed in SEEDS]
         assert float(r["a_mean"]) == pytest.approx(np.mean(a))
-        assert float(r["p"]) == pytest.approx(stats.ranksums(a, b).pvalue)
+        assert float(r["p"]) == pytest.approx(reference_rank_sum_p(a, b))
 
 
 def test_lineage_overtakes_of_real_histories_equal_the_reference(multirun):

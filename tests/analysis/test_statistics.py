@@ -10,6 +10,8 @@ from scipy import stats
 
 from torchsoft.analysis import grouped_linear_trend, linear_trend, mean_ci, rank_sum_p
 
+from .helpers import reference_rank_sum_p
+
 
 def test_mean_ci_equals_scipy_bootstrap_per_column():
     rng = np.random.default_rng(1)
@@ -53,6 +55,24 @@ def test_rank_sum_equals_scipy():
     assert math.isnan(rank_sum_p(np.array([1.0, -np.inf]), y))  # one finite value
 
 
+def test_small_samples_get_the_exact_rank_sum_p():
+    """2 against 2, perfectly separated: 2 of the 6 rank assignments are as extreme, so
+    p = 1/3 (the normal approximation says 0.12)."""
+    assert rank_sum_p(np.array([1.0, 2.0]), np.array([3.0, 4.0])) == pytest.approx(1 / 3)
+    assert stats.ranksums([1.0, 2.0], [3.0, 4.0]).pvalue < 0.13
+    # 3 vs 3 separated: 2 / C(6, 3) = 0.1
+    x, y = np.array([0.1, 0.5, 0.2]), np.array([0.9, 0.7, 0.8])
+    assert rank_sum_p(x, y) == pytest.approx(0.1)
+    rng = np.random.default_rng(5)
+    for nx, ny in ((2, 5), (4, 4), (3, 7), (8, 6)):
+        a, b = rng.normal(size=nx), rng.normal(0.5, size=ny)
+        assert rank_sum_p(a, b) == pytest.approx(reference_rank_sum_p(a, b), rel=1e-9)
+    # ties: exact over every permutation, not the normal approximation
+    a, b = np.array([1.0, 1.0, 2.0, 4.0]), np.array([2.0, 3.0, 3.0, 4.0, 5.0])
+    assert rank_sum_p(a, b) == pytest.approx(reference_rank_sum_p(a, b), rel=1e-9)
+    assert rank_sum_p(a, b) != pytest.approx(stats.ranksums(a, b).pvalue, rel=1e-3)
+
+
 def test_linear_trend_equals_scipy_and_is_nan_when_undefined():
     rng = np.random.default_rng(3)
     x = rng.uniform(0, 10, 30)
@@ -93,3 +113,21 @@ def test_the_trend_of_groups_equals_linregress_of_their_points(slope):
     # One x only (e.g. every age-0 point at generation 0), or fewer than 3 points: no trend.
     assert math.isnan(grouped_linear_trend([0, 0], [3, 4], [1.0, 2.0], [0.5, 0.5]).slope)
     assert math.isnan(grouped_linear_trend([0, 1], [1, 1], [1.0, 2.0], [0.0, 0.0]).p)
+
+
+def test_verdict_names_the_leader_the_gap_and_how_sure():
+    from torchsoft.analysis import verdict_lines
+
+    def row(a_mean, b_mean, p, n):
+        return {"test": "between", "generation": 100, "a": "none", "b": "morph",
+                "a_generation": 100, "b_generation": 100, "a_mean": a_mean, "b_mean": b_mean,
+                "p": p, "a_trials": n, "b_trials": n}
+
+    (line,) = verdict_lines([row(20.0, 25.5, 0.003, 30)])
+    assert line == ("generation 100: morph leads none by 5.50 (25.50 vs 20.00; 30 vs 30 "
+                    "trials): rank-sum p = 0.003, normal approximation: significant at 0.05")
+    (line,) = verdict_lines([row(3.0, 2.0, 1 / 3, 2)])
+    assert line.startswith("generation 100: none leads morph by 1.00")
+    assert "p = 0.33, exact: not significant at 0.05; too few trials to tell" in line
+    (line,) = verdict_lines([row(3.0, 2.0, math.nan, 1)])
+    assert "no rank-sum test" in line

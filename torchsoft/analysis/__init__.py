@@ -42,6 +42,7 @@ from torchsoft.analysis.report import (
     results_markdown,
     results_rows,
     trial_rows,
+    verdict_lines,
     within_rows,
     write_csv,
 )
@@ -100,6 +101,7 @@ __all__ = [
     "morphological_overtakes",
     "generation_rows",
     "pairwise_rows",
+    "verdict_lines",
     "plot_fitness_curves",
     "plot_morphology_grid",
     "plot_waterfall",

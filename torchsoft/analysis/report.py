@@ -11,8 +11,9 @@ generation 5000 of R=5, 30 trials). :func:`trial_rows` gives the same values per
 trial. :func:`pairwise_rows` gives the Wilcoxon rank-sum p-value of the best fitness
 between every two treatments at
 each chosen generation, and :func:`within_rows` the p-value inside each treatment from
-generation g1 to g2 (the paper's "progress stalls" test). Rows are plain dicts, so the
-CSV and Markdown writers need nothing but the standard library.
+generation g1 to g2 (the paper's "progress stalls" test); :func:`verdict_lines` says in
+words which treatment leads each comparison, by how much and how surely. Rows are plain
+dicts, so the CSV and Markdown writers need nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from torchsoft.analysis.runs import Treatment
-from torchsoft.analysis.statistics import mean_ci, rank_sum_p
+from torchsoft.analysis.statistics import mean_ci, rank_sum_method, rank_sum_p
 from torchsoft.analysis.summary import TreatmentSummary
 
 Row = dict[str, Any]
@@ -136,8 +137,43 @@ def pairwise_rows(
                 "a_generation": a.resolve(gen), "b_generation": b.resolve(gen),
                 "a_mean": _mean(xa), "b_mean": _mean(xb),
                 "p": rank_sum_p(xa, xb) if xa is not None and xb is not None else math.nan,
+                "a_trials": _finite(xa), "b_trials": _finite(xb),
             })
     return rows
+
+
+FEW_TRIALS = 5  # below this many trials a side, a verdict says it cannot tell
+
+
+def verdict_lines(pvalues: Sequence[Row], alpha: float = 0.05) -> list[str]:
+    """One sentence per pair of treatments at the last generation compared: which leads,
+    by how much, and whether the rank-sum test separates them at ``alpha``."""
+    between = [r for r in pvalues if r["test"] == "between"]
+    if not between:
+        return []
+    last = between[-1]["generation"]
+    lines = []
+    for r in (r for r in between if r["generation"] == last):
+        a, b, ma, mb, na, nb = (r["a"], r["b"], r["a_mean"], r["b_mean"], r["a_trials"],
+                                r["b_trials"])
+        if not (math.isfinite(ma) and math.isfinite(mb)):
+            lines.append(f"{a} vs {b}: no comparison (no finite best fitness)")
+            continue
+        if mb > ma:
+            a, b, ma, mb, na, nb = b, a, mb, ma, nb, na
+        gen = _gen(r)
+        lead = (f"generation {gen}: {a} leads {b} by {ma - mb:.2f} ({ma:.2f} vs {mb:.2f}; "
+                f"{na} vs {nb} trials)")
+        p = r["p"]
+        if not math.isfinite(p):
+            lines.append(f"{lead}; no rank-sum test (a treatment has fewer than 2 trials)")
+            continue
+        how = f"rank-sum p = {p:.2g}, {rank_sum_method(na, nb)}"
+        sure = ("significant" if p < alpha else "not significant") + f" at {alpha:g}"
+        few = (f"; too few trials to tell: run at least {FEW_TRIALS} per treatment"
+               if min(na, nb) < FEW_TRIALS else "")
+        lines.append(f"{lead}: {how}: {sure}{few}")
+    return lines
 
 
 def within_rows(
@@ -176,6 +212,9 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
     """The tables as Markdown, laid out like the paper's results tables, and (given
     :func:`generation_rows`) the mean best fitness at each chosen generation."""
     lines = ["# Results", ""]
+    verdicts = verdict_lines(pvalues)
+    if verdicts:
+        lines += ["## Verdict", "", *(f"- {v}" for v in verdicts), ""]
     if results:
         gens = sorted({r["generation"] for r in results})
         lines += [
@@ -215,7 +254,8 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
                 for t in labels) + " |")
     between = [r for r in pvalues if r["test"] == "between"]
     if between:
-        lines += ["", "## Between treatments (Wilcoxon rank-sum on best fitness)", "",
+        lines += ["", "## Between treatments (Wilcoxon rank-sum on best fitness; exact p at "
+                  "8 trials a side or fewer)", "",
                   "| generation | A | B | mean A | mean B | p |",
                   "| ---: | --- | --- | ---: | ---: | ---: |"]
         for r in between:
@@ -256,6 +296,10 @@ def _best_or_none(s: TreatmentSummary, generation: int) -> np.ndarray | None:
         return s.best_at(generation)
     except ValueError:
         return None
+
+
+def _finite(x: np.ndarray | None) -> int:
+    return 0 if x is None else int(np.isfinite(x).sum())
 
 
 def _mean(x: np.ndarray | None) -> float:

@@ -2,7 +2,9 @@
 
 - the mean over trials with a bootstrap confidence interval
   (:func:`scipy.stats.bootstrap`, BCa by default);
-- the Wilcoxon rank-sum test between two samples (:func:`scipy.stats.ranksums`);
+- the Wilcoxon rank-sum test between two samples: exact (:func:`scipy.stats.mannwhitneyu`,
+  every permutation) when both hold at most :data:`EXACT_MAX` values, the normal
+  approximation (:func:`scipy.stats.ranksums`) above;
 - the least-squares trend of a scatter (:func:`scipy.stats.linregress`), also from
   groups of points that share x (:func:`grouped_linear_trend`: counts, means and sums
   of squared deviations are sufficient statistics for the line and its p-value).
@@ -102,19 +104,37 @@ def mean_ci(
     return MeanCI(np.asarray(mean), np.asarray(low), np.asarray(high), len(x2))
 
 
+EXACT_MAX = 8  # scipy's own bound for its exact Mann-Whitney distribution
+
+
 def rank_sum_p(x: np.ndarray, y: np.ndarray) -> float:
     """The two-sided Wilcoxon rank-sum p-value of samples x and y; NaN if either holds
     fewer than two values (one trial is no sample to rank: 1 vs 1 would give p = 0.32
     whatever the values).
 
-    Non-finite values (diverged trials) are dropped first.
+    With at most :data:`EXACT_MAX` values on each side the p-value is exact, over every
+    assignment of the ranks (with ties, by permuting the values): 2 trials against 2
+    cannot give less than 1/3, where the normal approximation says 0.12. Larger samples
+    use the normal approximation, as the paper's 30 against 30 (at 10 against 10 it gave
+    0.91 to 1.33 times the exact p, 5th to 95th percentile of 200 random pairs of
+    samples). Non-finite values (diverged trials) are dropped first.
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     x, y = x[np.isfinite(x)], y[np.isfinite(y)]
     if len(x) < 2 or len(y) < 2:
         return float("nan")
+    if max(len(x), len(y)) <= EXACT_MAX:
+        both = np.concatenate([x, y])
+        method = ("exact" if len(np.unique(both)) == len(both)
+                  else stats.PermutationMethod(n_resamples=np.inf))
+        return float(stats.mannwhitneyu(x, y, alternative="two-sided", method=method).pvalue)
     return float(stats.ranksums(x, y).pvalue)
+
+
+def rank_sum_method(nx: int, ny: int) -> str:
+    """How :func:`rank_sum_p` computes the p of samples of nx and ny finite values."""
+    return "exact" if max(nx, ny) <= EXACT_MAX else "normal approximation"
 
 
 def linear_trend(x: np.ndarray, y: np.ndarray) -> Trend:
