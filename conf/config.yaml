@@ -43,8 +43,8 @@ hydra:
   job:
     chdir: false
   output_subdir: null      # scripts/evolve.py writes .hydra/ once a launch is accepted
-  run:  # treatments_name: protection, or the treatments' labels (scripts/evolve.py)
+  run:  # treatments_name: the treatments' labels, e.g. morph-t0 or none+morph-t0 (scripts/evolve.py)
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${treatments_name:${protection},${threshold},${treatments}}-s${seed}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${treatments_name:${protection},${threshold},${treatments}}-s${seed}-r${resolution}-t${threshold}
+    subdir: ${treatments_name:${protection},${threshold},${treatments}}-s${seed}-r${resolution}

@@ -28,12 +28,19 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+from hydra import compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.errors import HydraException
+from hydra.errors import (
+    ConfigCompositionException,
+    HydraException,
+    MissingConfigException,
+    OverrideParseException,
+)
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from torchsoft.evolution.checkpoint import load_checkpoint
 from torchsoft.evolution.settings import (
@@ -50,15 +57,15 @@ log = logging.getLogger("torchsoft.evolution")
 
 
 def treatments_name(protection: str, threshold: float, treatments: Any) -> str:
-    """The treatment part of a run directory's name (conf/config.yaml): ``protection``, or
-    the labels of ``treatments`` joined by ``+`` (``none+morph-t0``) when it is set."""
+    """The treatment part of a run directory's name (conf/config.yaml): the labels of the
+    run's treatments joined by ``+`` (``none``, ``morph-t0.2``, ``none+morph-t0``), a
+    threshold only where it applies (morph)."""
     entries = OmegaConf.to_container(treatments) if OmegaConf.is_config(treatments) \
         else treatments
-    if not entries:
-        return str(protection)
     try:
         return "+".join(t.label for t in treatments_of(
-            EvolveSettings(protection=protection, threshold=threshold, treatments=entries)))
+            EvolveSettings(protection=protection, threshold=threshold,
+                           treatments=entries or [])))
     except ValueError:
         return "treatments"  # refused with the reason once the run starts
 
@@ -109,6 +116,37 @@ def unknown_key(overrides: list[str]) -> str | None:
         close = difflib.get_close_matches(wrong, candidates, n=1)
         hint = f"did you mean {close[0]}?" if close else f"the keys are {', '.join(candidates)}"
         return f"{wrong}: unknown key; {hint}"
+    return None
+
+
+def composition_error(overrides: list[str]) -> str | None:
+    """Hydra's own refusals of these overrides (an override it cannot parse, a value of the
+    wrong type, a config group option that does not exist) as one line naming the
+    override, where Hydra prints 5 to 13; None when the config composes. Sweep overrides
+    (``a,b``, ``range(...)``) are left out: Hydra checks each job's values."""
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except OverrideParseException as err:
+        return f"cannot parse the overrides: {str(err).splitlines()[0]}"
+    plain = [o.input_line for o in parsed if not o.is_sweep_override()]
+    try:
+        with initialize_config_dir(version_base="1.3", config_dir=CONF, job_name="evolve"):
+            compose("config", overrides=plain)
+    except MissingConfigException as err:
+        group, _, name = (err.missing_cfg_file or "").rpartition("/")
+        if group and err.options:
+            return (f"{group}={name}: no such {group} config; choose one of "
+                    f"{', '.join(sorted(err.options))}")
+        return str(err).splitlines()[0]
+    except ConfigCompositionException as err:
+        cause = err.__cause__
+        if isinstance(cause, OmegaConfBaseException) and getattr(cause, "full_key", None):
+            given = next((o for o in plain if o.lstrip("+~").partition("=")[0]
+                          == cause.full_key), cause.full_key)
+            return f"{given}: {str(cause.msg).splitlines()[0]}"
+        return str(err).splitlines()[0]
+    except HydraException as err:
+        return str(err).splitlines()[0]
     return None
 
 
@@ -266,4 +304,8 @@ if __name__ == "__main__":
         print(f"error: {problem}", file=sys.stderr)
         sys.exit(2)
     sys.argv[1:] = without_plus(sys.argv[1:])
+    if problem := composition_error([a for a in sys.argv[1:]
+                                     if "=" in a and not a.startswith("-")]):
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(2)
     main()

@@ -42,7 +42,7 @@ def evolve_module():
 def test_bad_input_exits_nonzero_with_one_clear_message(tmp_path, override, expect):
     run_dir = tmp_path / "run"
     res = evolve(override, f"hydra.run.dir={run_dir}")
-    assert res.returncode != 0  # 2 from the run's checks, 1 from Hydra's (protection=both)
+    assert res.returncode == 2
     assert "Traceback" not in res.stderr + res.stdout
     for word in expect:
         assert word in res.stderr, res.stderr
@@ -65,6 +65,24 @@ def test_a_misspelt_key_is_one_line_naming_the_closest_key(tmp_path, override, m
         res.stderr.startswith(f"error: {message}"), res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
     assert not run_dir.exists()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["generations=abc"], "generations=abc: Value 'abc' of type 'str' could not be converted "
+                          "to Integer"),
+    (["population=2.5"], "population=2.5: Value '2.5' of type 'float' could not be converted"),
+    (["+experiment=nope"], "experiment=nope: no such experiment config; choose one of "
+                           "paper_high, paper_high_neural, paper_low, repro_full, small"),
+    (["-m", "+experiment=nope", "seed=1,2"], "experiment=nope: no such experiment config"),
+    (["protection=both"], "protection=both: no such protection config; choose one of "
+                          "control, morph, none"),
+])
+def test_hydras_refusals_are_one_line_too(tmp_path, args, message):
+    res = evolve(*args, f"hydra.run.dir={tmp_path / 'run'}", f"hydra.sweep.dir={tmp_path / 'm'}")
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {message}"), res.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_valid_overrides_are_not_taken_for_misspelt_keys():
@@ -216,13 +234,14 @@ def test_multirun_2x2_with_the_basic_launcher(tmp_path):
                  f"hydra.sweep.dir={tmp_path}")
     assert res.returncode == 0, res.stderr
     runs = sorted(p.parent for p in tmp_path.glob("*/history.parquet"))
-    assert len(runs) == 4
+    assert sorted(r.name for r in runs) == ["morph-t0-s1-r3", "morph-t0-s2-r3", "none-s1-r3",
+                                            "none-s2-r3"]  # a threshold only for morph
     got = {(json.loads((r / "run.json").read_text())["protection"],
             json.loads((r / "run.json").read_text())["seed"]) for r in runs}
     assert got == {("none", 1), ("none", 2), ("morph", 1), ("morph", 2)}
     # Seeds are consistent across treatments: the same initial population.
     def init(protection, seed):
-        run = tmp_path / f"{protection}-s{seed}-r3-t0.0"
+        run = tmp_path / f"{'morph-t0' if protection == 'morph' else protection}-s{seed}-r3"
         t = pq.read_table(run / "history.parquet").to_pydict()
         return [(m, f) for m, f, g in zip(t["morph_id"], t["fitness"], t["generation"],
                                           strict=True) if g == 0]

@@ -47,7 +47,7 @@ def _sweep_points(experiment: str) -> list[list[str]]:
 
 def _settings(overrides):
     cfg = _compose(overrides, hydra_config=True)
-    subdir = cfg.hydra.sweep.subdir  # e.g. morph-s1-rlow-t0.0
+    subdir = cfg.hydra.sweep.subdir  # e.g. morph-t0-s1-rlow
     with open_dict(cfg):
         del cfg["hydra"]
     return validate(EVOLVE.to_settings(cfg)), subdir
