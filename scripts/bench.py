@@ -35,8 +35,10 @@ import torchsoft as ts  # noqa: E402
 from torchsoft.body import express  # noqa: E402
 from torchsoft.genome import GenomeConfig  # noqa: E402
 from torchsoft.physics.lattice.lattice import build_lattice  # noqa: E402
-from torchsoft.physics.model import evaluation_steps  # noqa: E402
-from torchsoft.physics.simulate import resolve_backend  # noqa: E402
+from torchsoft.physics.model import (
+    evaluation_steps,  # noqa: E402
+    resolve_backend,  # noqa: E402
+)
 from torchsoft.variation import init_population  # noqa: E402
 
 CASES = ((5, 25), (5, 750), (10, 25))

@@ -1,6 +1,6 @@
 """torchsoft: co-evolve voxel soft-robot bodies and brains as one PyTorch tensor program.
 
-The public surface (SPEC section 3)::
+The public surface (the README's "The physics" and docs/design.md)::
 
     import torchsoft as ts
     robots = ts.Robots(material=M, phase=P, frequency=F, fixed=None)

@@ -7,7 +7,7 @@ pure blue, which reads as "passive" next to cyan, so it is a dark slate grey her
 tones are softened a little so that shaded boxes keep their edges.
 
 In a gait, a muscle's colour follows its current linear expansion
-s(t) = 1 + a·sin(2π(f·t + phase)) (SPEC section 1): dark red when contracted
+s(t) = 1 + a·sin(2π(f·t + phase)) (Cheney et al. 2018's robot encoding): dark red when contracted
 (s = 1 - a), the base red at rest, and a pale coral when expanded (s = 1 + a).
 
 **Morphologies** get a stable random bright colour from a hash of their id

@@ -18,7 +18,7 @@ import torch
 
 Tensor = torch.Tensor
 
-# Material codes of a voxel cell (SPEC section 3).
+# Material codes of a voxel cell (the physics, docs/physics.md).
 EMPTY = 0
 PASSIVE = 1
 MUSCLE = 2

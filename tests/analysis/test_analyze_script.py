@@ -223,3 +223,7 @@ def test_results_and_the_readme_cite_the_paper_not_an_absent_spec(analysed):
     md = (out / "results.md").read_text()
     assert "SPEC" not in md and "Cheney et al. 2018" in md
     assert "SPEC" not in (ROOT / "README.md").read_text()
+    # nor does the package (help(ts) and every docstring): the repository has no SPEC
+    cited = [str(p.relative_to(ROOT)) for p in (ROOT / "torchsoft").rglob("*.py")
+             if "SPEC" in p.read_text()]
+    assert cited == []

@@ -11,6 +11,7 @@ import torchsoft as ts
 from tests.physics.helpers import PRESETS, L, robots
 from torchsoft.physics.beam import collision
 from torchsoft.physics.beam.model import BeamModel
+from torchsoft.physics.config import SWING, WATCH_RADIUS, max_amplitude
 
 
 def hairpin(length: int = 7) -> torch.Tensor:
@@ -36,7 +37,7 @@ def arm_gap(self_collision: bool, preset: str = "vx1") -> float:
 def test_a_folding_body_rests_on_itself_with_self_collision_and_passes_through_without(preset):
     # held apart at about the contact distance 2 * envelope L: 1.5 L (VX1, measured 1.479 L)
     # or 1.25 L (VX2, 1.238 L)
-    contact = 2 * collision.envelope(PRESETS[preset]()) * L
+    contact = 2 * PRESETS[preset]().preset.contact_envelope * L
     assert 0.95 * contact < arm_gap(True, preset) < contact
     assert arm_gap(False, preset) < 0.3 * L  # the upper arm falls through the lower one
 
@@ -78,7 +79,7 @@ def test_candidate_pairs_are_surface_voxels_more_than_the_excluded_links_apart(p
     bodies = [hairpin(), (torch.rand((6, 5, 4), generator=g) < 0.6).long(),
               torch.ones(5, 5, 5, dtype=torch.long)]
     cfg = PRESETS[preset]()
-    assert collision.link_depth(cfg) == depth
+    assert cfg.preset.link_exclusion_depth == depth
     for material in bodies:
         pairs = collision.candidate_pairs(robots(material), cfg)
         X, Y, Z = material.shape
@@ -136,7 +137,7 @@ def test_contact_force_is_each_voxelyzes_spring_and_damper(preset):
             assert float(pairs.damping.abs().max()) == 0.0
             assert float(pairs.stiffness[0, 0]) == pytest.approx(e_pair * L, rel=1e-12)
         # just beyond the contact distance envelope L (s_a + s_b) = 2.1 envelope L: nothing
-        x[0, 2, 0, 0] = x[0, 0, 0, 0] + 2.1 * collision.envelope(cfg) * L + 1e-6
+        x[0, 2, 0, 0] = x[0, 0, 0, 0] + 2.1 * cfg.preset.contact_envelope * L + 1e-6
         assert float(collision.contact_forces(near, x, v, size, cfg).abs().max()) == 0.0
 
 
@@ -153,7 +154,7 @@ def test_the_near_list_margin_follows_the_actuation_and_its_box_ignores_translat
     from torchsoft.physics.beam.body import build_body
 
     cfg = PRESETS[preset](model="beam", dtype="float64")
-    assert collision.envelope(cfg) == radius
+    assert cfg.preset.contact_envelope == radius
     muscled = 2 * hairpin()  # MUSCLE everywhere
     phase = torch.full(muscled.shape, 0.125, dtype=torch.float64)[None]  # sin = cos = 0.707
 
@@ -161,14 +162,14 @@ def test_the_near_list_margin_follows_the_actuation_and_its_box_ignores_translat
         body = build_body(robots(muscled, phase=phase), cfg.replace(amplitude=amplitude))
         return float(collision.near_margin(body, cfg)[0])
 
-    W, envelope = collision.WATCH_RADIUS * L, radius * L
+    W, envelope = WATCH_RADIUS * L, radius * L
     for a in (0.0, 0.14, 0.3, 0.6):  # a size factor is at most 1 + a, whatever the phase
-        expected = (0.98 * (W - 2 * envelope * (1 + a * collision.SWING))) ** 2
+        expected = (0.98 * (W - 2 * envelope * (1 + a * SWING))) ** 2
         assert abs(margin2(a) - expected) < 1e-9 * expected
     # The largest amplitude whose contacts stay within the watch radius: VX1's is refused
     # beyond it (a contact could start off the near list), VX2's envelope allows any.
-    top = collision.max_amplitude(cfg)
-    assert 2 * envelope * (1 + top * collision.SWING) == pytest.approx(W)
+    top = max_amplitude(cfg.preset)
+    assert 2 * envelope * (1 + top * SWING) == pytest.approx(W)
     if preset == "vx1":
         assert top == pytest.approx(2 / 3, rel=1e-5)
         with pytest.raises(ValueError, match="amplitude: with self_collision=True"):

@@ -199,7 +199,7 @@ def test_lazy_near_lists_give_the_contacts_of_lists_rebuilt_every_step(monkeypat
         return torch.gather(flat, 1, index.long().unsqueeze(0).expand(3, *index.shape))
 
     gap = (ends(pairs.second) - ends(pairs.first)).norm(dim=0)  # [P, B]
-    touching = pairs.valid & (gap < 2 * collision.envelope(cfg) * L)
+    touching = pairs.valid & (gap < 2 * cfg.preset.contact_envelope * L)
     assert bool(touching.any(0).all())
 
 

@@ -1,6 +1,6 @@
 """Phenotypes: CPPN outputs -> voxel materials, connectivity, viability, morphology ids.
 
-SPEC section 1. The pure tensor modules (connectivity, viability, identity,
+After Cheney et al. 2018. The pure tensor modules (connectivity, viability, identity,
 morphology) come first: the genome package imports them to judge mutants, and
 `express`, which imports the genome package, comes last.
 """

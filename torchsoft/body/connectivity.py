@@ -1,6 +1,6 @@
 """Keep the largest face-connected (6-neighbour) component of each voxel grid.
 
-SPEC section 1: only the largest face-connected component of the cells the body
+As in Cheney et al. 2018, only the largest face-connected component of the cells the body
 CPPN marks present becomes the robot. The authors' flood fill had a bug (it kept
 the last component it visited rather than the largest); this is a batched tensor
 algorithm instead, checked against `scipy.ndimage.label`.

@@ -1,4 +1,4 @@
-"""Express genomes as robots the physics can run (SPEC sections 1 and 3).
+"""Express genomes as robots the physics can run (the paper's robot encoding).
 
 Both networks of every individual are evaluated over the R^3 grid in one batched
 pass each (`torchsoft.genome.cppn.evaluate`); the output fields become material,

@@ -1,4 +1,4 @@
-"""A stable morphology id: a hash of the voxel labels (SPEC section 5).
+"""A stable morphology id: a hash of the voxel labels (the history, README "Outputs").
 
 The original code hashed a string of the labels with md5. Here the hash is
 computed with tensor integer arithmetic, so it is the same on CPU and GPU, from run

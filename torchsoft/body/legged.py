@@ -4,7 +4,7 @@ Each robot is a rectangular torso slab held above the floor by two or more one-v
 under its corners (and sometimes mid-edges). Every voxel is muscle or passive tissue at
 random; the controller is either random phases in (-1, 1) cycles, or a travelling wave
 along x (phase = x / X cycles, plus a little noise). The frequency is uniform in 5-10 Hz.
-Bodies are face-connected and viable (SPEC section 1) by construction.
+Bodies are face-connected and viable (Cheney et al. 2018's robot encoding) by construction.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""From CPPN output fields to a robot's material, phase and frequency (SPEC section 1).
+"""From CPPN output fields to a robot's material, phase and frequency (Cheney et al. 2018).
 
 Body network outputs, per cell: presence, muscle (and, optionally, hard).
 - A cell with presence > 0 holds a voxel; only the largest face-connected component

@@ -1,4 +1,4 @@
-"""Viability of a body (SPEC section 1, after the authors' code).
+"""Viability of a body (Cheney et al. 2018's robot encoding, after the authors' code).
 
 A body is viable when at least 10% of the grid's cells are filled and at least 5%
 of the grid's cells are muscle. Non-viable bodies are redrawn at initialisation and

@@ -1,4 +1,4 @@
-"""The closed-loop controller: a small recurrent network in every voxel (SPEC section 1).
+"""The closed-loop controller: a small recurrent network in every voxel.
 
 After the authors' neural-network variant of the paper's simulator (Cheney et al. 2018,
 side note; voxcad-code-2014_neuralNet/Voxelyze/VXS_Voxel.cpp and VX_Sim.cpp, and

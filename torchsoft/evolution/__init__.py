@@ -1,4 +1,4 @@
-"""Age-fitness Pareto evolution with morphological or controller protection (SPEC section 4).
+"""Age-fitness Pareto evolution with morphological or controller protection (docs/design.md).
 
 Modules: ``selection`` (domination rank), ``ages`` (protection rules), ``streams``
 (per-trial generators), ``population`` (the batched state), ``step`` (one generation),

@@ -2,7 +2,7 @@
 
 Ages are stored as *birth generations*: an individual's age at generation g is
 ``g - birth``. Every individual then ages by one each generation for free, and a child
-inherits its parent's age by inheriting its parent's birth (SPEC section 4, after
+inherits its parent's age by inheriting its parent's birth (docs/design.md, after
 Cheney et al. 2018, "Scalable co-optimization of morphology and control in embodied
 machines").
 

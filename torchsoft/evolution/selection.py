@@ -1,4 +1,4 @@
-"""Age-fitness Pareto selection (Schmidt & Lipson 2011; Cheney et al. 2018, SPEC section 4).
+"""Age-fitness Pareto selection (Schmidt & Lipson 2011; Cheney et al. 2018; docs/design.md).
 
 Individual j dominates individual i when it is at least as fit and at least as young,
 ``f_j >= f_i and a_j <= a_i``. In an exact tie (equal fitness and equal age) the newer

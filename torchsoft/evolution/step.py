@@ -1,4 +1,4 @@
-"""One generation of age-fitness evolution for every trial at once (SPEC section 4).
+"""One generation of age-fitness evolution for every trial at once (docs/design.md).
 
 ``initial_population`` makes and evaluates generation 0; ``generation_step`` then
 
@@ -124,7 +124,7 @@ class GenerationRecord:
     synapses_changed: Tensor | None = None
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The history columns (SPEC section 5), one row per individual, trial-major."""
+        """The history columns (README "Outputs"), one row per individual, trial-major."""
         t, m = self.ids.shape
 
         def flat(x: Tensor) -> np.ndarray:

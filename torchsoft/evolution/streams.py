@@ -2,7 +2,7 @@
 
 Every trial (seed) owns its own named ``torch.Generator`` streams, derived from the seed
 alone. A trial therefore draws the same numbers whatever else shares its tensor batch,
-and seed s gives the same initial population under every protection (SPEC section 4).
+and seed s gives the same initial population under every protection (docs/design.md).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Genomes: two CPPNs per individual (body, controller), and their edits.
 
-SPEC section 2, after Cheney et al. (2018). `cppn` holds networks as padded
+After Cheney et al. (2018). `cppn` holds networks as padded
 tensors and evaluates a whole population in one pass; `operators` are the six
 graph edits on one host-side network; `rows` moves networks between the two;
 `draws` gives each trial its random numbers and initial networks. Genome knows only

@@ -1,4 +1,4 @@
-"""Static settings of the CPPN genomes and their mutation (SPEC section 2).
+"""Static settings of the CPPN genomes and their mutation.
 
 Defaults follow the authors' published code (Cheney et al. 2018, "Scalable
 co-optimization of morphology and control in embodied machines", J. R. Soc.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-N_INPUTS = 5  # x, y, z, d, bias (SPEC section 1)
+N_INPUTS = 5  # x, y, z, d, bias (Cheney et al. 2018's robot encoding)
 N_CONTROL_OUTPUTS = 2  # phase, frequency (controller 'phase')
 CONTROL_OUTPUTS = {"phase": N_CONTROL_OUTPUTS, "neural": 32}  # neural: 16 weights, 16 presences
 NEW_NODE_FUNCTIONS = ("sigmoid", "random")

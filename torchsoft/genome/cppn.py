@@ -1,6 +1,6 @@
 """Batched compositional pattern-producing networks (CPPNs) as padded tensors.
 
-A CPPN is a small acyclic network queried once per grid cell (SPEC section 1). Its
+A CPPN is a small acyclic network queried once per grid cell (Cheney et al. 2018). Its
 inputs are the cell's coordinates x, y, z scaled to [-1, 1], the distance d from the
 grid centre scaled to [-1, 1], and a bias b = 1. Every hidden and output node sums
 its weighted inputs, applies one of 8 functions and then, as in the authors' code

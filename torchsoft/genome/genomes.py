@@ -1,7 +1,7 @@
 """A population's genomes: one body CPPN and one controller CPPN per individual.
 
 Each individual of the co-optimisation of Cheney et al. (2018) carries two separate
-networks (SPEC sections 1-2): the body network paints materials onto the grid, the
+networks: the body network paints materials onto the grid, the
 controller network paints actuation phases and a frequency. Both are held as padded
 tensors (`CPPN`), so a whole population, and many trials, are one batch.
 """

@@ -1,4 +1,4 @@
-"""The six CPPN mutation operators, on one host-side network (SPEC section 2).
+"""The six CPPN mutation operators, on one host-side network (Cheney et al. 2018).
 
 Facts from the authors' code (Cheney et al. 2018), reimplemented here:
 - remove node: a random hidden node goes; every in-link (s, n, a) and out-link

@@ -1,4 +1,4 @@
-"""Simulation settings. Defaults are the paper's VoxCad settings (SPEC section 3)."""
+"""Simulation settings. Defaults are the paper's VoxCad settings (the physics, docs/physics.md)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,22 @@ import math
 
 import torch
 
+from torchsoft.physics.preset import PRESETS, Preset
 from torchsoft.physics.robots import resolve_device
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "eager", "native", "triton")
 MODELS = ("beam", "lattice")
-# Which Voxelyze the beam model follows (docs/physics.md): 'vx1', voxcad-code-2014, the
-# simulator the paper's numbers came from; 'vx2', the Voxelyze library (Hiller & Lipson 2014).
-VOXELYZES = ("vx1", "vx2")
+# Which Voxelyze the beam model follows (docs/physics.md; its behaviours: preset.py): 'vx1',
+# voxcad-code-2014, the simulator the paper's numbers came from; 'vx2', the Voxelyze library
+# (Hiller & Lipson 2014).
+VOXELYZES = tuple(PRESETS)
+# The beam model's self-collision lists (beam/collision.py): the watch radius in voxel
+# lengths (2 * bounding radius 0.75 + watch distance 1.0), and a size factor's swing
+# relative to |a|: at most 1 (a sin(2 pi (f t + phase)), or a tanh output), with room for
+# the rounding of sin_phase cos + cos_phase sin.
+WATCH_RADIUS = 2.5
+SWING = 1.0 + 1e-6
 # The backends each model has; 'auto' picks the fastest that works on the device.
 MODEL_BACKENDS = {"beam": ("auto", "eager", "native"), "lattice": BACKENDS}
 # What a record of SimConfig fields (a robot file's "sim", a run's checkpoint) made before a
@@ -26,6 +34,13 @@ def recorded_settings(sim: dict) -> dict:
     """A stored record of SimConfig fields with the fields it predates filled in as they
     were (UNRECORDED), so that it re-creates the physics it was made with."""
     return {**UNRECORDED, **sim}
+
+
+def max_amplitude(preset: Preset) -> float:
+    """The amplitude below which every self-collision contact lies within the watch radius
+    (the near lists' premise): 2 envelope (1 + amplitude) < WATCH_RADIUS. About 0.667 for
+    VX1's envelope of 0.75 L; 1 (every allowed amplitude) for VX2's 0.625 L."""
+    return (WATCH_RADIUS / (2 * preset.contact_envelope) - 1) / SWING
 
 
 def _positive(name: str, value: float) -> None:
@@ -169,14 +184,12 @@ class SimConfig:
         for name in ("volumetric", "self_collision"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
-        if self.volumetric and self.vx1 and self.model == "beam":
+        if self.volumetric and not self.preset.volumetric_stress and self.model == "beam":
             raise ValueError("volumetric: True is the Voxelyze library's stress (voxelyze='vx2'); "
                              "VX1's volume effects are not modelled. Use "
                              "SimConfig.voxelyze2() or volumetric=False")
         if self.self_collision and self.model == "beam":
-            from torchsoft.physics.beam.collision import max_amplitude  # (imports config)
-
-            top = max_amplitude(self)
+            top = max_amplitude(self.preset)
             if self.amplitude >= top:
                 raise ValueError(
                     f"amplitude: with self_collision=True it must be below {top:.3f} under "
@@ -207,9 +220,9 @@ class SimConfig:
         return f"beam/{self.voxelyze}{'-no-volume' if plain else ''}"
 
     @property
-    def vx1(self) -> bool:
-        """Whether the beam model follows VX1 (voxcad-code-2014, the paper's simulator)."""
-        return self.voxelyze == "vx1"
+    def preset(self) -> Preset:
+        """The named behaviours of the Voxelyze the beam model follows (preset.py)."""
+        return PRESETS[self.voxelyze]
 
     @property
     def torch_dtype(self) -> torch.dtype:

@@ -15,10 +15,8 @@ import warnings
 
 import torch
 
-from torchsoft.physics.beam import model as beam_model
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.lattice import model as lattice_model
-from torchsoft.physics.model import Model, build_model, evaluation_steps
+from torchsoft.physics.model import Model, build_model, evaluation_steps, resolve_backend
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
 
@@ -138,17 +136,6 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
 def _scalar_frames(frames: Tensor | None) -> Tensor | None:
     """[F, B, X, Y, Z, 1] -> [F, B, X, Y, Z] (a per-voxel scalar's frames)."""
     return None if frames is None else frames[..., 0]
-
-
-def resolve_backend(cfg: SimConfig) -> str:
-    """The backend that runs ``cfg.model``: 'auto' picks the fastest one that works here.
-
-    Both models have the eager tensor path and a 'native' CPU kernel; the lattice has a
-    'triton' (CUDA) kernel too.
-    """
-    if cfg.model == "beam":
-        return beam_model.resolve_backend(cfg)
-    return lattice_model.resolve_backend(cfg)
 
 
 def _sorted_model(robots: Robots, cfg: SimConfig) -> tuple[Model, Tensor]:

@@ -1,4 +1,4 @@
-"""The run history: one Parquet row per individual per generation (SPEC section 5).
+"""The run history: one Parquet row per individual per generation (the history, README "Outputs").
 
 Rows stream into numbered part files under ``history/``. A part is closed, fsynced and
 renamed into place only at a checkpoint, so the parts on disk always cover exactly the

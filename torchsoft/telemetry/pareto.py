@@ -1,6 +1,6 @@
 """The age-fitness Pareto front of a generation as a small 2D chart with its own axes.
 
-Selection ranks by (age down, fitness up) (SPEC section 4). Age runs to the generation
+Selection ranks by (age down, fitness up) (docs/design.md). Age runs to the generation
 count and fitness to a few voxel lengths, so each generation is drawn in the chart box of
 :mod:`torchsoft.telemetry.chart` on its own scales: age from 0 to a round number above
 the oldest survivor, fitness from min(0, worst) to a round number above the best. Each

@@ -71,7 +71,7 @@ def simulate_gaits(robots: ts.Robots, sim: ts.SimConfig, frames: int) -> ts.SimR
 
 def expansion(time: np.ndarray, phase: np.ndarray, frequency: float, sim: ts.SimConfig):
     """[F, V] linear size factor s(t) = 1 + a sin(2 pi (f t + phase)) for t >= settle, else 1
-    (SPEC section 1), for [F] times and [V] phases."""
+    (Cheney et al. 2018's robot encoding), for [F] times and [V] phases."""
     s = 1.0 + sim.amplitude * np.sin(2 * np.pi * (frequency * time[:, None] + phase[None]))
     return np.where(time[:, None] >= sim.settle_time, s, 1.0)
 

@@ -1,6 +1,6 @@
 """Initial populations redrawn until viable, and mutation retried until the phenotype changes.
 
-The rules of Cheney et al. (2018, SPEC section 2), as the authors' code has them:
+The rules of Cheney et al. (2018), as the authors' code has them:
 - An initial body network (`genome.draws.random_network`) is redrawn until its body
   is viable; the controller network is drawn once.
 - A child mutates exactly one of its parent's networks: the body with probability

@@ -223,7 +223,7 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
     if cfg.dt is not None:
         dt = torch.full((B,), cfg.dt, device=dev, dtype=dt_)
     else:
-        stiffening = 1.0 if cfg.vx1 else e_hat(cfg.poisson_ratio)
+        stiffening = 1.0 if cfg.preset.time_step == "e_l" else e_hat(cfg.poisson_ratio)
         dt = cfg.dt_fraction * recommended_dt(link_E, cell_E, m, L, stiffening)
     frequency = robots.frequency.to(dev, dt_)
     exists = present.flatten(0, 2).any(0)

@@ -40,30 +40,17 @@ import torch.nn.functional as F
 
 from torchsoft.physics.beam import quaternion as qt
 from torchsoft.physics.beam.body import BeamBody, pad_high
-from torchsoft.physics.config import SimConfig
+from torchsoft.physics.config import SWING, WATCH_RADIUS, SimConfig
 from torchsoft.physics.robots import Robots
 from torchsoft.types import HARD, Tensor
 
-ENVELOPE = 0.625  # contact radius per unit base size (CVX_Collision::envelopeRadius)
-WATCH_RADIUS = 2.5  # voxel lengths: 2 * bounding radius 0.75 + watch distance 1.0
-LINK_DEPTH = 5  # int(2 * WATCH_RADIUS): lattice neighbourhood excluded from collisions
-# VX1 (voxcad-code-2014, CVXS_BondCollision and CVX_Sim::CalcL1Bonds): contact within
-# 0.75 (s_i + s_j) L, stiffness E L with E the pair's 2 E_i E_j / (E_i + E_j), no damping,
-# and voxels within int(1.5 * CollisionHorizon 2) = 3 links never collide. VX1 keeps the
-# pairs within 2 L and refreshes them after 0.5 L of motion, so it can miss a contact
-# between refreshes; here every pair that can touch is on the near list, as for VX2.
-ENVELOPE_VX1 = 0.75
-LINK_DEPTH_VX1 = 3
-
-
-def envelope(cfg: SimConfig) -> float:
-    """The contact radius per unit actuated size of cfg's Voxelyze."""
-    return ENVELOPE_VX1 if cfg.vx1 else ENVELOPE
-
-
-def link_depth(cfg: SimConfig) -> int:
-    """Pairs joined by at most this many links never collide (cfg's Voxelyze)."""
-    return LINK_DEPTH_VX1 if cfg.vx1 else LINK_DEPTH
+# VX2 excludes pairs within int(2 * WATCH_RADIUS) = 5 links. VX1 (voxcad-code-2014,
+# CVXS_BondCollision and CVX_Sim::CalcL1Bonds): contact within 0.75 (s_i + s_j) L,
+# stiffness E L with E the pair's 2 E_i E_j / (E_i + E_j), no damping, and voxels within
+# int(1.5 * CollisionHorizon 2) = 3 links never collide. VX1 keeps the pairs within 2 L and
+# refreshes them after 0.5 L of motion, so it can miss a contact between refreshes; here
+# every pair that can touch is on the near list, as for VX2. The envelope, the exclusion
+# depth and the contact law are the preset's (physics/preset.py).
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -128,7 +115,8 @@ def _dilate(reach: Tensor, present: Tensor) -> Tensor:
 
 
 def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
-    """Surface-voxel pairs farther apart than link_depth(cfg) links, per robot."""
+    """Surface-voxel pairs farther apart than the preset's link_exclusion_depth links, per
+    robot."""
     dev = cfg.torch_device
     material = robots.material.to(dev).permute(1, 2, 3, 0)  # [X, Y, Z, B]
     X, Y, Z, B = material.shape
@@ -155,7 +143,7 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> CollisionPairs:
         b = sub.shape[-1]
         reach = torch.zeros((N, X, Y, Z, b), dtype=torch.bool, device=dev)
         reach.view(N, N, b)[cells, cells] = sub.reshape(N, b)
-        for _ in range(link_depth(cfg)):
+        for _ in range(cfg.preset.link_exclusion_depth):
             reach = _dilate(reach, sub.unsqueeze(0))
         surf = surface[..., start:start + per_batch].reshape(N, b)
         far = ~reach.view(N, N, b) & surf.view(N, 1, b) & surf.view(1, N, b) & upper[..., None]
@@ -184,7 +172,8 @@ def pair_terms(robots: Robots, cfg: SimConfig, first: Tensor, second: Tensor,
     cell_E = pad_high(torch.where(material == HARD, cfg.hard_modulus, cfg.youngs_modulus)
                       .to(dt_) * present).flatten(0, 2)  # [N1, B]
     e1, e2 = torch.gather(cell_E, 0, first), torch.gather(cell_E, 0, second)
-    if cfg.vx1:  # E L of the pair's series modulus, undamped (CVXS_BondCollision)
+    if cfg.preset.collision == "series_undamped":  # E L of the pair's series modulus
+        # (VX1's CVXS_BondCollision), undamped
         zero = torch.zeros_like(e1)
         stiffness = torch.where(valid, 2 * e1 * e2 / (e1 + e2).clamp_min(1e-30) * L, zero)
         return CollisionPairs(first=first, second=second, valid=valid, stiffness=stiffness,
@@ -208,25 +197,13 @@ def _ends(field: Tensor, pairs: CollisionPairs) -> tuple[Tensor, Tensor]:
     return a, b
 
 
-# A size factor's swing relative to |a|: at most 1 (a sin(2 pi (f t + phase)), or a tanh
-# output), with room for the rounding of sin_phase cos + cos_phase sin.
-SWING = 1.0 + 1e-6
-
-
 def contact_reach(body: BeamBody, cfg: SimConfig) -> Tensor:
     """[B] the farthest two of a robot's voxels can be apart and touch (m): twice the
     largest contact radius its actuation reaches. Every size factor is at most 1 + |a|:
     the phase controller's is 1 + a sin(2 pi (f t + phase)), a closed-loop robot's
     1 + a tanh(...)."""
     s_max = 1 + SWING * body.actuation.abs().flatten(0, 2).amax(0)  # [B]
-    return 2 * envelope(cfg) * cfg.voxel_size * s_max
-
-
-def max_amplitude(cfg: SimConfig) -> float:
-    """The amplitude below which every contact lies within the watch radius (the near
-    lists' premise): 2 envelope (1 + amplitude) < WATCH_RADIUS. About 0.667 for VX1's
-    envelope of 0.75 L; 1 (every allowed amplitude) for VX2's 0.625 L."""
-    return (WATCH_RADIUS / (2 * envelope(cfg)) - 1) / SWING
+    return 2 * cfg.preset.contact_envelope * cfg.voxel_size * s_max
 
 
 def near_margin(body: BeamBody, cfg: SimConfig) -> Tensor:
@@ -267,7 +244,7 @@ def contact_forces(near: NearList, x: Tensor, v: Tensor, size: Tensor,
     sa, sb = _ends(size.unsqueeze(0), near)
     d = xb - xa
     r = qt.sqrt(qt.dot(d, d))  # [K, B], as the kernel
-    overlap = envelope(cfg) * cfg.voxel_size * (sa[0] + sb[0]) - r
+    overlap = cfg.preset.contact_envelope * cfg.voxel_size * (sa[0] + sb[0]) - r
     unit = d / r.clamp_min(1e-30)
     approach = qt.dot(va - vb, unit)
     magnitude = near.stiffness * overlap + near.damping * approach

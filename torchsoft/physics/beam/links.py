@@ -125,7 +125,8 @@ def _axis_frames(like: Tensor) -> Tensor:
 
 def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Tensor,
                 history: LinkHistory, voxel_size: float, nu: float | None = None,
-                vx1: bool = False) -> tuple[Tensor, Tensor, Tensor, Tensor, LinkHistory, Tensor]:
+                strain_over_length: bool = False
+                ) -> tuple[Tensor, Tensor, Tensor, Tensor, LinkHistory, Tensor]:
     """World-frame forces and moments of every link on its two voxels.
 
     Args:
@@ -134,8 +135,9 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
         size: [X+1, Y+1, Z+1, B] each voxel's rest-size factor s(t).
         history: the links' deformation at the previous step.
         nu: Poisson's ratio for the volumetric stress (SimConfig.volumetric), or None
-            for E e / L0 over L^2 (E e / L with ``vx1``).
-        vx1: VX1's axial strain, over the original length L rather than the rest length.
+            for E e / L0 over L^2 (E e / L with ``strain_over_length``).
+        strain_over_length: VX1's axial strain, over the original length L rather than the
+            rest length (preset.strain_over_length).
 
     Returns:
         F_a, M_a (on the -axis voxel), F_b, M_b (on the +axis voxel), each
@@ -166,7 +168,7 @@ def link_forces(body: BeamBody, terms: LinkTerms, x: Tensor, q: Tensor, size: Te
     E, sE = body.link_E, body.link_sqrt_E
     b2, b3, a2 = E * terms.b2, E * terms.b3, E * terms.a2
     bend = t1 + t2  # [3, ...]
-    if nu is None and vx1:
+    if nu is None and strain_over_length:
         axial = E * voxel_size * e  # E L^2 e / L
     elif nu is None:
         axial = E * terms.area * strain

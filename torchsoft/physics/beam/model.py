@@ -24,8 +24,8 @@ from torchsoft.physics.beam.neural import (
     rest_neural,
 )
 from torchsoft.physics.beam.step import BeamState, make_step, rest_state
+from torchsoft.physics.checked import run_checked
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.model import run_checked
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
 
@@ -49,9 +49,10 @@ def resolve_backend(cfg: SimConfig) -> str:
 
 
 def actuation_lag(cfg: SimConfig) -> int:
-    """Steps by which a step's size factors lag its time: VX1 sets them at the end of the
-    step before (CVXS_Voxel::EulerStep), from that step's start time; VX2 at the step."""
-    return 1 if cfg.vx1 else 0
+    """Steps by which a step's size factors lag its time (preset.actuation_lag): VX1 sets
+    them at the end of the step before (CVXS_Voxel::EulerStep), from that step's start
+    time; VX2 at the step."""
+    return cfg.preset.actuation_lag
 
 
 @functools.lru_cache(maxsize=1)
@@ -149,7 +150,7 @@ class BeamModel:
                                torch.cos(angle).to(body.dt.dtype), actuating,
                                body.dt * running, contact, size)
             if net is not None:  # the networks update after the step (physics/beam/neural.py)
-                if cfg.vx1 and cfg.floor:  # the neural simulator's floor holds what it touches
+                if cfg.preset.neural_floor_grip and cfg.floor:  # the floor holds what it touches
                     x, v = neural.floor_grip(body, before, state.x, state.v, size,
                                              cfg.voxel_size)
                     state = dataclasses.replace(state, x=x, v=v)
@@ -182,10 +183,10 @@ class BeamModel:
     def _after_step(self, state: BeamState, net: NeuralState, t: Tensor, running: Tensor,
                     size: Tensor) -> BeamState:
         """The networks' update after the step starting at t ([B] s), then, under VX1, the
-        settle's equilibrium mode (physics/beam/neural.py)."""
+        settle's equilibrium mode (preset.neural_settle_equilibrium; physics/beam/neural.py)."""
         net = self._network(net, t, running, state.x, size)
         settling = running & (t < self.cfg.settle_time)
-        if not (self.cfg.vx1 and bool(settling.any())):
+        if not (self.cfg.preset.neural_settle_equilibrium and bool(settling.any())):
             return dataclasses.replace(state, neural=net)
         halves = neural.voxel_halves(self.cfg.voxel_size, self.cfg.density)
         net, v, w = neural.settle_equilibrium(net, state.v, state.w, settling, *halves)

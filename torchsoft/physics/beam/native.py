@@ -22,7 +22,8 @@ from torchsoft.physics.beam.body import BeamBody
 from torchsoft.physics.beam.links import LinkTerms
 from torchsoft.physics.beam.neural import NeuralBody, NeuralState, voxel_halves
 from torchsoft.physics.beam.step import BeamState
-from torchsoft.physics.config import SimConfig
+from torchsoft.physics.config import WATCH_RADIUS, SimConfig
+from torchsoft.physics.preset import FLOOR_FRICTIONS
 from torchsoft.physics.robots import Robots
 
 SOURCE = Path(__file__).with_name("native_step.cpp")
@@ -79,6 +80,8 @@ def stage_seconds() -> dict[str, float] | None:
 # when it was made, and is remade once its voxels' displacement box has a diagonal of
 # 0.98 FAR_MARGIN (native_step.cpp, rebuild_near).
 FAR_MARGIN = 3.0
+# preset.floor_friction as the kernel's kFriction* (0 is no floor)
+FRICTIONS = {name: i + 1 for i, name in enumerate(FLOOR_FRICTIONS)}
 PAIR_TERMS_ROBOTS = 32  # robots per pair_terms call in candidate_pairs (its temporaries)
 
 
@@ -92,7 +95,7 @@ def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
     present = (material > 0).to(torch.uint8).contiguous()
     dims = (ctypes.c_int64 * 4)(X, Y, Z, B)
     fn = lib.torchsoft_beam_candidates
-    depth = collision.link_depth(cfg)
+    depth = cfg.preset.link_exclusion_depth
     counts = torch.zeros(B, dtype=torch.int64)
     # robots split evenly over the threads (ctypes drops the GIL)
     spans = cpu_kernel.balanced([None] * B, torch.get_num_threads())
@@ -176,15 +179,19 @@ class NativeStepper:
         L = cfg.voxel_size
         m = cfg.density * L**3
         t = LinkTerms.of(L, cfg.poisson_ratio)
+        preset = cfg.preset
         self._scal = [cfg.settle_time, L, *cfg.gravity, cfg.static_friction,
                       cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
                       t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
-                      (collision.WATCH_RADIUS * L) ** 2,
-                      ((collision.WATCH_RADIUS + FAR_MARGIN) * L) ** 2,
-                      (0.98 * FAR_MARGIN * L) ** 2, collision.envelope(cfg) * L,
+                      (WATCH_RADIUS * L) ** 2, ((WATCH_RADIUS + FAR_MARGIN) * L) ** 2,
+                      (0.98 * FAR_MARGIN * L) ** 2, preset.contact_envelope * L,
                       1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
                       0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
-                      t.e_hat, 1.0 if cfg.vx1 else 0.0, 10.0 / (m * L * L / 6.0),
+                      t.e_hat, float(preset.actuation_lag), float(preset.strain_over_length),
+                      float(FRICTIONS[preset.floor_friction]),
+                      float(preset.rotation == "first_order"),
+                      preset.spin_decay / (m * L * L / 6.0), float(preset.neural_floor_grip),
+                      float(preset.neural_settle_equilibrium),
                       0.0 if neural is None else 1.0,
                       *voxel_halves(cfg.voxel_size, cfg.density)]
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)

@@ -91,15 +91,19 @@ struct Args {
   // robot's last step, a robot with a non-finite state or a link strained past max_strain
   int64_t check_every;
   T max_strain;
-  // VX1 (voxcad-code-2014, step.py): its axial strain over L, floor friction, rotation
-  // (spin_decay = 10 / I) and one-step actuation lag
-  bool vx1;
+  // the preset's named behaviours (physics/preset.py; step.py): the muscles' lag in steps,
+  // the axial strain over L, the floor's friction rule (kFriction*), the first-order
+  // rotation (spin_decay = its factor / I) and the neural simulator's floor grip and
+  // settle equilibrium
+  int64_t actuation_lag;
+  bool strain_over_length, first_order_rotation, neural_grip, neural_equilibrium;
+  int friction;
   T spin_decay;
   // the closed-loop controller (neural_step.h): state [C][B] and [B], fields [16|6|1][C][B]
   bool neural;
   double *nh1, *nh2, *nout, *ntouch, *nlast;
   const double *nsyn, *nbonds, *ncount, *ninterval;
-  double* nenergy;         // [6][B] the settle's kinetic-energy history (VX1)
+  double* nenergy;         // [6][B] the settle's kinetic-energy history (equilibrium)
   double half_m, half_i;   // m / 2, I / 2 in float64, for that energy
 };
 
@@ -163,6 +167,9 @@ inline T series(T z, const double (&c)[N]) {
 
 // x^(-nu) (minus_nu = -nu) by exact bit operations, +, -, * and /, as volume.pow_neg:
 // x = m 2^e with m in [sqrt(1/2), sqrt(2)), ln m by the series of atanh, exp(t) as 2^k exp(r).
+// preset.floor_friction, as passed by native.py (FRICTIONS there)
+constexpr int kFrictionNone = 0, kFrictionVX1 = 1, kFrictionVX2 = 2;
+
 constexpr double kPowMin = 1e-6;
 constexpr double kAtanhF32[5] = {1.0, 1.0 / 3, 1.0 / 5, 1.0 / 7, 1.0 / 9};
 constexpr double kAtanh[11] = {1.0, 1.0 / 3, 1.0 / 5, 1.0 / 7, 1.0 / 9, 1.0 / 11,
@@ -760,7 +767,7 @@ struct Tile {
   // loop of its own, and the frames (qa al*, its conjugate times qb) are formed in the
   // next, from the link-frame quaternions loaded again. The arithmetic is the same either
   // way, bit for bit.
-  template <int DAX, bool VOL, bool VX1>
+  template <int DAX, bool VOL, bool STRAIN_L>
   void links_row(int64_t l0, int64_t ca, int64_t cb_off, int64_t k_lo, int64_t k_hi) {
     const int64_t CN = C * nb, LN = NL * nb, LA = 3 * LN;
     const int64_t lo = DAX * LN + l0 * nb;  // this row's offset in a [3][NL][nb] link field
@@ -849,7 +856,7 @@ struct Tile {
         fa_x = Ee * area * (section_ * stress);
         VS[ib] += KN[ib] * strain;
         VS[ia] += KP[ia] * strain;
-      } else if (VX1) {
+      } else if (STRAIN_L) {
         fa_x = Ee * axial_L * ex;  // E L^2 e / L
       } else {
         fa_x = Ee * area * strain;
@@ -898,8 +905,11 @@ struct Tile {
   // The voxel update, one vector loop across the tile's robots per cell of the grid (the
   // padding cells never move); with self-collision it also tracks the box that bounds each
   // robot's voxel displacements since its near list was built (stale_near).
-  template <bool COLL, bool FLOOR, bool VX1>
+  // FRICTION: kFrictionNone (no floor), kFrictionVX1 or kFrictionVX2 (preset.floor_friction);
+  // ROT1: the first-order rotation (preset.rotation)
+  template <bool COLL, int FRICTION, bool ROT1>
   void voxels() {
+    constexpr bool FLOOR = FRICTION != kFrictionNone, VX1 = FRICTION == kFrictionVX1;
     const int64_t CN = C * nb;
     const T spin_decay = a.spin_decay;
     const T m = a.m, halfL = (T)(0.5 * (double)a.L),
@@ -1060,7 +1070,7 @@ struct Tile {
       for (int64_t e = 0; e < RL; ++e) {
         const T mx = m0[e], my = m1[e], mz = m2[e];
         m0[e] = m1[e] = m2[e] = (T)0;  // for the next step's links
-        if (VX1) {  // w <- (w + M dt / I)(1 - 10 c dt / I); q <- q + (dt/2)(0, w) q
+        if (ROT1) {  // w <- (w + M dt / I)(1 - 10 c dt / I); q <- q + (dt/2)(0, w) q
           const T rate = mv[e] * hI[e];  // (dt movable) / I, bit for bit
           const T decay = (T)1 - spin_decay * (gr[e] * hr[e]);
           const T nx = (w0[e] + rate * mx) * decay;
@@ -1088,7 +1098,7 @@ struct Tile {
       }
 #pragma GCC ivdep
       for (int64_t e = 0; e < RL; ++e) {
-          if (VX1) {  // the first-order update, normalized
+          if (ROT1) {  // the first-order update, normalized
             const T qw = tw[e], qx = tx[e], qy = ty[e], qz = tz[e];
             T n2 = ((qw * qw + qx * qx) + qy * qy) + qz * qz;
             n2 = n2 > tiny ? n2 : tiny;
@@ -1110,7 +1120,29 @@ struct Tile {
     }
   }
 
+  // The stages' variants, chosen by the preset's behaviours once a call (not a ladder of
+  // branches): a link row by its axial law and direction, the voxel update by collision,
+  // floor friction and rotation.
+  using LinkRow = void (Tile::*)(int64_t, int64_t, int64_t, int64_t, int64_t);
+  template <bool VOL, bool STRAIN_L>
+  static constexpr LinkRow kRows[3] = {&Tile::template links_row<0, VOL, STRAIN_L>,
+                                       &Tile::template links_row<1, VOL, STRAIN_L>,
+                                       &Tile::template links_row<2, VOL, STRAIN_L>};
+  using VoxelUpdate = void (Tile::*)();
+  template <bool COLL, int FRICTION>
+  static constexpr VoxelUpdate kUpdates[2] = {&Tile::template voxels<COLL, FRICTION, false>,
+                                              &Tile::template voxels<COLL, FRICTION, true>};
+
   void run(int64_t k0, int64_t nsteps) {
+    // [volumetric stress, strain over L, strain over the rest length][direction]
+    static constexpr const LinkRow* kLinkRows[3] = {kRows<true, false>, kRows<false, true>,
+                                                   kRows<false, false>};
+    // [collision][friction][first-order rotation]
+    static constexpr const VoxelUpdate* kVoxels[2][3] = {
+        {kUpdates<false, kFrictionNone>, kUpdates<false, kFrictionVX1>,
+         kUpdates<false, kFrictionVX2>},
+        {kUpdates<true, kFrictionNone>, kUpdates<true, kFrictionVX1>,
+         kUpdates<true, kFrictionVX2>}};
     const Dims& d = a.d;
     const int64_t CY = d.CY(), CZ = d.CZ();
     const int64_t stride[3] = {CY * CZ * nb, CZ * nb, nb};
@@ -1126,9 +1158,9 @@ struct Tile {
         const int64_t g = b0 + b;
         robot_clock(step, a.dt64[g], a.freq[g], a.settle, a.end_steps[g], a.frozen[g] != 0, sn,
                     cs, act, dt);
-        if (a.vx1) {  // the size factors of the step before (model.actuation_lag)
+        if (a.actuation_lag > 0) {  // the size factors of a step before (model.actuation_lag)
           T unused;
-          robot_clock(step - 1, a.dt64[g], a.freq[g], a.settle, a.end_steps[g],
+          robot_clock(step - a.actuation_lag, a.dt64[g], a.freq[g], a.settle, a.end_steps[g],
                       a.frozen[g] != 0, sn, cs, act, unused);
         }
         dt_m = dt / a.m; dt_i = dt / a.inertia;  // once a robot, not once a voxel
@@ -1152,21 +1184,10 @@ struct Tile {
       STAGE_END(0)
       if (a.vol) volume_terms();
       STAGE_END(6)
+      const LinkRow* row = kLinkRows[a.vol ? 0 : a.strain_over_length ? 1 : 2];
       for (const Run& r : runs) {
         const int64_t l0 = (r.i * d.Y + r.j) * d.Z, ca = d.cell(r.i, r.j, 0);
-        if (a.vol) {
-          if (r.d == 0) links_row<0, true, false>(l0, ca, stride[0], r.k_lo, r.k_hi);
-          else if (r.d == 1) links_row<1, true, false>(l0, ca, stride[1], r.k_lo, r.k_hi);
-          else links_row<2, true, false>(l0, ca, stride[2], r.k_lo, r.k_hi);
-        } else if (a.vx1) {
-          if (r.d == 0) links_row<0, false, true>(l0, ca, stride[0], r.k_lo, r.k_hi);
-          else if (r.d == 1) links_row<1, false, true>(l0, ca, stride[1], r.k_lo, r.k_hi);
-          else links_row<2, false, true>(l0, ca, stride[2], r.k_lo, r.k_hi);
-        } else {
-          if (r.d == 0) links_row<0, false, false>(l0, ca, stride[0], r.k_lo, r.k_hi);
-          else if (r.d == 1) links_row<1, false, false>(l0, ca, stride[1], r.k_lo, r.k_hi);
-          else links_row<2, false, false>(l0, ca, stride[2], r.k_lo, r.k_hi);
-        }
+        (this->*row[r.d])(l0, ca, stride[r.d], r.k_lo, r.k_hi);
       }
       STAGE_END(1)
       if (collide) {
@@ -1175,22 +1196,11 @@ struct Tile {
         contacts();
         STAGE_END(3)
       }
-      const bool coll = collide;
-      const bool grip = a.neural && a.vx1 && a.floor;  // neural_step.h, floor_grip
+      const bool grip = a.neural && a.neural_grip && a.floor;  // neural_step.h, floor_grip
       if (grip)
         neural::grip_before<T>(nets, nb, C, cell_rows, present.data(), x.data(), size.data(),
                                (T)(0.5 * (double)a.L));
-      if (a.vx1) {
-        if (a.floor) {
-          if (coll) voxels<true, true, true>(); else voxels<false, true, true>();
-        } else {
-          if (coll) voxels<true, false, true>(); else voxels<false, false, true>();
-        }
-      } else if (a.floor) {
-        if (coll) voxels<true, true, false>(); else voxels<false, true, false>();
-      } else {
-        if (coll) voxels<true, false, false>(); else voxels<false, false, false>();
-      }
+      (this->*kVoxels[collide][a.floor ? a.friction : kFrictionNone][a.first_order_rotation])();
       if (grip) neural::grip_after<T>(nets, nb, C, cell_rows, x.data(), v.data());
       if (a.neural) network_updates(step);
       if (a.check_every > 0) check_diverged(step + 1);
@@ -1267,7 +1277,7 @@ struct Tile {
       neural::update<T>(nets, b, nb, C, stride, cell_rows, present.data(),
                         x.data() + 2 * C * nb, size.data(), half_L, a.floor, t, cpg);
     }
-    if (!a.vx1) return;
+    if (!a.neural_equilibrium) return;
     for (int64_t b = 0; b < real; ++b) {  // the settle's equilibrium mode (beam/neural.py)
       const int64_t g = b0 + b;
       const bool running = step < a.end_steps[g] && a.frozen[g] == 0;
@@ -1317,7 +1327,10 @@ void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t 
   a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.vol = sc[j++] != 0.0;
   const double nu = sc[j++];  // (1 - nu) and -nu in double, then rounded, as Python's
   a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
-  a.vx1 = sc[j++] != 0.0; a.spin_decay = (T)sc[j++];
+  a.actuation_lag = (int64_t)sc[j++]; a.strain_over_length = sc[j++] != 0.0;
+  a.friction = (int)sc[j++]; a.first_order_rotation = sc[j++] != 0.0;
+  a.spin_decay = (T)sc[j++];
+  a.neural_grip = sc[j++] != 0.0; a.neural_equilibrium = sc[j++] != 0.0;
   a.neural = sc[j++] != 0.0; a.half_m = sc[j++]; a.half_i = sc[j++];
   a.check_every = (int64_t)sc[j++]; a.max_strain = (T)sc[j++];
   a.fresh = sc[j++] != 0.0;

@@ -16,12 +16,13 @@ CVXS_Voxel::EulerStep of voxcad-code-2014_neuralNet):
 
    So a voxel's output drives its size from the step after the update on, as VX1's
    actuation lags its clock by one step.
-4. Under the VX1 preset (SimConfig.vx1), the settle runs in Voxelyze's equilibrium mode,
-   as the neural simulator's TimeStep turns it on while t < InitCmTime (the settle): after
-   a step whose robot's kinetic energy is decreasing (its last three steps' total below
-   the three before, CVX_Sim::KineticEDecreasing), all its voxels' velocities are zeroed
-   (ZeroAllMotion). The networks actuate from t = 0, so without this the robot would walk
-   during the settle; the phase simulator has no such rule (it does not actuate then).
+4. Under the VX1 preset (its neural_settle_equilibrium), the settle runs in Voxelyze's
+   equilibrium mode, as the neural simulator's TimeStep turns it on while t < InitCmTime
+   (the settle): after a step whose robot's kinetic energy is decreasing (its last three
+   steps' total below the three before, CVX_Sim::KineticEDecreasing), all its voxels'
+   velocities are zeroed (ZeroAllMotion). The networks actuate from t = 0, so without this
+   the robot would walk during the settle; the phase simulator has no such rule (it does
+   not actuate then).
 5. Under the VX1 preset with a floor, a voxel that penetrates the floor at the start of a
    step does not move along it in that step, and ends it with no horizontal velocity: the
    neural simulator's CVXS_Voxel::CalcFloorEffect ends by setting the static-friction flag

@@ -15,10 +15,12 @@ The order of operations is Voxelyze's (CVoxelyze::doTimeStep, CVX_Voxel::timeSte
    q <- quat(w dt) q, normalized.
 
 VX1 (voxcad-code-2014, SimConfig.voxelyze 'vx1', CVXS_Voxel::EulerStep) differs in three
-places of this step: the floor friction (``translate_vx1``), the rotation (w <- (w + M dt /
-I)(1 - 10 c_g,rot dt / I), then the first-order q <- q + (dt/2) (0, w) q, normalized), and
-the actuation, which it updates at the end of a step from that step's start time, so a
-step's links see the size factor of the step before (model.py shifts the clock).
+places of this step, each a behaviour of the preset (physics/preset.py) that the step
+reads: the floor friction (``floor_friction`` 'vx1': ``translate_vx1``), the rotation
+(``rotation`` 'first_order': w <- (w + M dt / I)(1 - 10 c_g,rot dt / I), then q <- q +
+(dt/2) (0, w) q, normalized), and the actuation, which it updates at the end of a step
+from that step's start time, so a step's links see the size factor of the step before
+(``actuation_lag``; model.py shifts the clock).
 
 Every quantity is per voxel ([X+1, Y+1, Z+1, B] cells, batch innermost) or per link
 ([3, X, Y, Z, B]); nothing branches on the data, so each line maps to one loop of a
@@ -123,8 +125,10 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
     nu = volume.poisson_ratio(cfg)
     mu_s, mu_d = cfg.static_friction, cfg.kinetic_friction
     floor = cfg.floor
-    vx1 = cfg.vx1
-    spin_decay = 10.0 / inertia  # VX1's angular damping: 10 c_g,rot dt / I off w per step
+    preset = cfg.preset
+    strain_over_length = preset.strain_over_length
+    first_order = preset.rotation == "first_order"
+    spin_decay = preset.spin_decay / inertia  # VX1's: 10 c_g,rot dt / I off w per step
     dev, dtype = body.rest_x.device, body.rest_x.dtype
     gravity = torch.tensor(cfg.gravity, dtype=dtype, device=dev).view(3, 1, 1, 1, 1) * m
 
@@ -134,14 +138,14 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         if size is None:  # the phase controller; the neural one passes its sizes
             size = actuation_scale(body, sin_cycle, cos_cycle, actuating)
         f_a, m_a, f_b, m_b, history, _ = link_forces(body, terms, state.x, state.q, size,
-                                                     state.history, L, nu, vx1)
+                                                     state.history, L, nu,
+                                                     strain_over_length)
         force, moment = gather_links(body, f_a, m_a, f_b, m_b)
         if contact is not None:
             force = force + contact(state.x, state.v, size)
         force = force + gravity - body.global_c * state.v
-        move = free_flight if not floor else translate_vx1 if vx1 else translate
         v, x, static = move(body, state, force, size, dt)
-        if vx1:
+        if first_order:
             w = (state.w + (dt * body.movable / inertia) * moment) * (
                 1.0 - spin_decay * (body.global_c_rot * dt))
             half = (0.5 * dt) * w  # q + (dt/2) (0, w) q, as CQuat's product, then normalized
@@ -227,4 +231,7 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         v = torch.stack([vx, vy, vz])
         return v, state.x + step_dt * v, static
 
+    # the translational update: the preset's floor friction, or none without a floor
+    move = (free_flight if not floor
+            else {"vx1": translate_vx1, "vx2": translate}[preset.floor_friction])
     return step

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import torch
 
+from torchsoft.physics.checked import run_checked
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.lattice import native
 from torchsoft.physics.lattice.lattice import (
@@ -24,7 +25,6 @@ from torchsoft.physics.lattice.lattice import (
     spring_sums,
 )
 from torchsoft.physics.lattice.step import make_step
-from torchsoft.physics.model import run_checked
 from torchsoft.physics.robots import Robots
 from torchsoft.types import Tensor
 
