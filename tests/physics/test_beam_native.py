@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import time
 
@@ -365,3 +366,21 @@ def test_native_and_eager_runs_flag_the_same_unstable_robots():
     fused = ts.simulate(bots, cfg.replace(backend="native"))
     assert fused.diverged.tolist() == eager.diverged.tolist() == [False, True, False, True]
     torch.testing.assert_close(fused.fitness, eager.fitness, rtol=0, atol=1e-9)
+
+
+def test_the_kernels_parameters_are_passed_by_name():
+    """native.py fills the kernel's Params by field name from the kernel's own layout; a
+    field that either side lacks is an error naming it, never a value in the wrong slot."""
+    lib = native.library()
+    cls = native.params_type(lib)
+    names = [name for name, _ in cls._fields_]
+    assert ctypes.sizeof(cls) == lib.torchsoft_beam_params_size()
+    assert names[:5] == ["X", "Y", "Z", "B", "P"] and "friction" in names
+    assert len(set(names)) == len(names)
+    values = dict.fromkeys(names, 0)
+    params = native.make_params(cls, {**values, "L": 0.01, "friction": 2})
+    assert (params.L, params.friction) == (0.01, 2)
+    with pytest.raises(ValueError, match=r"missing \['L'\]"):
+        native.make_params(cls, {k: v for k, v in values.items() if k != "L"})
+    with pytest.raises(ValueError, match=r"unknown \['Ll'\]"):
+        native.make_params(cls, {**values, "Ll": 0.01})

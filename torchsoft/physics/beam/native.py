@@ -42,10 +42,16 @@ def library() -> ctypes.CDLL | None:
     With TORCHSOFT_PROFILE=1 in the environment it is the build with stage timers
     (``stage_seconds``; scripts/profile_beam.py)."""
     profile = os.environ.get(PROFILE_ENV) == "1"
-    lib = cpu_kernel.load_steps(SOURCE, "torchsoft_beam_steps",
-                                ("TORCHSOFT_PROFILE",) if profile else ())
+    lib = cpu_kernel.build(SOURCE, ("TORCHSOFT_PROFILE",) if profile else ())
     if lib is None:
         return None
+    for dtype in ("f32", "f64"):
+        fn = getattr(lib, f"torchsoft_beam_steps_{dtype}")
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
+                       ctypes.c_int64]
+        fn.restype = None
+    lib.torchsoft_beam_params_layout.restype = ctypes.c_char_p
+    lib.torchsoft_beam_params_size.restype = ctypes.c_int64
     if profile:
         lib.torchsoft_beam_stage_ns.argtypes = [ctypes.c_void_p]
         lib.torchsoft_beam_stage_ns.restype = None
@@ -82,7 +88,39 @@ def stage_seconds() -> dict[str, float] | None:
 FAR_MARGIN = 3.0
 # preset.floor_friction as the kernel's kFriction* (0 is no floor)
 FRICTIONS = {name: i + 1 for i, name in enumerate(FLOOR_FRICTIONS)}
+# the closed-loop controller's arrays, null for phase robots
+NETWORK_FIELDS = ("nh1", "nh2", "nout", "ntouch", "nlast", "nsyn", "nbonds", "ncount",
+                  "ninterval", "nenergy")
 PAIR_TERMS_ROBOTS = 32  # robots per pair_terms call in candidate_pairs (its temporaries)
+
+
+_CTYPES = {"int64_t": ctypes.c_int64, "double": ctypes.c_double, "void*": ctypes.c_void_p}
+
+
+@functools.lru_cache(maxsize=4)
+def params_type(lib: ctypes.CDLL) -> type[ctypes.Structure]:
+    """The kernel's Params as a ctypes.Structure, its fields read from the kernel's own
+    layout string (native_step.cpp, TORCHSOFT_BEAM_PARAMS), so that Python and C++ name
+    the same fields in the same order; its size is checked against the kernel's."""
+    fields = [(name, _CTYPES[kind]) for kind, name in (
+        entry.rsplit(" ", 1) for entry in lib.torchsoft_beam_params_layout().decode().split(";")
+        if entry)]
+    cls = type("Params", (ctypes.Structure,), {"_fields_": fields})
+    if ctypes.sizeof(cls) != lib.torchsoft_beam_params_size():
+        raise RuntimeError(f"the beam kernel's Params is {lib.torchsoft_beam_params_size()} "
+                           f"bytes, its ctypes mirror {ctypes.sizeof(cls)}")
+    return cls
+
+
+def make_params(cls: type[ctypes.Structure], values: dict) -> ctypes.Structure:
+    """A Params with every field set from ``values`` by name; a name missing from either
+    side raises ValueError naming it (ctypes would leave a missing field zero)."""
+    names = [name for name, _ in cls._fields_]
+    missing, unknown = set(names) - set(values), set(values) - set(names)
+    if missing or unknown:
+        raise ValueError(f"beam kernel parameters: missing {sorted(missing)}, "
+                         f"unknown {sorted(unknown)}")
+    return cls(**{name: values[name] for name in names})
 
 
 def candidate_pairs(robots: Robots, cfg: SimConfig) -> collision.CollisionPairs:
@@ -157,43 +195,54 @@ class NativeStepper:
         self._reach = (collision.contact_reach(body, cfg).to(dtype).contiguous() if collide
                        else torch.zeros(B, dtype=dtype))
         self._fresh = True  # the first call builds the near list at its first step
-        self._keep = [t.contiguous() for t in (
-            body.link_E, body.link_sqrt_E, body.damping_rate, body.global_c, body.global_c_rot,
-            body.floor_k, body.floor_c, body.actuation, body.sin_phase, body.cos_phase,
-            body.movable, body.present.to(torch.uint8), *cand,
-            body.dt.double(), body.frequency.double(), body.end_steps.long())]
-        self._volume = [body.strain_share.contiguous(), body.tension.to(dtype).contiguous()]
-        self._by_robot = [t.contiguous() for t in by_robot]
+        # the arrays that stay for the stepper's life, by the kernel's field names
+        self._fields = {name: t.contiguous() for name, t in (
+            ("link_E", body.link_E), ("link_sE", body.link_sqrt_E),
+            ("damp", body.damping_rate), ("gc", body.global_c), ("gcr", body.global_c_rot),
+            ("fk", body.floor_k), ("fc", body.floor_c), ("amp", body.actuation),
+            ("sph", body.sin_phase), ("cph", body.cos_phase), ("movable", body.movable),
+            ("present", body.present.to(torch.uint8)), ("c_k", cand[0]), ("c_c", cand[1]),
+            ("dt64", body.dt.double()), ("freq", body.frequency.double()),
+            ("end_steps", body.end_steps.long()), ("share", body.strain_share),
+            ("tension", body.tension.to(dtype)), ("cand_first", by_robot[0]),
+            ("cand_second", by_robot[1]), ("cand_count", by_robot[2]))}
         # where each robot's runs of candidates with one first voxel start (the far-list
         # scans' bounds): [B, cells + 1]
         cells = (X + 1) * (Y + 1) * (Z + 1)
         runs = torch.zeros((B, cells + 1), dtype=torch.int32)
         if collide:
-            first, _, count = self._by_robot
+            first, count = self._fields["cand_first"], self._fields["cand_count"]
             lib.torchsoft_beam_candidate_runs(first.data_ptr(), count.data_ptr(), B, P, cells,
                                               runs.data_ptr())
-        self._by_robot.append(runs)
-        self._neural = None if neural is None else [t.contiguous() for t in (
-            neural.synapses, neural.bonds, neural.bond_count, neural.interval)]
-        self._dims = (ctypes.c_int64 * 5)(X, Y, Z, B, P)
+        self._fields["cand_runs"] = runs
+        self._neural = neural is not None
+        if neural is not None:
+            self._fields |= {name: t.contiguous() for name, t in (
+                ("nsyn", neural.synapses), ("nbonds", neural.bonds),
+                ("ncount", neural.bond_count), ("ninterval", neural.interval))}
+        self._params = params_type(lib)
         L = cfg.voxel_size
         m = cfg.density * L**3
+        inertia = m * L * L / 6.0
         t = LinkTerms.of(L, cfg.poisson_ratio)
         preset = cfg.preset
-        self._scal = [cfg.settle_time, L, *cfg.gravity, cfg.static_friction,
-                      cfg.kinetic_friction, m, m * L * L / 6.0, t.area, t.a2, t.b2, t.b3,
-                      t.sq_a1, t.sq_a2, t.sq_b2, t.sq_b3,
-                      (WATCH_RADIUS * L) ** 2, ((WATCH_RADIUS + FAR_MARGIN) * L) ** 2,
-                      (0.98 * FAR_MARGIN * L) ** 2, preset.contact_envelope * L,
-                      1.0 if cfg.floor else 0.0, 1.0 if collide else 0.0,
-                      0.0 if volume.poisson_ratio(cfg) is None else 1.0, cfg.poisson_ratio,
-                      t.e_hat, float(preset.actuation_lag), float(preset.strain_over_length),
-                      float(FRICTIONS[preset.floor_friction]),
-                      float(preset.rotation == "first_order"),
-                      preset.spin_decay / (m * L * L / 6.0), float(preset.neural_floor_grip),
-                      float(preset.neural_settle_equilibrium),
-                      0.0 if neural is None else 1.0,
-                      *voxel_halves(cfg.voxel_size, cfg.density)]
+        half_m, half_i = voxel_halves(cfg.voxel_size, cfg.density)
+        self._scalars = dict(
+            X=X, Y=Y, Z=Z, B=B, P=P, settle=cfg.settle_time, L=L,
+            gx=cfg.gravity[0], gy=cfg.gravity[1], gz=cfg.gravity[2],
+            mu_s=cfg.static_friction, mu_d=cfg.kinetic_friction, m=m, inertia=inertia,
+            area=t.area, a2=t.a2, b2=t.b2, b3=t.b3, sq_a1=t.sq_a1, sq_a2=t.sq_a2,
+            sq_b2=t.sq_b2, sq_b3=t.sq_b3, watch2=(WATCH_RADIUS * L) ** 2,
+            far2=((WATCH_RADIUS + FAR_MARGIN) * L) ** 2, moved2=(0.98 * FAR_MARGIN * L) ** 2,
+            envelope=preset.contact_envelope * L, floor=int(cfg.floor), collide=int(collide),
+            vol=int(volume.poisson_ratio(cfg) is not None), nu=cfg.poisson_ratio,
+            e_hat=t.e_hat, actuation_lag=preset.actuation_lag,
+            strain_over_length=int(preset.strain_over_length),
+            friction=FRICTIONS[preset.floor_friction],
+            first_order_rotation=int(preset.rotation == "first_order"),
+            spin_decay=preset.spin_decay / inertia, neural_grip=int(preset.neural_floor_grip),
+            neural_equilibrium=int(preset.neural_settle_equilibrium),
+            neural=int(neural is not None), half_m=half_m, half_i=half_i)
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:
@@ -212,7 +261,7 @@ class NativeStepper:
         static = state.static.contiguous()
         hist = [t.contiguous() for t in (h.extension, h.rot_a, h.rot_b, h.voxel_strain)]
         net = None
-        if self._neural is not None:
+        if self._neural:
             n_ = state.neural
             net = NeuralState(*(t.contiguous() for t in (
                 n_.hidden1, n_.hidden2, n_.output, n_.touch, n_.last_update, n_.energy)))
@@ -222,20 +271,23 @@ class NativeStepper:
         frozen_u8 = frozen.to(torch.uint8, copy=True).contiguous()  # the kernel writes to it
         if n <= 0:
             return out, frozen_u8.bool()
-        tensors = [*s, static, *hist[:3], self._near, self._count, self._near_x, *self._keep,
-                   frozen_u8, self._margin2, *self._by_robot, hist[3], *self._volume,
-                   self._reach]
+        arrays = {**self._fields, "x": s[0], "v": s[1], "q": s[2], "w": s[3], "stat": static,
+                  "ext": hist[0], "rot_a": hist[1], "rot_b": hist[2], "vs": hist[3],
+                  "near": self._near, "near_count": self._count, "near_x": self._near_x,
+                  "frozen": frozen_u8, "margin2": self._margin2, "reach": self._reach}
         if net is not None:
-            tensors += [net.hidden1, net.hidden2, net.output, net.touch, net.last_update,
-                        *self._neural, net.energy]
-        ptrs = (ctypes.c_void_p * (len(tensors) + 10 * (net is None)))(
-            *[t.data_ptr() for t in tensors])  # null network pointers for phase robots
-        scal = (ctypes.c_double * (len(self._scal) + 3))(
-            *self._scal, float(check_every), max_strain, 1.0 if self._fresh else 0.0)
+            arrays |= {"nh1": net.hidden1, "nh2": net.hidden2, "nout": net.output,
+                       "ntouch": net.touch, "nlast": net.last_update, "nenergy": net.energy}
+        pointers = dict.fromkeys(NETWORK_FIELDS)  # null for phase robots
+        pointers |= {name: t.data_ptr() for name, t in arrays.items()}
+        params = make_params(self._params, {
+            **self._scalars, **pointers, "check_every": int(check_every),
+            "max_strain": max_strain, "fresh": int(self._fresh)})
         self._fresh = False
+        ref = ctypes.byref(params)
 
         def call(b0: int, nb: int, k: int, steps: int) -> None:
-            self._fn(self._dims, ptrs, scal, k, steps, b0, nb)
+            self._fn(ref, k, steps, b0, nb)
 
         self._tiles.run(call, k0, n)
         return out, frozen_u8.bool()

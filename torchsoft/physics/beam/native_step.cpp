@@ -1288,52 +1288,86 @@ struct Tile {
   }
 };
 
+// The kernel's parameters, each by name, in one list: it makes the struct Params and the
+// layout string that the Python side builds its ctypes mirror from (native.params_type),
+// so a field cannot be matched by position. Grid and batch sizes, then the state and field
+// arrays (pointers), then the scalars (doubles, rounded to the state's type here; flags
+// and counts as int64). Units and meanings: Args above.
+#define TORCHSOFT_BEAM_PARAMS(F)                                                          \
+  F(int64_t, X) F(int64_t, Y) F(int64_t, Z) F(int64_t, B) F(int64_t, P)                   \
+  F(void*, x) F(void*, v) F(void*, q) F(void*, w) F(void*, stat)                          \
+  F(void*, ext) F(void*, rot_a) F(void*, rot_b)                                           \
+  F(void*, near) F(void*, near_count) F(void*, near_x)                                    \
+  F(void*, link_E) F(void*, link_sE) F(void*, damp) F(void*, gc) F(void*, gcr)            \
+  F(void*, fk) F(void*, fc) F(void*, amp) F(void*, sph) F(void*, cph) F(void*, movable)   \
+  F(void*, present) F(void*, c_k) F(void*, c_c) F(void*, dt64) F(void*, freq)             \
+  F(void*, end_steps) F(void*, frozen) F(void*, margin2)                                  \
+  F(void*, cand_first) F(void*, cand_second) F(void*, cand_count) F(void*, cand_runs)     \
+  F(void*, vs) F(void*, share) F(void*, tension) F(void*, reach)                          \
+  F(void*, nh1) F(void*, nh2) F(void*, nout) F(void*, ntouch) F(void*, nlast)             \
+  F(void*, nsyn) F(void*, nbonds) F(void*, ncount) F(void*, ninterval) F(void*, nenergy)  \
+  F(double, settle) F(double, L) F(double, gx) F(double, gy) F(double, gz)                \
+  F(double, mu_s) F(double, mu_d) F(double, m) F(double, inertia)                         \
+  F(double, area) F(double, a2) F(double, b2) F(double, b3)                               \
+  F(double, sq_a1) F(double, sq_a2) F(double, sq_b2) F(double, sq_b3)                     \
+  F(double, watch2) F(double, far2) F(double, moved2) F(double, envelope)                 \
+  F(int64_t, floor) F(int64_t, collide) F(int64_t, vol) F(double, nu) F(double, e_hat)    \
+  F(int64_t, actuation_lag) F(int64_t, strain_over_length) F(int64_t, friction)          \
+  F(int64_t, first_order_rotation) F(double, spin_decay)                                  \
+  F(int64_t, neural_grip) F(int64_t, neural_equilibrium)                                  \
+  F(int64_t, neural) F(double, half_m) F(double, half_i)                                  \
+  F(int64_t, check_every) F(double, max_strain) F(int64_t, fresh)
+
+struct Params {
+#define TORCHSOFT_FIELD(type, name) type name;
+  TORCHSOFT_BEAM_PARAMS(TORCHSOFT_FIELD)
+#undef TORCHSOFT_FIELD
+};
+
 template <typename T>
-void entry(const int64_t* dims, void** p, const double* sc, int64_t k0, int64_t nsteps,
-           int64_t b0, int64_t nb) {
+void entry(const Params& p, int64_t k0, int64_t nsteps, int64_t b0, int64_t nb) {
   Args<T> a;
-  a.d = Dims{dims[0], dims[1], dims[2], dims[3], dims[4]};
-  int i = 0;
-  a.x = (T*)p[i++]; a.v = (T*)p[i++]; a.q = (T*)p[i++]; a.w = (T*)p[i++];
-  a.stat = (uint8_t*)p[i++];
-  a.ext = (T*)p[i++]; a.rot_a = (T*)p[i++]; a.rot_b = (T*)p[i++];
-  a.near = (int32_t*)p[i++]; a.near_count = (int32_t*)p[i++]; a.near_x = (T*)p[i++];
-  a.link_E = (const T*)p[i++]; a.link_sE = (const T*)p[i++];
-  a.damp = (const T*)p[i++]; a.gc = (const T*)p[i++]; a.gcr = (const T*)p[i++];
-  a.fk = (const T*)p[i++]; a.fc = (const T*)p[i++]; a.amp = (const T*)p[i++];
-  a.sph = (const T*)p[i++]; a.cph = (const T*)p[i++]; a.movable = (const T*)p[i++];
-  a.present = (const uint8_t*)p[i++];
-  a.c_k = (const T*)p[i++]; a.c_c = (const T*)p[i++];
-  a.dt64 = (const double*)p[i++]; a.freq = (const double*)p[i++];
-  a.end_steps = (const int64_t*)p[i++]; a.frozen = (uint8_t*)p[i++];
-  a.margin2 = (const T*)p[i++];
-  a.cand_first = (const int32_t*)p[i++]; a.cand_second = (const int32_t*)p[i++];
-  a.cand_count = (const int32_t*)p[i++];
-  a.cand_runs = (const int32_t*)p[i++];
-  a.vs = (T*)p[i++]; a.share = (const T*)p[i++]; a.tension = (const T*)p[i++];
-  a.reach = (const T*)p[i++];
-  a.nh1 = (double*)p[i++]; a.nh2 = (double*)p[i++]; a.nout = (double*)p[i++];
-  a.ntouch = (double*)p[i++]; a.nlast = (double*)p[i++];
-  a.nsyn = (const double*)p[i++]; a.nbonds = (const double*)p[i++];
-  a.ncount = (const double*)p[i++]; a.ninterval = (const double*)p[i++];
-  a.nenergy = (double*)p[i++];
-  int j = 0;
-  a.settle = sc[j++];
-  a.L = (T)sc[j++]; a.gx = (T)sc[j++]; a.gy = (T)sc[j++]; a.gz = (T)sc[j++];
-  a.mu_s = (T)sc[j++]; a.mu_d = (T)sc[j++]; a.m = (T)sc[j++]; a.inertia = (T)sc[j++];
-  a.area = (T)sc[j++]; a.a2 = (T)sc[j++]; a.b2 = (T)sc[j++]; a.b3 = (T)sc[j++];
-  a.sq_a1 = (T)sc[j++]; a.sq_a2 = (T)sc[j++]; a.sq_b2 = (T)sc[j++]; a.sq_b3 = (T)sc[j++];
-  a.watch2 = (T)sc[j++]; a.far2 = (T)sc[j++]; a.moved2 = (T)sc[j++]; a.envelope = (T)sc[j++];
-  a.floor = sc[j++] != 0.0; a.collide = sc[j++] != 0.0; a.vol = sc[j++] != 0.0;
-  const double nu = sc[j++];  // (1 - nu) and -nu in double, then rounded, as Python's
-  a.nu = (T)nu; a.one_minus_nu = (T)(1.0 - nu); a.minus_nu = (T)(-nu); a.e_hat = (T)sc[j++];
-  a.actuation_lag = (int64_t)sc[j++]; a.strain_over_length = sc[j++] != 0.0;
-  a.friction = (int)sc[j++]; a.first_order_rotation = sc[j++] != 0.0;
-  a.spin_decay = (T)sc[j++];
-  a.neural_grip = sc[j++] != 0.0; a.neural_equilibrium = sc[j++] != 0.0;
-  a.neural = sc[j++] != 0.0; a.half_m = sc[j++]; a.half_i = sc[j++];
-  a.check_every = (int64_t)sc[j++]; a.max_strain = (T)sc[j++];
-  a.fresh = sc[j++] != 0.0;
+  a.d = Dims{p.X, p.Y, p.Z, p.B, p.P};
+  a.x = (T*)p.x; a.v = (T*)p.v; a.q = (T*)p.q; a.w = (T*)p.w;
+  a.stat = (uint8_t*)p.stat;
+  a.ext = (T*)p.ext; a.rot_a = (T*)p.rot_a; a.rot_b = (T*)p.rot_b;
+  a.near = (int32_t*)p.near; a.near_count = (int32_t*)p.near_count; a.near_x = (T*)p.near_x;
+  a.link_E = (const T*)p.link_E; a.link_sE = (const T*)p.link_sE;
+  a.damp = (const T*)p.damp; a.gc = (const T*)p.gc; a.gcr = (const T*)p.gcr;
+  a.fk = (const T*)p.fk; a.fc = (const T*)p.fc; a.amp = (const T*)p.amp;
+  a.sph = (const T*)p.sph; a.cph = (const T*)p.cph; a.movable = (const T*)p.movable;
+  a.present = (const uint8_t*)p.present;
+  a.c_k = (const T*)p.c_k; a.c_c = (const T*)p.c_c;
+  a.dt64 = (const double*)p.dt64; a.freq = (const double*)p.freq;
+  a.end_steps = (const int64_t*)p.end_steps; a.frozen = (uint8_t*)p.frozen;
+  a.margin2 = (const T*)p.margin2;
+  a.cand_first = (const int32_t*)p.cand_first; a.cand_second = (const int32_t*)p.cand_second;
+  a.cand_count = (const int32_t*)p.cand_count; a.cand_runs = (const int32_t*)p.cand_runs;
+  a.vs = (T*)p.vs; a.share = (const T*)p.share; a.tension = (const T*)p.tension;
+  a.reach = (const T*)p.reach;
+  a.nh1 = (double*)p.nh1; a.nh2 = (double*)p.nh2; a.nout = (double*)p.nout;
+  a.ntouch = (double*)p.ntouch; a.nlast = (double*)p.nlast;
+  a.nsyn = (const double*)p.nsyn; a.nbonds = (const double*)p.nbonds;
+  a.ncount = (const double*)p.ncount; a.ninterval = (const double*)p.ninterval;
+  a.nenergy = (double*)p.nenergy;
+  a.settle = p.settle;
+  a.L = (T)p.L; a.gx = (T)p.gx; a.gy = (T)p.gy; a.gz = (T)p.gz;
+  a.mu_s = (T)p.mu_s; a.mu_d = (T)p.mu_d; a.m = (T)p.m; a.inertia = (T)p.inertia;
+  a.area = (T)p.area; a.a2 = (T)p.a2; a.b2 = (T)p.b2; a.b3 = (T)p.b3;
+  a.sq_a1 = (T)p.sq_a1; a.sq_a2 = (T)p.sq_a2; a.sq_b2 = (T)p.sq_b2; a.sq_b3 = (T)p.sq_b3;
+  a.watch2 = (T)p.watch2; a.far2 = (T)p.far2; a.moved2 = (T)p.moved2;
+  a.envelope = (T)p.envelope;
+  a.floor = p.floor != 0; a.collide = p.collide != 0; a.vol = p.vol != 0;
+  // (1 - nu) and -nu in double, then rounded, as Python's
+  a.nu = (T)p.nu; a.one_minus_nu = (T)(1.0 - p.nu); a.minus_nu = (T)(-p.nu);
+  a.e_hat = (T)p.e_hat;
+  a.actuation_lag = p.actuation_lag; a.strain_over_length = p.strain_over_length != 0;
+  a.friction = (int)p.friction; a.first_order_rotation = p.first_order_rotation != 0;
+  a.spin_decay = (T)p.spin_decay;
+  a.neural_grip = p.neural_grip != 0; a.neural_equilibrium = p.neural_equilibrium != 0;
+  a.neural = p.neural != 0; a.half_m = p.half_m; a.half_i = p.half_i;
+  a.check_every = p.check_every; a.max_strain = (T)p.max_strain;
+  a.fresh = p.fresh != 0;
   STAGE_START
   Tile<T> tile(a, b0, nb);
   STAGE_END(5)
@@ -1353,14 +1387,22 @@ void torchsoft_beam_stage_ns(double* out) {
 }
 #endif
 // Advance robots [b0, b0 + nb) of the batch from step k0 by nsteps steps.
-void torchsoft_beam_steps_f32(const int64_t* dims, void** p, const double* scal, int64_t k0,
-                              int64_t nsteps, int64_t b0, int64_t nb) {
-  entry<float>(dims, p, scal, k0, nsteps, b0, nb);
+void torchsoft_beam_steps_f32(const Params* p, int64_t k0, int64_t nsteps, int64_t b0,
+                              int64_t nb) {
+  entry<float>(*p, k0, nsteps, b0, nb);
 }
-void torchsoft_beam_steps_f64(const int64_t* dims, void** p, const double* scal, int64_t k0,
-                              int64_t nsteps, int64_t b0, int64_t nb) {
-  entry<double>(dims, p, scal, k0, nsteps, b0, nb);
+void torchsoft_beam_steps_f64(const Params* p, int64_t k0, int64_t nsteps, int64_t b0,
+                              int64_t nb) {
+  entry<double>(*p, k0, nsteps, b0, nb);
 }
+// Params as "type name;" for each field in order, and its size: native.params_type
+// builds the ctypes.Structure from the first and checks it against the second.
+const char* torchsoft_beam_params_layout() {
+#define TORCHSOFT_NAME(type, name) #type " " #name ";"
+  return TORCHSOFT_BEAM_PARAMS(TORCHSOFT_NAME);
+#undef TORCHSOFT_NAME
+}
+int64_t torchsoft_beam_params_size() { return (int64_t)sizeof(Params); }
 
 }
 
