@@ -33,10 +33,9 @@ lays them out on the beam model's cells and the native kernel repeats them bit f
 
 from __future__ import annotations
 
-import math
-
 import torch
 
+from torchsoft.exact import EXPM1_OVER_R, INV_LN2, LN2_HI, LN2_LO, pow2, series
 from torchsoft.types import Tensor
 
 N_SYNAPSES = 16
@@ -48,10 +47,6 @@ NEVER = -999.0  # t_last before the first update, seconds (VX_Sim::ResetSimulati
 
 # tanh_exact: exp(2|x|) as 2^k exp(r), |r| <= ln(2)/2, exp(r) by its series to r^17
 _TANH_CLIP = 20.0  # tanh(20) = 1 - 8.5e-18: 1.0 in float64
-_INV_LN2 = 1.0 / math.log(2.0)
-_LN2_HI = 6.93147180369123816490e-01  # k * _LN2_HI is exact for |k| < 2^20
-_LN2_LO = 1.90821492927058770002e-10
-_EXP = tuple(1.0 / math.factorial(n) for n in range(18))
 
 
 def synapses_from_outputs(control_out: Tensor, resolution: int) -> Tensor:
@@ -77,13 +72,6 @@ def update_interval(frequency: Tensor) -> Tensor:
     return (1.0 / frequency.double()) / UPDATES_PER_CYCLE
 
 
-def _series(z: Tensor, coefficients: tuple[float, ...]) -> Tensor:
-    out = torch.full_like(z, coefficients[-1])
-    for c in coefficients[-2::-1]:
-        out = out * z + c
-    return out
-
-
 def tanh_exact(x: Tensor) -> Tensor:
     """tanh of a float64 tensor with only +, -, *, / and exact bit operations, so that the
     native kernel's copy rounds the same way (torch.tanh and libm's differ in the last bit
@@ -97,10 +85,10 @@ def tanh_exact(x: Tensor) -> Tensor:
     a = torch.abs(x)
     a = torch.where(a < _TANH_CLIP, a, _TANH_CLIP)  # NaN -> the clip too (as in C++)
     t = 2.0 * a
-    k = torch.floor(t * _INV_LN2 + 0.5)
-    r = (t - k * _LN2_HI) - k * _LN2_LO
-    scale = ((k.to(torch.int64) + 1023) << 52).view(torch.float64)
-    m = scale * (r * _series(r, _EXP[1:])) + (scale - 1.0)
+    k = torch.floor(t * INV_LN2 + 0.5)
+    r = (t - k * LN2_HI[torch.float64]) - k * LN2_LO[torch.float64]
+    scale = pow2(k, torch.float64)
+    m = scale * (r * series(r, EXPM1_OVER_R)) + (scale - 1.0)
     y = m / (m + 2.0)
     return torch.where(x < 0, -y, y)
 

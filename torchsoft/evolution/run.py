@@ -19,6 +19,8 @@ treatment (``trial-<seed>`` otherwise).
 
 Outputs in ``run_dir``: ``run.json``, ``history.parquet``, ``champions/``,
 ``trial-<seed>.rrd`` (and ``treatments.rrd`` comparing the treatments), ``checkpoint.pt``.
+The run's files are :mod:`torchsoft.evolution.run_files`, the state it carries between
+generations and checkpoints :mod:`torchsoft.evolution.run_state`.
 """
 
 from __future__ import annotations
@@ -32,24 +34,21 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 import torchsoft as ts
-from torchsoft.body import express
-from torchsoft.durable import write_atomically
 from torchsoft.evolution.checkpoint import load_checkpoint, save_checkpoint
 from torchsoft.evolution.population import Population
+from torchsoft.evolution.run_files import RunFiles, best_ids, champions, trial_names
+from torchsoft.evolution.run_state import RunState, curve_point
 from torchsoft.evolution.settings import EvolveSettings, validate
 from torchsoft.evolution.step import (
     Evaluator,
     GenerationRecord,
     Rules,
     generation_step,
-    initial_population,
     simulate_evaluator,
 )
 from torchsoft.evolution.stops import DeadGenerations, Interrupted
-from torchsoft.evolution.streams import TrialStreams
 from torchsoft.genome import GenomeConfig
 from torchsoft.physics.config import recorded_settings
 from torchsoft.physics.model import physics_code
@@ -143,69 +142,6 @@ def _flat(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def _write_json(path: Path, obj: dict) -> None:
-    text = json.dumps(obj, indent=2, default=list) + "\n"
-    write_atomically(path, lambda f: f.write(text.encode()))
-
-
-def _remove_temporaries(run_dir: Path) -> None:
-    """Temp files a killed launch left behind (their atomic renames never happened)."""
-    for pattern in ("checkpoint.pt*.tmp", "*.json*.tmp", "history.parquet.tmp",
-                    "champions/*.tmp"):
-        for path in run_dir.glob(pattern):
-            path.unlink(missing_ok=True)
-
-
-def _curve_point(pop: Population) -> tuple[np.ndarray, np.ndarray]:
-    """[T] best and median fitness of the valid survivors (NaN where none is valid)."""
-    f = torch.where(pop.valid, pop.fitness, torch.full_like(pop.fitness, torch.nan))
-    f = f.cpu().numpy()
-    with np.errstate(all="ignore"):
-        empty = np.isnan(f).all(axis=1)
-        filled = np.where(empty[:, None], 0.0, f)
-        best = np.where(empty, np.nan, np.nanmax(filled, axis=1))
-        median = np.where(empty, np.nan, np.nanmedian(filled, axis=1))
-    return best, median
-
-
-def champions(pop: Population, rules: Rules) -> ts.Robots:
-    """[T] each trial's fittest robot."""
-    best = pop.best()  # [T]
-    index = best + torch.arange(pop.trials, device=best.device) * pop.size
-    return express(pop.genomes[index], rules.resolution, rules.genome)
-
-
-def best_ids(pop: Population) -> np.ndarray:
-    """[T] id of each trial's fittest robot."""
-    return torch.gather(pop.ids, 1, pop.best()[:, None])[:, 0].cpu().numpy()
-
-
-def trial_names(s: EvolveSettings) -> tuple[str, ...]:
-    """[T] file stems: ``trial-<seed>``, or ``<treatment>-trial-<seed>`` in a mixed run."""
-    mixed = len(s.treatments) > 1
-    return tuple(f"{t.label}-trial-{seed}" if mixed else f"trial-{seed}"
-                 for t in s.treatments for seed in range(s.seed, s.seed + s.trials))
-
-
-def save_champions(pop: Population, rules: Rules, run_dir: Path, seeds, names,
-                   sim: ts.SimConfig, code: str, tag: str) -> None:
-    """Each trial's fittest robot as ``champions/<name>-<tag>.npz`` (ts.save_robots), with
-    the settings ``sim`` and the physics code ``code`` it was evaluated with."""
-    best = pop.best()  # [T]
-    robots = champions(pop, rules)
-    sim_fields = {k: v for k, v in dataclasses.asdict(sim).items()}
-    for t, (seed, name) in enumerate(zip(seeds, names, strict=True)):
-        j = int(best[t])
-        ts.save_robots(
-            run_dir / "champions" / f"{name}-{tag}.npz", robots[t],
-            metadata={"seed": seed, "generation": pop.generation, "id": int(pop.ids[t, j]),
-                      "morph_id": int(pop.morph[t, j]), "fitness": float(pop.fitness[t, j]),
-                      "age": int(pop.age()[t, j]), "protection": rules.protections[t],
-                      "threshold": rules.thresholds[t], "resolution": rules.resolution,
-                      "sim": sim_fields, "physics_code": code},
-        )
-
-
 def _resumable(s: EvolveSettings, identity: dict, run_dir: Path) -> dict | None:
     """The checkpoint in ``run_dir`` (None when there is none), which this launch resumes.
 
@@ -277,29 +213,25 @@ def run_evolution(
     names = trial_names(s)
     # The population (genomes, ages, selection: many small, branchy steps) lives on the
     # CPU; only the physics runs on s.device (sim.device).
-
-    _remove_temporaries(run_dir)
-    single = s.treatments[0] if len(s.treatments) == 1 else None
-    _write_json(run_dir / "run.json", {
-        # protection and threshold: the run's one treatment, null in a mixed run.
-        "protection": None if single is None else single.protection,
-        "threshold": None if single is None else single.threshold,
-        "treatments": [{**dataclasses.asdict(t), "label": t.label,
-                        "seeds": list(range(s.seed, s.seed + s.trials))}
-                       for t in s.treatments],
-        "resolution": s.resolution,
-        "seeds": list(seeds), "seed": s.seed, "trials": s.trials, "generations": s.generations,
-        "population": s.population, "device": s.device, "model": sim.model,
-        "physics_code": code, "sim": identity["sim"],
-        "genome": identity["genome"],
-    })
-
+    files = RunFiles(run_dir, seeds, names, rules, sim, code)
+    files.prepare(s, identity)
     history = HistoryWriter(run_dir)
-    streams = TrialStreams.from_seeds(seeds)
+
+    if ckpt is not None and history.path.is_file():
+        if ckpt["generation"] == s.generations:  # finished: nothing to do
+            best = curve_point(Population.from_state_dict(ckpt["population"]))[0]
+            return RunSummary(run_dir, seeds, names, tuple(best.tolist()), s.generations,
+                              time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
+        if not history.reopened():
+            # A finished run relaunched with more generations: its final checkpoint goes
+            # on, with the merged history as part 0. Checkpoint first, so that a crash in
+            # between leaves a state that this branch completes.
+            ckpt["history_parts"] = 1
+            save_checkpoint(run_dir, ckpt)
+            history.reopen()
+    recordings = _recordings(s, run_dir, seeds, names, sim) if s.log.rerun else None
     stats = {"evaluations": 0, "physics": 0.0}
     dead = DeadGenerations(names, s.population)
-
-    recordings: TrialRecordings | None = None  # opened below, unless the run is finished
 
     def account(record: GenerationRecord, pop: Population) -> None:
         columns = record.columns()
@@ -311,34 +243,13 @@ def run_evolution(
             recordings.log_generation(columns, best_ids=best_ids(pop),
                                       champions=lambda: champions(pop, rules))
 
-    if ckpt is not None and ckpt["generation"] == s.generations and history.path.is_file():
-        pop = Population.from_state_dict(ckpt["population"])
-        return RunSummary(run_dir, seeds, names, tuple(_curve_point(pop)[0].tolist()),
-                          s.generations, time.perf_counter() - launch, 0, 0.0,
-                          int(ckpt["generation"]))
-    if ckpt is not None and history.path.is_file() and not history.reopened():
-        # A finished run relaunched with more generations: its final checkpoint goes on,
-        # with the merged history as part 0. Checkpoint first, so that a crash in
-        # between leaves a state that this branch completes.
-        ckpt["history_parts"] = 1
-        save_checkpoint(run_dir, ckpt)
-        history.reopen()
-    if s.log.rerun:
-        recordings = TrialRecordings(run_dir, seeds, sim, RecordingSettings(
-            waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
-            gait_frames=s.log.gait_frames), viewer=s.log.viewer, grid=s.resolution,
-            generations=s.generations, names=names,
-            treatments=[t.label for t in s.treatments for _ in range(s.trials)])
     if ckpt is not None:
-        pop = Population.from_state_dict(ckpt["population"])
-        streams.load_state_dict(ckpt["streams"])
+        state = RunState.resume(seeds, ckpt)
         history.resume(int(ckpt["history_parts"]))
         if recordings is not None:
             recordings.resume(ckpt.get("recording"), history.committed_parts())
-        best_curve = list(ckpt["best"].numpy())
-        median_curve = list(ckpt["median"].numpy())
-        resumed_from = pop.generation
-        log.info("resuming from generation %d (the checkpoint in %s)", resumed_from, run_dir)
+        log.info("resuming from generation %d (the checkpoint in %s)", state.resumed_from,
+                 run_dir)
         if ckpt.get("physics_code", code) != code:
             log.warning("the checkpoint was made by physics code %s, this is %s: the same "
                         "model may round differently, so the resumed run will not be the "
@@ -346,50 +257,39 @@ def run_evolution(
                         code)
     else:
         history.resume(0)
-        pop, record = initial_population(streams, rules, evaluate)
-        account(record, pop)
-        b, m = _curve_point(pop)
-        best_curve, median_curve = [b], [m]
-        resumed_from = -1
+        state, record = RunState.start(seeds, rules, evaluate)
+        account(record, state.pop)
 
-    progress = Progress(s.generations, pop.generation, s.log.progress, s.log.line_every_s)
+    progress = Progress(s.generations, state.pop.generation, s.log.progress,
+                        s.log.line_every_s)
     champion_every = s.log.champion_every or s.checkpoint_every
 
     def checkpoint() -> None:
         parts = history.commit()
-        save_checkpoint(run_dir, {
-            "identity": json.dumps(identity, default=list), "generation": pop.generation,
-            "physics_code": code,
-            "population": pop.state_dict(), "streams": streams.state_dict(),
-            "history_parts": parts,
-            "best": torch.from_numpy(np.stack(best_curve)),
-            "median": torch.from_numpy(np.stack(median_curve)),
-            "recording": None if recordings is None else recordings.state_dict(),
-        })
+        save_checkpoint(run_dir, state.checkpoint(
+            identity, code, parts, None if recordings is None else recordings.state_dict()))
 
-    last_checkpoint = pop.generation if ckpt is not None else -1
+    last_checkpoint = state.pop.generation if ckpt is not None else -1
     try:
         if ckpt is None:
-            save_champions(pop, rules, run_dir, seeds, names, sim, code, "gen-000000")
-        while pop.generation < s.generations:
-            pop, record = generation_step(pop, streams, rules, evaluate)
+            files.save_champions(state.pop, "gen-000000")
+        while state.pop.generation < s.generations:
+            pop, record = generation_step(state.pop, state.streams, rules, evaluate)
             account(record, pop)
-            b, m = _curve_point(pop)
-            best_curve.append(b)
-            median_curve.append(m)
+            state.advanced(pop)
+            b = state.best_curve[-1]
             progress.update(pop.generation, float(np.nanmax(b)) if np.isfinite(b).any()
                             else float("nan"), record.evaluations)
             if pop.generation % champion_every == 0:
-                save_champions(pop, rules, run_dir, seeds, names, sim, code,
-                               f"gen-{pop.generation:06d}")
+                files.save_champions(pop, f"gen-{pop.generation:06d}")
             if pop.generation % s.checkpoint_every == 0:
                 checkpoint()
                 last_checkpoint = pop.generation
-        if last_checkpoint != pop.generation:
+        if last_checkpoint != state.pop.generation:
             checkpoint()
-        save_champions(pop, rules, run_dir, seeds, names, sim, code, "final")
+        files.save_champions(state.pop, "final")
         if recordings is not None:
-            recordings.finish(pop.generation, lambda: champions(pop, rules))
+            recordings.finish(state.pop.generation, lambda: champions(state.pop, rules))
         history.merge()
     except KeyboardInterrupt as err:
         # Ctrl-C may land between a checkpoint's atomic write and last_checkpoint's update:
@@ -400,12 +300,22 @@ def run_evolution(
             on_disk = None
         if on_disk is not None:
             last_checkpoint = int(on_disk["generation"])
-        raise Interrupted(pop.generation, last_checkpoint) from err
+        raise Interrupted(state.pop.generation, last_checkpoint) from err
     finally:
         history.close()
         progress.close()
         if recordings is not None:
             recordings.close()
-    return RunSummary(run_dir, seeds, names, tuple(best_curve[-1].tolist()), s.generations,
-                      time.perf_counter() - launch, stats["evaluations"], stats["physics"],
-                      resumed_from)
+    return RunSummary(run_dir, seeds, names, tuple(state.best_curve[-1].tolist()),
+                      s.generations, time.perf_counter() - launch, stats["evaluations"],
+                      stats["physics"], state.resumed_from)
+
+
+def _recordings(s: EvolveSettings, run_dir: Path, seeds: tuple[int, ...],
+                names: tuple[str, ...], sim: ts.SimConfig) -> TrialRecordings:
+    """The run's Rerun recordings, one a trial (and treatments.rrd in a mixed run)."""
+    return TrialRecordings(run_dir, seeds, sim, RecordingSettings(
+        waterfall_every=s.log.waterfall_every, gait_every=s.log.gait_every,
+        gait_frames=s.log.gait_frames), viewer=s.log.viewer, grid=s.resolution,
+        generations=s.generations, names=names,
+        treatments=[t.label for t in s.treatments for _ in range(s.trials)])

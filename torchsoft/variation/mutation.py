@@ -26,6 +26,7 @@ other trials share the batch.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import torch
 
@@ -129,10 +130,73 @@ def _body_phenotype(net: CPPN, inputs: Tensor, resolution: int, cfg: GenomeConfi
     return material_from_outputs(evaluate(net, inputs, cfg.n_body_outputs), resolution)
 
 
+@dataclasses.dataclass(frozen=True, slots=True)
+class Change:
+    """What a rule finds of M edited networks against their parents' phenotypes.
+
+    Fields:
+        ok: [M] bool, the child counts: its phenotype changed as its kind requires.
+        voxels: [M] long, cells whose material changed (body children; else 0).
+        synapses: [M] long, synapse entries that changed (neural controller children).
+    """
+
+    ok: Tensor
+    voxels: Tensor
+    synapses: Tensor
+
+
+ChangeRule = Callable[[CPPN, Tensor], Change]
+
+
+def change_rules(parents: Genomes, inputs: Tensor, resolution: int, cfg: GenomeConfig
+                 ) -> dict[int, ChangeRule]:
+    """{kind: rule}: whether an edited network changed its parent's phenotype, per kind of
+    child, as ``rule(nets, idx)`` for M networks of the parents at rows ``idx`` [M].
+
+    - KIND_BODY: a viable body that differs in at least ``cfg.min_voxels_changed`` cells;
+    - KIND_CONTROL, phase controller: some muscle's phase, or the frequency, changed;
+    - KIND_CONTROL, neural controller: some present voxel's synapses changed.
+    """
+    nbo = cfg.n_body_outputs
+    p_material = material_from_outputs(evaluate(parents.body, inputs, nbo),
+                                       resolution).flatten(1)  # [N, G]
+    p_control = evaluate(parents.control, inputs, cfg.n_control_outputs)  # [N, 2 | 32, G]
+
+    def body(nets: CPPN, idx: Tensor) -> Change:
+        material = _body_phenotype(nets, inputs, resolution, cfg)
+        diff = (material.flatten(1) != p_material[idx]).sum(1)
+        viable = is_viable(material, min_filled=cfg.min_filled, min_muscle=cfg.min_muscle)
+        return Change(viable & (diff >= cfg.min_voxels_changed), diff, torch.zeros_like(idx))
+
+    if cfg.controller == "neural":
+        p_synapses = synapses_from_outputs(p_control, resolution).flatten(1, 3)  # [N, G, 16]
+        p_present = p_material > 0
+
+        def control(nets: CPPN, idx: Tensor) -> Change:
+            out = evaluate(nets, inputs, cfg.n_control_outputs)
+            new = synapses_from_outputs(out, resolution).flatten(1, 3) != p_synapses[idx]
+            ok = (new & p_present[idx, :, None]).flatten(1).any(1)  # some voxel's
+            return Change(ok, torch.zeros_like(idx), new.flatten(1).sum(1))  # every cell
+    else:
+        p_phase = p_control[:, 0]
+        p_freq = frequency_from_outputs(p_control, cfg.frequency_base, cfg.frequency_gain)
+        p_muscle = p_material == MUSCLE
+
+        def control(nets: CPPN, idx: Tensor) -> Change:
+            out = evaluate(nets, inputs, N_CONTROL_OUTPUTS)
+            freq = frequency_from_outputs(out, cfg.frequency_base, cfg.frequency_gain)
+            moved = ((out[:, 0] != p_phase[idx]) & p_muscle[idx]).any(1)
+            zero = torch.zeros_like(idx)
+            return Change(moved | (freq != p_freq[idx]), zero, zero)
+
+    return {KIND_BODY: body, KIND_CONTROL: control}
+
+
 @single_threaded
 def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
            resolution: int, cfg: GenomeConfig) -> tuple[Genomes, MutationReport]:
-    """One mutant child per parent row, retried until its phenotype changes.
+    """One mutant child per parent row, retried until its phenotype changes
+    (:func:`change_rules`).
 
     Args:
         parents: N genomes, trial-major (row i belongs to trial i // per_trial).
@@ -147,28 +211,17 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
     n = len(parents)
     check_batch(n, generators, per_trial, resolution)
     dev = parents.device
-    inputs = grid_inputs(resolution, dev)
-    nbo = cfg.n_body_outputs
-    p_body = evaluate(parents.body, inputs, nbo)
-    p_material = material_from_outputs(p_body, resolution).flatten(1)  # [N, G]
-    neural = cfg.controller == "neural"
-    p_control = evaluate(parents.control, inputs, cfg.n_control_outputs)  # [N, 2 | 32, G]
-    if neural:
-        p_synapses = synapses_from_outputs(p_control, resolution).flatten(1, 3)  # [N, G, 16]
-        p_present = p_material > 0
-    else:
-        p_phase = p_control[:, 0]
-        p_freq = frequency_from_outputs(p_control, cfg.frequency_base, cfg.frequency_gain)
-        p_muscle = p_material == MUSCLE
+    rules = change_rules(parents, grid_inputs(resolution, dev), resolution, cfg)
 
-    is_body: list[bool] = []
+    kind: list[int] = []
     for g in generators:  # which network each child mutates
-        is_body += [u < cfg.body_probability for u in draw_uniform(g, (per_trial,))]
-    rows = {True: HostRows.from_cppn(parents.body, nbo),
-            False: HostRows.from_cppn(parents.control, cfg.n_control_outputs)}
-    children = {True: HostRows.from_cppn(parents.body, nbo),
-                False: HostRows.from_cppn(parents.control, cfg.n_control_outputs)}
-    originals = [rows[is_body[i]].get(i) for i in range(n)]
+        kind += [KIND_BODY if u < cfg.body_probability else KIND_CONTROL
+                 for u in draw_uniform(g, (per_trial,))]
+    outputs = {KIND_BODY: cfg.n_body_outputs, KIND_CONTROL: cfg.n_control_outputs}
+    networks = {KIND_BODY: parents.body, KIND_CONTROL: parents.control}
+    rows = {k: HostRows.from_cppn(networks[k], outputs[k]) for k in rules}
+    children = {k: HostRows.from_cppn(networks[k], outputs[k]) for k in rules}
+    originals = [rows[kind[i]].get(i) for i in range(n)]
     tries = [0] * n
     success = [False] * n
     changed = [0] * n
@@ -181,7 +234,7 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
         k = min(per_round, cfg.max_retries - spent)
         per_round = min(2 * per_round, _MAX_TRIES_PER_ROUND)
         # cand[kind]: (child, try number, edited network, operator)
-        cand: dict[bool, list[tuple[int, int, HostNet, int]]] = {True: [], False: []}
+        cand: dict[int, list[tuple[int, int, HostNet, int]]] = {k_: [] for k_ in rules}
         for t, g in enumerate(generators):
             mine = [i for i in pending if i // per_trial == t]
             if not mine:
@@ -193,41 +246,23 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
                     net = originals[i].copy()
                     op = choose_operator(u[0], cfg)
                     if OPERATORS[op](net, u[1], u[2], z, cfg):
-                        cand[is_body[i]].append((i, j, net, op))
+                        cand[kind[i]].append((i, j, net, op))
         first: dict[int, tuple[int, HostNet, int, int, int]] = {}  # child -> earliest success
-        for body_kind, items in cand.items():
+        for child_kind, items in cand.items():
             if not items:
                 continue
             idx = torch.tensor([it[0] for it in items], dtype=torch.long, device=dev)
             nets = HostRows.from_nets([it[2] for it in items], cfg,
-                                   rows[body_kind].n_outputs).to_cppn(dev)
-            if body_kind:
-                material = _body_phenotype(nets, inputs, resolution, cfg)
-                diff = (material.flatten(1) != p_material[idx]).sum(1)
-                viable = is_viable(material, min_filled=cfg.min_filled, min_muscle=cfg.min_muscle)
-                ok = viable & (diff >= cfg.min_voxels_changed)
-                entries = torch.zeros_like(idx)
-            elif neural:
-                out = evaluate(nets, inputs, cfg.n_control_outputs)
-                new = synapses_from_outputs(out, resolution).flatten(1, 3) != p_synapses[idx]
-                ok = (new & p_present[idx, :, None]).flatten(1).any(1)  # some voxel's
-                entries = new.flatten(1).sum(1)  # [M], over every cell
-                diff = torch.zeros_like(idx)
-            else:
-                out = evaluate(nets, inputs, N_CONTROL_OUTPUTS)
-                freq = frequency_from_outputs(out, cfg.frequency_base, cfg.frequency_gain)
-                moved = ((out[:, 0] != p_phase[idx]) & p_muscle[idx]).any(1)
-                ok = moved | (freq != p_freq[idx])
-                diff = torch.zeros_like(idx)
-                entries = torch.zeros_like(idx)
-            for (i, j, net, op), good, dv, de in zip(items, ok.tolist(), diff.tolist(),
-                                                     entries.tolist(), strict=True):
+                                      rows[child_kind].n_outputs).to_cppn(dev)
+            c = rules[child_kind](nets, idx)
+            for (i, j, net, op), good, dv, de in zip(items, c.ok.tolist(), c.voxels.tolist(),
+                                                     c.synapses.tolist(), strict=True):
                 if good and (i not in first or j < first[i][0]):
                     first[i] = (j, net, op, dv, de)
         for i in pending:
             if i in first:
                 j, net, op, dv, de = first[i]
-                children[is_body[i]].put(i, net)
+                children[kind[i]].put(i, net)
                 tries[i] = spent + j + 1
                 success[i], changed[i], operator[i] = True, dv, op
                 synapses_changed[i] = de
@@ -240,11 +275,11 @@ def mutate(parents: Genomes, generators: list[torch.Generator], per_trial: int,
         return torch.tensor(values, dtype=dtype, device=dev)
 
     report = MutationReport(
-        kind=tensor([KIND_BODY if b else KIND_CONTROL for b in is_body], torch.long),
+        kind=tensor(kind, torch.long),
         voxels_changed=tensor(changed, torch.long),
         success=tensor(success, torch.bool),
         tries=tensor(tries, torch.long),
         operator=tensor(operator, torch.long),
         synapses_changed=tensor(synapses_changed, torch.long),
     )
-    return Genomes(children[True].to_cppn(dev), children[False].to_cppn(dev)), report
+    return Genomes(children[KIND_BODY].to_cppn(dev), children[KIND_CONTROL].to_cppn(dev)), report

@@ -4,40 +4,13 @@
 // torchsoft/physics/beam/neural.py (local_output, touch_sensor, due, update). Compiled
 // with -ffp-contract=off, so every product and sum rounds as torch's do.
 #pragma once
+#include "../exact_math.h"
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <vector>
 
 namespace neural {
-
-constexpr double kClip = 20.0;
-constexpr double kInvLn2 = 1.4426950408889634;  // 1 / ln 2, as Python's 1.0 / math.log(2.0)
-constexpr double kLn2Hi = 6.93147180369123816490e-01;
-constexpr double kLn2Lo = 1.90821492927058770002e-10;
-// 1/(n+1)! for n = 0..16: exp(r) - 1 = r (1 + r/2 + r^2/6 + ...), as control.neural._EXP[1:]
-constexpr double kExpM1[17] = {1.0, 1.0 / 2, 1.0 / 6, 1.0 / 24, 1.0 / 120, 1.0 / 720,
-                               1.0 / 5040, 1.0 / 40320, 1.0 / 362880, 1.0 / 3628800,
-                               1.0 / 39916800, 1.0 / 479001600, 1.0 / 6227020800.0,
-                               1.0 / 87178291200.0, 1.0 / 1307674368000.0,
-                               1.0 / 20922789888000.0, 1.0 / 355687428096000.0};
-
-// control.neural.tanh_exact
-inline double tanh_exact(double x) {
-  double a = std::fabs(x);
-  a = a < kClip ? a : kClip;  // NaN -> the clip
-  const double t = 2.0 * a;
-  const double k = std::floor(t * kInvLn2 + 0.5);
-  const double r = (t - k * kLn2Hi) - k * kLn2Lo;
-  const int64_t bits = ((int64_t)k + 1023) << 52;
-  double scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  double p = kExpM1[16];
-  for (int n = 15; n >= 0; --n) p = p * r + kExpM1[n];
-  const double m = scale * (r * p) + (scale - 1.0);
-  const double y = m / (m + 2.0);
-  return x < 0 ? -y : y;
-}
 
 // One tile's networks: state [C][nb] (hidden units, outputs, touch) and [nb] (t_last), the
 // fields [16][C][nb], [6][C][nb], [C][nb] and [nb], laid out as the tile's other rows.

@@ -11,10 +11,9 @@ a robot's result does not depend on its place in the batch.
 
 from __future__ import annotations
 
-import math
-
 import torch
 
+from torchsoft.exact import ATAN, ATAN_F32, COS, SINC, series
 from torchsoft.types import Tensor
 
 TINY = 1e-30  # clamps square roots and divisions of exactly-zero lengths; safe in float32
@@ -75,21 +74,6 @@ def normalize(q: Tensor) -> Tensor:
     return q * (1 / sqrt(n2.clamp_min(TINY)))
 
 
-# Odd series of atan: atan(t) = t * sum_n (-1)^n t^(2n) / (2n + 1), to n = 10.
-_ATAN = tuple((-1) ** n / (2 * n + 1) for n in range(11))
-# atan(t) / t in z = t^2 for t <= tan(pi/8), to float32 accuracy (Cephes' atanf polynomial).
-_ATAN_F32 = (1.0, -3.33329491539e-1, 1.99777106478e-1, -1.38776856032e-1, 8.05374449538e-2)
-# Series of cos(h) and sin(h)/h in h^2, to h^12.
-_COS = tuple((-1) ** n / math.factorial(2 * n) for n in range(7))
-_SINC = tuple((-1) ** n / math.factorial(2 * n + 1) for n in range(7))
-
-
-def series(z: Tensor, coefficients: tuple[float, ...]) -> Tensor:
-    """sum_n c_n z^n by Horner's rule."""
-    out = torch.full_like(z, coefficients[-1])
-    for c in coefficients[-2::-1]:
-        out = out * z + c
-    return out
 
 
 def to_rotation_vector(q: Tensor) -> Tensor:
@@ -116,7 +100,7 @@ def to_rotation_vector(q: Tensor) -> Tensor:
         a = 1 + w
         # (1 + w)(1 + sqrt(1 + s2 / (1 + w)^2)) = (1 + w) + sqrt(2 (1 + w)) for |q| = 1
         inv = 1 / (a + sqrt(2 * a))  # tan(phi / 4) / |u|
-        factor = 8 * series(s2 * inv * inv, _ATAN_F32) * inv
+        factor = 8 * series(s2 * inv * inv, ATAN_F32) * inv
         return u * torch.copysign(factor, q[0])
     r = sqrt(s2 + w * w)
     t1 = sqrt(s2) / (r + w)  # tan(phi / 2)
@@ -124,7 +108,7 @@ def to_rotation_vector(q: Tensor) -> Tensor:
     t2 = t1 / g1  # tan(phi / 4)
     g2 = 1 + sqrt(1 + t2 * t2)
     t3 = t2 / g2  # tan(phi / 8)
-    factor = 16 * series(t3 * t3, _ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
+    factor = 16 * series(t3 * t3, ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
     return u * torch.copysign(factor, q[0])
 
 
@@ -153,7 +137,7 @@ def from_rotation_vector(v: Tensor) -> Tensor:
     radian in one step, far beyond any stable motion), and no transcendental functions.
     """
     h2 = 0.25 * dot(v, v)
-    return torch.cat([series(h2, _COS).unsqueeze(0), v * (0.5 * series(h2, _SINC))])
+    return torch.cat([series(h2, COS).unsqueeze(0), v * (0.5 * series(h2, SINC))])
 
 
 def align_to_x(d: Tensor, length: Tensor) -> Tensor:

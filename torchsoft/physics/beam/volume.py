@@ -30,8 +30,8 @@ import math
 
 import torch
 
+from torchsoft.exact import ATANH, EXP, FLOAT_BITS, INV_LN2, LN2_HI, LN2_LO, pow2, series
 from torchsoft.physics.beam.body import neighbour, own
-from torchsoft.physics.beam.quaternion import series
 from torchsoft.types import Tensor
 
 # pow_neg: x is clamped to [POW_MIN, inf) (a voxel compressed to nothing, or NaN, which
@@ -39,17 +39,7 @@ from torchsoft.types import Tensor
 POW_MIN = 1e-6
 SQRT2 = math.sqrt(2.0)
 LN2 = math.log(2.0)
-INV_LN2 = 1.0 / LN2
-# ln 2 in two parts, the first with few enough bits that k * LN2_HI is exact for |k| < 2^8
-# (float32) and 2^20 (float64)
-LN2_HI = {torch.float32: 0.693145751953125, torch.float64: 6.93147180369123816490e-01}
-LN2_LO = {torch.float32: 1.428606765330187e-06, torch.float64: 1.90821492927058770002e-10}
-# ln(m) = 2 s sum_n z^n / (2n + 1), z = s^2 <= 0.0295; exp(r) = sum_n r^n / n!, |r| <= 0.347
-ATANH = {torch.float32: tuple(1.0 / (2 * n + 1) for n in range(5)),
-         torch.float64: tuple(1.0 / (2 * n + 1) for n in range(11))}
-EXP = {torch.float32: tuple(1.0 / math.factorial(n) for n in range(9)),
-       torch.float64: tuple(1.0 / math.factorial(n) for n in range(17))}
-_INT = {torch.float32: (torch.int32, 23, 127), torch.float64: (torch.int64, 52, 1023)}
+# ln(m) = 2 s atanh(s), z = s^2 <= 0.0295; exp(r) by its series, |r| <= 0.347 (exact.py)
 
 
 def poisson_ratio(cfg) -> float | None:
@@ -66,7 +56,7 @@ def pow_neg(x: Tensor, nu: float) -> Tensor:
     s = (m - 1) / (m + 1), by its series; then exp(t), t = -nu ln x, as 2^k exp(r) with
     k = floor(t / ln 2 + 1/2) and 2^k built from its bits.
     """
-    itype, mant, bias = _INT[x.dtype]
+    itype, mant, bias = FLOAT_BITS[x.dtype]
     x = torch.where(x > POW_MIN, x, POW_MIN)
     bits = x.view(itype)
     e = (bits >> mant) - bias
@@ -79,8 +69,7 @@ def pow_neg(x: Tensor, nu: float) -> Tensor:
     t = -nu * log_x
     k = torch.floor(t * INV_LN2 + 0.5)
     r = (t - k * LN2_HI[x.dtype]) - k * LN2_LO[x.dtype]
-    scale = ((k.to(itype) + bias) << mant).view(x.dtype)
-    return series(r, EXP[x.dtype]) * scale
+    return series(r, EXP[x.dtype]) * pow2(k, x.dtype)
 
 
 def voxel_strain(share: Tensor, strain: Tensor) -> Tensor:
