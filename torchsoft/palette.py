@@ -28,6 +28,11 @@ MATERIAL_RGB = {
     MUSCLE: (215, 45, 35),
     HARD: (75, 85, 100),
 }
+# The champion gaits' lanes, in order: distinct hues (after Okabe and Ito's colour-blind-safe
+# set, without its yellow, the trails' colour, and with its blue lightened) that read on the
+# viewer's dark theme and on a light one; a gait's label and its distance curve share one.
+GAIT_RGB = ((86, 180, 233), (230, 159, 0), (0, 158, 115), (204, 121, 167), (213, 94, 0),
+            (110, 150, 255), (170, 170, 170))
 MUSCLE_CONTRACTED = (105, 10, 10)
 MUSCLE_EXPANDED = (255, 170, 140)
 _LUT = np.array([MATERIAL_RGB[c] for c in sorted(MATERIAL_RGB)], dtype=np.uint8)  # [4, 3]
@@ -95,3 +100,8 @@ def _hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
     table = np.stack([np.stack(c, -1) for c in
                       ((v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q))])
     return table[i, np.arange(len(h))]  # [N, 3]
+
+
+def gait_color(k: int) -> tuple[int, int, int]:
+    """The colour of the k-th champion gait of a recording (k >= 0), cycling GAIT_RGB."""
+    return GAIT_RGB[k % len(GAIT_RGB)]

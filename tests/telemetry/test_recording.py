@@ -210,11 +210,13 @@ def test_plots_have_legends_axis_titles_that_fit_and_margins(run_dirs):
     axes, and the x axis runs past both ends, so that no column sits on a border."""
     rows = blueprint_rows(run_dirs[0] / "trial-3.rrd")
     named = views(rows)
-    top_row = [layout.FITNESS, layout.WATERFALL, layout.PARETO, layout.BEST]
+    # the fitness view names the open recording (and no timeline: it plays on sim_time too)
+    fitness_name = f"trial 3: {layout.FITNESS}"
+    top_row = [fitness_name, layout.WATERFALL, layout.PARETO, layout.BEST]
     assert set(top_row) <= set(named)
     assert all(len(name) <= layout.TITLE_CHARS for name in top_row)
-    assert "generation" in layout.FITNESS and "voxel lengths" in layout.FITNESS
-    fitness = named[layout.FITNESS]
+    assert "voxel lengths" in layout.FITNESS and "generation" not in layout.FITNESS
+    fitness = named[fitness_name]
     assert rows[f"{fitness}/PlotLegend"]["PlotLegend:visible"] is True
     # No fixed time range on the fitness plot: it would apply on sim_time too, where the
     # gaits' distances play (a range of -1..7 generations is -1..7 ns there).
@@ -251,7 +253,7 @@ def test_hovering_a_chart_point_names_the_individual(run_dirs, entity):
         for g, labels in zip(rb.column("generation").to_pylist(),
                              rb.column("Points2D:labels").to_pylist(), strict=True):
             mine = (h["trial"] == 3) & h["survived"] & (h["generation"] == g)
-            expected = {f"id {i}: fitness {f:.3g}, age {a} (morphology {m})"
+            expected = {f"id {i}: fitness {f:.3g}, age {a} (morphology {m & 0xFFFFFF:06x})"
                         for i, f, a, m in zip(h["id"][mine], h["fitness"][mine],
                                               h["age"][mine], h["morph_id"][mine],
                                               strict=True)}
@@ -306,3 +308,36 @@ def test_a_run_of_several_treatments_compares_them_in_one_recording(tmp_path):
     # The trials' own recordings are named after treatment and trial, not their start time.
     props = chunks(tmp_path / "morph-t0-trial-4.rrd")["/__properties:static"]
     assert "morph-t0-trial-4" in str([c.to_record_batch().to_pylist() for c in props])
+
+
+def test_each_gait_has_one_colour_for_its_label_and_its_curve(run_dirs):
+    """A gait's lane label and its distance curve on sim_time share a colour, and the
+    gaits' colours differ (they were the viewer's own per entity: the legend and the
+    labels disagreed, and neighbouring generations came out as near-identical greens)."""
+    from torchsoft.palette import gait_color
+
+    cs = chunks(run_dirs[0] / "trial-3.rrd")
+    colours = []
+    for k, g in enumerate((0, 4, 6)):
+        (curve,) = cs[f"/fitness/gait-{g:06d}:static"]
+        (label,) = cs[f"/gait/gen-{g:06d}/label"]
+        series = curve.to_record_batch().column("SeriesLines:colors").to_pylist()[0]
+        text = label.to_record_batch().column("Points3D:colors").to_pylist()[0]
+        assert series == text, g
+        colours.append(series[0])
+    expected = [int.from_bytes(bytes([*gait_color(k), 255]), "big") for k in range(3)]
+    assert colours == expected and len(set(colours)) == 3
+
+
+def test_lane_labels_keep_clear_of_their_lane_as_the_camera_backs_off():
+    """The labels keep their size on screen, so with more lanes (a farther camera) they
+    span more of the floor: their anchor moves left so that the text ends a voxel before
+    the lane starts (with 4 or more lanes it covered its own body)."""
+    from torchsoft.telemetry.voxels import label_anchor, label_char
+
+    L, x0, text = 0.01, 0.0, "generation 20: fitness 4.11"
+    assert label_char(1) == label_char(3) < label_char(6) == 2 * label_char(3)
+    for lanes in (1, 3, 6, 12):
+        char = label_char(lanes)
+        centre = label_anchor(text, x0, 0.0, L, char)[0]
+        assert centre + 0.5 * char * len(text) * L == pytest.approx(x0 - L)

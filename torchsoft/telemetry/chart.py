@@ -22,7 +22,8 @@ BOUNDS_X, BOUNDS_Y = (-0.25, WIDTH + 0.1), (-0.26, HEIGHT + 0.24)
 # The y axis title's anchor: above the box, clear of a point at the top (a label's box is
 # about 0.08 tall at the view's framing).
 TITLE_Y = -0.16
-AXIS_RGB, LABEL_RGB = (150, 150, 150), (90, 90, 90)
+# mid-greys that read on the desktop viewer's dark theme and on a light one
+AXIS_RGB, LABEL_RGB = (150, 150, 150), (150, 150, 150)
 AXES = np.array([[0.0, 0.0], [0.0, HEIGHT], [WIDTH, HEIGHT]])  # the L of the two axes
 FITNESS_TITLE = "fitness (voxel lengths)"
 
@@ -115,5 +116,11 @@ def log_label_style(stream: rr.RecordingStream, path: str) -> None:
 def point_labels(ids: np.ndarray, fitness: np.ndarray, age: np.ndarray,
                  morph: np.ndarray) -> list[str]:
     """[N] hover texts: who each point is, in the data's own units."""
-    return [f"id {i}: fitness {f:.3g}, age {a:.0f} (morphology {m})"
+    return [f"id {i}: fitness {f:.3g}, age {a:.0f} (morphology {short_morph(m)})"
             for i, f, a, m in zip(ids, fitness, age, morph, strict=True)]
+
+
+def short_morph(morph_id: int) -> str:
+    """A morphology's id as six hex digits (its low 24 bits): enough to tell a
+    generation's shapes apart by eye, where the full 64-bit hash has 19 digits."""
+    return f"{int(morph_id) & 0xFFFFFF:06x}"

@@ -36,7 +36,8 @@ from torchsoft.telemetry.voxels import LANE_GAP, VIEW_ELEVATION
 MATERIALS = "red muscle, cyan passive, grey hard"
 # The longest view name that fits a third of a 1280-pixel-wide window (with its icons).
 TITLE_CHARS = 44
-FITNESS = "fitness (voxel lengths) by generation"
+# (no "by generation": on sim_time the same view plays the gaits' distances)
+FITNESS = "fitness (voxel lengths)"
 WATERFALL = "waterfall: fitness, colour = morphology"
 PARETO = "Pareto front: fitness by age"
 BEST = f"best: {MATERIALS}"
@@ -44,10 +45,12 @@ GAITS = "champion gaits, one lane each: switch the timeline to sim_time to play 
 
 
 def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
-              lane_length: float = 0.0) -> rrb.Blueprint:
+              lane_length: float = 0.0, title: str = "") -> rrb.Blueprint:
     """The layout of a trial's recording.
 
     Args:
+        title: the recording's name (``morph-t0, trial 3``), which the fitness view's
+            name opens with, so that the screen says which recording is open.
         voxel_size: metres (the floor grid's spacing).
         grid: R, voxels per side: frames the best-morphology camera on the R x R x R box
             (``None``: the viewer frames it).
@@ -62,7 +65,8 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
             rrb.Horizontal(
                 # No fixed x range: the view is also where the gaits' distances play on
                 # sim_time, and a time axis's range applies to whichever timeline is on.
-                rrb.TimeSeriesView(origin="/fitness", name=FITNESS,
+                rrb.TimeSeriesView(origin="/fitness",
+                                   name=f"{title}: {FITNESS}" if title else FITNESS,
                                    # The curves start low and rise: the top left is free.
                                    plot_legend=rrb.PlotLegend(corner="LeftTop",
                                                               visible=True)),

@@ -12,6 +12,8 @@ too.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import rerun as rr
 
@@ -26,7 +28,8 @@ from torchsoft.telemetry.chart import (
     point_labels,
 )
 
-FRONT_RGB = (20, 20, 20)
+# mid-grey: it reads on the desktop viewer's dark theme and on a light one
+FRONT_RGB = (140, 140, 140)
 
 
 def pareto_front(age: np.ndarray, fitness: np.ndarray) -> np.ndarray:
@@ -76,7 +79,9 @@ def to_plot(age: np.ndarray, fitness: np.ndarray, ranges: tuple[float, float, fl
 def axis_labels(ranges: tuple[float, float, float]) -> tuple[np.ndarray, list[str]]:
     """[K, 2] anchor positions and K texts: ticks at 0, 1/2 and 1 of each axis, and titles."""
     age_max = ranges[0]
-    return scale(ranges).labels((0.0, 0.5 * age_max, age_max), "age (generations)")
+    middle = math.floor(0.5 * age_max)  # ages are whole generations
+    ticks = (0.0, float(middle), age_max) if 0 < middle < age_max else (0.0, age_max)
+    return scale(ranges).labels(ticks, "age (generations)")
 
 
 def send_pareto(stream: rr.RecordingStream, gens: np.ndarray, rows: list[dict],

@@ -54,6 +54,7 @@ import rerun as rr
 import torch
 
 import torchsoft as ts
+from torchsoft.palette import gait_color
 from torchsoft.telemetry import pareto
 from torchsoft.telemetry.chart import generation_rows
 from torchsoft.telemetry.layout import blueprint, treatments_blueprint
@@ -61,6 +62,7 @@ from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
 from torchsoft.telemetry.voxels import (
     LANE_GAP,
+    label_char,
     lane_for,
     morphology_boxes,
     read_gait,
@@ -129,8 +131,13 @@ class TrialRecordings:
         self.sim, self.settings = sim, settings or RecordingSettings()
         self._live = viewer != "none"
         paths = [Path(run_dir) / f"{name}.rrd" for name in names]
-        self.streams = open_streams(paths, names, self._layout(grid, generations), viewer)
         self.treatments = tuple(treatments or ())
+        # each recording's views name it: "morph-t0, trial 3" (a run of several treatments)
+        titles = [f"{x}, trial {s}" if len(set(self.treatments)) > 1 else f"trial {s}"
+                  for x, s in zip(self.treatments or [""] * len(self.seeds), self.seeds,
+                                  strict=True)]
+        self.streams = open_streams(paths, names, [self._layout(grid, generations, title)
+                                                   for title in titles], viewer)
         labels = list(dict.fromkeys(self.treatments))  # in order of appearance
         self.compare: rr.RecordingStream | None = None
         if len(labels) > 1:
@@ -159,13 +166,16 @@ class TrialRecordings:
         # Lane edges along y (metres), per trial: the first lane starts at y = 0.
         self._lane_top = [-LANE_GAP * self.sim.voxel_size] * len(self.seeds)
 
-    def _layout(self, grid: int | None, generations: int | None):
-        """The blueprint, its gait camera sized for the gaits this run will log, each
-        ~0.75 voxel lengths per cycle long (a fair walker's pace)."""
+    def _layout(self, grid: int | None, generations: int | None, title: str = ""):
+        """The blueprint of the recording called ``title``, its gait camera sized for the
+        gaits this run will log, each ~0.75 voxel lengths per cycle long (a fair walker's
+        pace)."""
         every, lanes = self.settings.gait_every, 0
         if generations is not None and self.settings.gait_frames > 0:
             lanes = 1 if every <= 0 else generations // every + 1 + (generations % every > 0)
-        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles))
+        self._lanes = lanes
+        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles),
+                         title=title)
 
     def _log_treatment_styles(self, labels: list[str]) -> None:
         for k, label in enumerate(labels):
@@ -273,16 +283,19 @@ class TrialRecordings:
                            frequency=_t(e["frequency"]),
                            synapses=_t(e["synapses"]) if "synapses" in e else None)
         res = simulate_gaits(robots, self.sim, self.settings.gait_frames)
+        # the k-th gait's colour, for its lane label and its distance curve alike
+        rgb = gait_color(sum(ev["kind"] == "gait" for ev in self.events) - 1)
         for t, stream in enumerate(self.streams):
             gait = read_gait(res, t, robots, self.sim)
             lane = lane_for(gait, self._lane_top[t], voxel)
             self._lane_top[t] = lane.top
             send_gait(stream, f"gait/gen-{g:06d}", gait, lane, voxel, generation=g,
-                      label=f"generation {g}: fitness {float(res.fitness[t]):.2f}")
+                      label=f"generation {g}: fitness {float(res.fitness[t]):.2f}",
+                      label_rgb=rgb, char=label_char(self._lanes))
             # How far it has come, on sim_time only (the generation timeline has the curves).
             travel = (lane.place(gait.com)[:, 0] - lane.origin[0]) / voxel  # [F]
             stream.log(f"fitness/gait-{g:06d}", rr.SeriesLines(
-                names=f"gait of generation {g}", widths=1.5), static=True)
+                names=f"gait of generation {g}", colors=[rgb], widths=1.5), static=True)
             stream.send_columns(f"fitness/gait-{g:06d}",
                                 indexes=[rr.TimeColumn("sim_time", duration=gait.time)],
                                 columns=rr.Scalars.columns(scalars=travel))

@@ -223,7 +223,8 @@ def check_viewer(viewer: str) -> str:
     return viewer
 
 
-def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blueprint,
+def open_streams(paths: list[Path], recording_ids: list[str],
+                 blueprint: rrb.Blueprint | list[rrb.Blueprint],
                  viewer: str = "none", *, ports: tuple[int, int] = (GRPC_PORT, WEB_PORT),
                  app_id: str = "torchsoft") -> list[rr.RecordingStream]:
     """One stream per path, each saved there with ``blueprint`` as its default.
@@ -231,7 +232,7 @@ def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blu
     Args:
         paths: [T] ``.rrd`` files to write.
         recording_ids: [T] stable ids (the same seed gives the same recording).
-        blueprint: the stored layout.
+        blueprint: the stored layout, one for every stream or one each.
         viewer: 'none', 'spawn' or 'web'.
         ports: (gRPC, HTTP) ports of the web viewer.
         app_id: the application (the viewer keeps one active blueprint per application).
@@ -249,16 +250,17 @@ def open_streams(paths: list[Path], recording_ids: list[str], blueprint: rrb.Blu
         if _web is None or not _web.running:
             _web = WebViewer(*ports)
         url = _web.grpc_url
-    for path, rid in zip(paths, recording_ids, strict=True):
+    layouts = blueprint if isinstance(blueprint, list) else [blueprint] * len(paths)
+    for path, rid, layout in zip(paths, recording_ids, layouts, strict=True):
         # Headless files are chunked only where we flush, never by the SDK's 200 ms tick,
         # so two runs of one seed write the same chunks (`rerun rrd compare` passes).
         batching = rr.ChunkBatcherConfig.NEVER() if viewer == "none" else None
         stream = rr.RecordingStream(app_id, recording_id=rid, batcher_config=batching)
         path.parent.mkdir(parents=True, exist_ok=True)
         if viewer == "none":
-            stream.save(path, default_blueprint=blueprint)
+            stream.save(path, default_blueprint=layout)
         else:
-            stream.set_sinks(rr.FileSink(path), rr.GrpcSink(url), default_blueprint=blueprint)
+            stream.set_sinks(rr.FileSink(path), rr.GrpcSink(url), default_blueprint=layout)
         streams.append(stream)
     if viewer == "web":
         log.info("rerun web viewer: %s", _web.link)

@@ -47,6 +47,13 @@ VIEW_ELEVATION = 60.0  # degrees above the floor of the gait camera (layout.lane
 LABEL_CHAR = 0.7  # voxels per character of a lane label at the gait camera's framing of ~3 lanes
 
 
+def label_char(lanes: int) -> float:
+    """Voxels per character of a lane label when the gait camera frames ``lanes`` lanes:
+    the text keeps its size on screen while the camera backs off in proportion to the
+    lanes (layout.lanes_eye), so it spans more of the floor."""
+    return LABEL_CHAR * max(1.0, lanes / 3)
+
+
 def morphology_boxes(material: np.ndarray,
                      voxel_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres [V, 3], half sizes [V, 3] (metres) and colours [V, 3] of the filled voxels
@@ -198,7 +205,9 @@ def lane_for(gait: Gait, below: float, voxel_size: float) -> Lane:
 
 
 def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
-              voxel_size: float, *, generation: int | None = None, label: str = "") -> None:
+              voxel_size: float, *, generation: int | None = None, label: str = "",
+              label_rgb: tuple[int, int, int] | None = None,
+              char: float = LABEL_CHAR) -> None:
     """Log a gait under ``entity``/body, /com, /lane and /label.
 
     Args:
@@ -208,7 +217,8 @@ def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
         lane: from :func:`lane_for`.
         voxel_size: metres.
         generation: also index every row by this generation (see the module docstring).
-        label: the lane's caption.
+        label: the lane's caption, and label_rgb its colour (None: the viewer's).
+        char: voxels per character of the caption at the camera's framing (label_char).
     """
     f, v = gait.centers.shape[:2]
     times = [rr.TimeColumn("sim_time", duration=gait.time)]
@@ -239,12 +249,15 @@ def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
         strips=[outline], colors=[LANE_RGB], radii=[0.04 * voxel_size]))
     if label:
         stream.send_columns(f"{entity}/label", indexes=first, columns=rr.Points3D.columns(
-            positions=[label_anchor(label, x0, 0.5 * (y0 + y1), voxel_size)], labels=[label],
-            radii=[0.0], show_labels=[True]))
+            positions=[label_anchor(label, x0, 0.5 * (y0 + y1), voxel_size, char)],
+            labels=[label],
+            radii=[0.0], show_labels=[True],
+            **({} if label_rgb is None else {"colors": [label_rgb]})))
 
 
-def label_anchor(label: str, x0: float, y: float, voxel_size: float) -> list[float]:
+def label_anchor(label: str, x0: float, y: float, voxel_size: float,
+                 char: float = LABEL_CHAR) -> list[float]:
     """Where a lane's label goes: centred on its text, so its right end stays a voxel left
     of the lane's start (``x0``), where no body of the lane ever stands."""
-    width = LABEL_CHAR * max(len(line) for line in label.split("\n"))  # voxels
+    width = char * max(len(line) for line in label.split("\n"))  # voxels
     return [x0 - (1 + 0.5 * width) * voxel_size, y, 0.0]
