@@ -318,7 +318,7 @@ def test_each_gait_has_one_colour_for_its_label_and_its_curve(run_dirs):
 
     cs = chunks(run_dirs[0] / "trial-3.rrd")
     colours = []
-    for k, g in enumerate((0, 4, 6)):
+    for g in (0, 4, 6):
         (curve,) = cs[f"/fitness/gait-{g:06d}:static"]
         (label,) = cs[f"/gait/gen-{g:06d}/label"]
         series = curve.to_record_batch().column("SeriesLines:colors").to_pylist()[0]
