@@ -215,6 +215,9 @@ def test_plots_have_legends_axis_titles_that_fit_and_margins(run_dirs):
     top_row = [fitness_name, layout.WATERFALL, layout.PARETO, layout.BEST]
     assert set(top_row) <= set(named)
     assert all(len(name) <= layout.TITLE_CHARS for name in top_row)
+    # the gaits' view, two thirds wide, names its muscle shading (the legend it lacked)
+    assert layout.GAITS in named and len(layout.GAITS) <= 2 * layout.TITLE_CHARS
+    assert "contracted" in layout.GAITS and "expanded" in layout.GAITS
     assert "voxel lengths" in layout.FITNESS and "generation" not in layout.FITNESS
     fitness = named[fitness_name]
     assert rows[f"{fitness}/PlotLegend"]["PlotLegend:visible"] is True

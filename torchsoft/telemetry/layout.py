@@ -41,7 +41,9 @@ FITNESS = "fitness (voxel lengths)"
 WATERFALL = "waterfall: fitness, colour = morphology"
 PARETO = "Pareto front: fitness by age"
 BEST = f"best: {MATERIALS}"
-GAITS = "champion gaits, one lane each: switch the timeline to sim_time to play them"
+# the bottom right view is two thirds wide: about twice TITLE_CHARS
+GAITS = ("champion gaits (muscles: dark red contracted, pale expanded); "
+         "sim_time plays them")
 
 
 def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
