@@ -292,6 +292,12 @@ def test_on_the_sim_time_timeline_every_view_has_data(run_dirs):
         assert x + 0.5 * LABEL_CHAR * len(text) * 0.01 < x0, (g, text)
 
 
+def scalars(cs: list) -> np.ndarray:
+    """The values of an entity's one chunk of Scalars."""
+    (chunk,) = [c for c in cs if "Scalars:scalars" in c.to_record_batch().schema.names]
+    return np.array([v[0] for v in chunk.to_record_batch().column("Scalars:scalars").to_pylist()])
+
+
 def test_a_run_of_several_treatments_compares_them_in_one_recording(tmp_path):
     settings = dataclasses.replace(tiny(), treatments=["none", "morph"], generations=3)
     run_evolution(settings, tmp_path)
@@ -306,6 +312,16 @@ def test_a_run_of_several_treatments_compares_them_in_one_recording(tmp_path):
             name = style.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
             assert name == f"{label} trial {seed}"  # each source named by treatment and trial
         assert generations(cs[f"/median/{label}"]) == [0, 1, 2, 3]
+        # the spread over trials: the lowest and highest trial's best, around the median
+        entities = {"median": f"/median/{label}", "lowest": f"/median/{label}/lowest",
+                    "highest": f"/median/{label}/highest", 3: f"/best/{label}/trial-3",
+                    4: f"/best/{label}/trial-4"}
+        values = {key: scalars(cs[entity]) for key, entity in entities.items()}
+        trials = np.stack([values[3], values[4]])
+        assert np.array_equal(values["lowest"], trials.min(0))
+        assert np.array_equal(values["highest"], trials.max(0))
+        assert (values["lowest"] <= values["median"]).all()
+        assert (values["median"] <= values["highest"]).all()
     named = views(blueprint_rows(path))
     assert {f"{label}: best fitness by generation" for label in labels} <= set(named)
     # The trials' own recordings are named after treatment and trial, not their start time.

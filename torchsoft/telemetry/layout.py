@@ -105,8 +105,9 @@ def treatments_blueprint(labels: list[str], generations: int | None = None) -> r
                                                 name=f"{label}: best fitness by generation",
                                                 axis_x=axis, plot_legend=legend)
                              for label in labels]),
-            rrb.TimeSeriesView(origin="/median", name="median over trials of the best fitness "
-                               "(voxel lengths), by treatment", axis_x=axis,
+            rrb.TimeSeriesView(origin="/median", name="best fitness (voxel lengths): each "
+                               "treatment's median over its trials, thin lines its lowest and "
+                               "highest trial", axis_x=axis,
                                plot_legend=legend),
         ),
         time_panel(),

@@ -72,6 +72,8 @@ from torchsoft.telemetry.voxels import (
 from torchsoft.telemetry.waterfall import Waterfall
 
 CURVES = {"best": (230, 90, 40), "median": (60, 120, 220), "age_zero": (90, 170, 90)}
+# treatments.rrd: each treatment's median between thin lines of its lowest and highest trial
+SPREAD = ("lowest", "highest")
 CURVE_NAMES = {"best": "best", "median": "median survivor", "age_zero": "age-0 mean"}
 # Treatment colours in treatments.rrd (trials of one treatment share it, lighter by trial).
 TREATMENT_RGB = [(230, 90, 40), (60, 120, 220), (90, 170, 90), (150, 90, 200),
@@ -182,6 +184,10 @@ class TrialRecordings:
             rgb = np.array(TREATMENT_RGB[k % len(TREATMENT_RGB)], dtype=np.float64)
             self.compare.log(f"median/{label}", rr.SeriesLines(
                 names=label, colors=rgb.astype(np.uint8), widths=2.5), static=True)
+            pale = (rgb + (255 - rgb) * 0.45).astype(np.uint8)  # the spread over its trials
+            for end in SPREAD:
+                self.compare.log(f"median/{label}/{end}", rr.SeriesLines(
+                    names=f"{label} {end} trial", colors=pale, widths=1.0), static=True)
             mine = [t for t, x in enumerate(self.treatments) if x == label]
             for j, t in enumerate(mine):
                 light = rgb + (255 - rgb) * 0.55 * j / max(len(mine) - 1, 1)
@@ -330,9 +336,12 @@ class TrialRecordings:
             mine = best[[t for t, x in enumerate(self.treatments) if x == label]]  # [K, G]
             ok = np.isfinite(mine).all(axis=0)
             if ok.any():
-                self.compare.send_columns(
-                    f"median/{label}", indexes=[rr.TimeColumn("generation", sequence=gens[ok])],
-                    columns=rr.Scalars.columns(scalars=np.median(mine[:, ok], axis=0)))
+                index = [rr.TimeColumn("generation", sequence=gens[ok])]
+                for entity, values in ((f"median/{label}", np.median(mine[:, ok], axis=0)),
+                                       (f"median/{label}/lowest", mine[:, ok].min(axis=0)),
+                                       (f"median/{label}/highest", mine[:, ok].max(axis=0))):
+                    self.compare.send_columns(entity, indexes=index,
+                                              columns=rr.Scalars.columns(scalars=values))
 
     def _send_curves(self, stream: rr.RecordingStream, waterfall: Waterfall,
                      gens: np.ndarray, rows: list[dict]) -> np.ndarray:
