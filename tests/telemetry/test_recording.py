@@ -186,9 +186,10 @@ def test_recorded_gaits_walk_in_separate_lanes(run_dirs):
 
 
 def blueprint_rows(path: Path) -> dict[str, dict]:
-    """The stored blueprint: entity path -> {component: value} (the views' names too)."""
+    """The stored blueprint: entity path -> {component: value} (the views' names too). A
+    recording that sends a second blueprint (treatments.rrd, at its end) ends on that."""
     reader = rr.chunk.RrdReader(path)
-    (store,) = reader.blueprints()
+    store = reader.blueprints()[-1]
     out: dict[str, dict] = {}
     for c in reader.stream(store=store).to_chunks():
         rb = c.to_record_batch()
@@ -322,8 +323,16 @@ def test_a_run_of_several_treatments_compares_them_in_one_recording(tmp_path):
         assert np.array_equal(values["highest"], trials.max(0))
         assert (values["lowest"] <= values["median"]).all()
         assert (values["median"] <= values["highest"]).all()
-    named = views(blueprint_rows(path))
+    rows = blueprint_rows(path)
+    named = views(rows)
     assert {f"{label}: best fitness by generation" for label in labels} <= set(named)
+    # one fitness scale for every view (sent once the run's range is known), so that equal
+    # heights are equal fitness across the treatments; it holds every trial's best
+    ranges = [rows[f"{p}/ScalarAxis"]["ScalarAxis:range"] for p in named.values()]
+    assert len(ranges) == len(labels) + 1 and all(r == ranges[0] for r in ranges)
+    top = max(scalars(cs[f"/best/{label}/trial-{seed}"]).max() for label in labels
+              for seed in (3, 4))
+    assert ranges[0][0] == 0.0 and ranges[0][1] >= top
     # The trials' own recordings are named after treatment and trial, not their start time.
     props = chunks(tmp_path / "morph-t0-trial-4.rrd")["/__properties:static"]
     assert "morph-t0-trial-4" in str([c.to_record_batch().to_pylist() for c in props])

@@ -93,21 +93,25 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
     )
 
 
-def treatments_blueprint(labels: list[str], generations: int | None = None) -> rrb.Blueprint:
+def treatments_blueprint(labels: list[str], generations: int | None = None,
+                         fitness_range: tuple[float, float] | None = None) -> rrb.Blueprint:
     """The layout of ``treatments.rrd``: a view of every trial's best fitness per treatment
     (``/best/<label>``), side by side, above one view of each treatment's median
-    (``/median``)."""
+    (``/median``). With ``fitness_range`` every view has that y range, so that equal
+    heights are equal fitness across the treatments (the recording sends it again at its
+    end, when the range is known)."""
     axis = generation_axis(generations)
+    y = None if fitness_range is None else rrb.ScalarAxis(range=fitness_range)
     legend = rrb.PlotLegend(corner="LeftTop", visible=True)
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(*[rrb.TimeSeriesView(origin=f"/best/{label}",
                                                 name=f"{label}: best fitness by generation",
-                                                axis_x=axis, plot_legend=legend)
+                                                axis_x=axis, axis_y=y, plot_legend=legend)
                              for label in labels]),
             rrb.TimeSeriesView(origin="/median", name="best fitness (voxel lengths): each "
                                "treatment's median over its trials, thin lines its lowest and "
-                               "highest trial", axis_x=axis,
+                               "highest trial", axis_x=axis, axis_y=y,
                                plot_legend=legend),
         ),
         time_panel(),

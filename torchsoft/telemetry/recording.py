@@ -56,7 +56,7 @@ import torch
 import torchsoft as ts
 from torchsoft.palette import gait_color
 from torchsoft.telemetry import pareto
-from torchsoft.telemetry.chart import generation_rows
+from torchsoft.telemetry.chart import fitness_range, generation_rows
 from torchsoft.telemetry.layout import blueprint, treatments_blueprint
 from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
@@ -147,6 +147,8 @@ class TrialRecordings:
                 [Path(run_dir) / f"{TREATMENTS_FILE}.rrd"], [TREATMENTS_FILE],
                 treatments_blueprint(labels, generations), viewer, app_id=TREATMENTS_APP)
             self.compare.send_recording_name(f"{TREATMENTS_FILE}: {', '.join(labels)}")
+            self._compare_layout = (labels, generations)
+            self._span = [np.inf, -np.inf]  # the lowest and highest best fitness sent
             self._log_treatment_styles(labels)
         self.waterfalls = [Waterfall(generations) for _ in self.streams]
         for stream, name, waterfall in zip(self.streams, names, self.waterfalls, strict=True):
@@ -325,6 +327,10 @@ class TrialRecordings:
 
     def _send_treatments(self, gens: np.ndarray, best: np.ndarray) -> None:
         """Every trial's best curve and each treatment's median of them ([T, G] best)."""
+        finite = best[np.isfinite(best)]
+        if finite.size:
+            self._span = [min(self._span[0], float(finite.min())),
+                          max(self._span[1], float(finite.max()))]
         for t, label in enumerate(self.treatments):
             ok = np.isfinite(best[t])
             if ok.any():
@@ -398,6 +404,11 @@ class TrialRecordings:
 
     def close(self) -> None:
         self.flush()
+        if self.compare is not None and np.isfinite(self._span).all():
+            # one y range for every treatment's view, now that it is known
+            self.compare.send_blueprint(treatments_blueprint(
+                *self._compare_layout, fitness_range=fitness_range(*self._span)),
+                make_active=True, make_default=True)
         for stream in [*self.streams, *([self.compare] if self.compare is not None else [])]:
             stream.flush()
             stream.disconnect()
