@@ -186,10 +186,9 @@ def test_recorded_gaits_walk_in_separate_lanes(run_dirs):
 
 
 def blueprint_rows(path: Path) -> dict[str, dict]:
-    """The stored blueprint: entity path -> {component: value} (the views' names too). A
-    recording that sends a second blueprint (treatments.rrd, at its end) ends on that."""
+    """The stored blueprint: entity path -> {component: value} (the views' names too)."""
     reader = rr.chunk.RrdReader(path)
-    store = reader.blueprints()[-1]
+    (store,) = reader.blueprints()
     out: dict[str, dict] = {}
     for c in reader.stream(store=store).to_chunks():
         rb = c.to_record_batch()

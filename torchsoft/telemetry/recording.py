@@ -143,9 +143,13 @@ class TrialRecordings:
         labels = list(dict.fromkeys(self.treatments))  # in order of appearance
         self.compare: rr.RecordingStream | None = None
         if len(labels) > 1:
+            # Its one blueprint, with a fitness scale shared by every treatment's view,
+            # can only be written once the scale is known: at the end (close). A live
+            # viewer gets a provisional one now.
             (self.compare,) = open_streams(
                 [Path(run_dir) / f"{TREATMENTS_FILE}.rrd"], [TREATMENTS_FILE],
-                treatments_blueprint(labels, generations), viewer, app_id=TREATMENTS_APP)
+                treatments_blueprint(labels, generations) if self._live else None, viewer,
+                app_id=TREATMENTS_APP)
             self.compare.send_recording_name(f"{TREATMENTS_FILE}: {', '.join(labels)}")
             self._compare_layout = (labels, generations)
             self._span = [np.inf, -np.inf]  # the lowest and highest best fitness sent
@@ -404,11 +408,12 @@ class TrialRecordings:
 
     def close(self) -> None:
         self.flush()
-        if self.compare is not None and np.isfinite(self._span).all():
+        if self.compare is not None:
             # one y range for every treatment's view, now that it is known
-            self.compare.send_blueprint(treatments_blueprint(
-                *self._compare_layout, fitness_range=fitness_range(*self._span)),
-                make_active=True, make_default=True)
+            span = fitness_range(*self._span) if np.isfinite(self._span).all() else None
+            self.compare.send_blueprint(treatments_blueprint(*self._compare_layout,
+                                                             fitness_range=span),
+                                        make_active=True, make_default=True)
         for stream in [*self.streams, *([self.compare] if self.compare is not None else [])]:
             stream.flush()
             stream.disconnect()

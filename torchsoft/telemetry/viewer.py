@@ -224,7 +224,7 @@ def check_viewer(viewer: str) -> str:
 
 
 def open_streams(paths: list[Path], recording_ids: list[str],
-                 blueprint: rrb.Blueprint | list[rrb.Blueprint],
+                 blueprint: rrb.Blueprint | list[rrb.Blueprint] | None,
                  viewer: str = "none", *, ports: tuple[int, int] = (GRPC_PORT, WEB_PORT),
                  app_id: str = "torchsoft") -> list[rr.RecordingStream]:
     """One stream per path, each saved there with ``blueprint`` as its default.
@@ -232,7 +232,8 @@ def open_streams(paths: list[Path], recording_ids: list[str],
     Args:
         paths: [T] ``.rrd`` files to write.
         recording_ids: [T] stable ids (the same seed gives the same recording).
-        blueprint: the stored layout, one for every stream or one each.
+        blueprint: the stored layout, one for every stream or one each (None: the caller
+            sends it later, ``send_blueprint``).
         viewer: 'none', 'spawn' or 'web'.
         ports: (gRPC, HTTP) ports of the web viewer.
         app_id: the application (the viewer keeps one active blueprint per application).
