@@ -224,6 +224,11 @@ def test_plots_have_legends_axis_titles_that_fit_and_margins(run_dirs):
     # No fixed time range on the fitness plot: it would apply on sim_time too, where the
     # gaits' distances play (a range of -1..7 generations is -1..7 ns there).
     assert f"{fitness}/TimeAxis" not in rows
+    # Its y range, written at the run's end, holds every curve with room above the best
+    # (the viewer's own ran the best curve into the top edge).
+    lo, hi = rows[f"{fitness}/ScalarAxis"]["ScalarAxis:range"]
+    top = scalars(chunks(run_dirs[0] / "trial-3.rrd")["/fitness/best"]).max()
+    assert lo == 0.0 and hi > top
     # The waterfall's chart runs past generations 0 and G (its x range, in its transform).
     cs = chunks(run_dirs[0] / "trial-3.rrd")
     moves = [c.to_record_batch() for c in cs["/waterfall/points"]

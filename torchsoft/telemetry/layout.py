@@ -47,12 +47,16 @@ GAITS = ("champion gaits (muscles: dark red contracted, pale expanded); "
 
 
 def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
-              lane_length: float = 0.0, title: str = "") -> rrb.Blueprint:
+              lane_length: float = 0.0, title: str = "",
+              fitness_range: tuple[float, float] | None = None) -> rrb.Blueprint:
     """The layout of a trial's recording.
 
     Args:
         title: the recording's name (``morph-t0, trial 3``), which the fitness view's
             name opens with, so that the screen says which recording is open.
+        fitness_range: the fitness view's y range, with room above the curves (known at
+            the run's end, when a headless recording writes its blueprint); None: the
+            viewer's own, which runs the best curve into the top edge.
         voxel_size: metres (the floor grid's spacing).
         grid: R, voxels per side: frames the best-morphology camera on the R x R x R box
             (``None``: the viewer frames it).
@@ -69,6 +73,8 @@ def blueprint(voxel_size: float = 0.01, grid: int | None = None, lanes: int = 0,
                 # sim_time, and a time axis's range applies to whichever timeline is on.
                 rrb.TimeSeriesView(origin="/fitness",
                                    name=f"{title}: {FITNESS}" if title else FITNESS,
+                                   axis_y=None if fitness_range is None
+                                   else rrb.ScalarAxis(range=fitness_range),
                                    # The curves start low and rise: the top left is free.
                                    plot_legend=rrb.PlotLegend(corner="LeftTop",
                                                               visible=True)),

@@ -72,6 +72,9 @@ from torchsoft.telemetry.voxels import (
 from torchsoft.telemetry.waterfall import Waterfall
 
 CURVES = {"best": (230, 90, 40), "median": (60, 120, 220), "age_zero": (90, 170, 90)}
+# The fitness plots' y ranges reach a round number above HEADROOM x the highest value, so
+# that the best curve stays clear of the top edge.
+HEADROOM = 1.1
 # treatments.rrd: each treatment's median between thin lines of its lowest and highest trial
 SPREAD = ("lowest", "highest")
 CURVE_NAMES = {"best": "best", "median": "median survivor", "age_zero": "age-0 mean"}
@@ -138,8 +141,14 @@ class TrialRecordings:
         titles = [f"{x}, trial {s}" if len(set(self.treatments)) > 1 else f"trial {s}"
                   for x, s in zip(self.treatments or [""] * len(self.seeds), self.seeds,
                                   strict=True)]
+        # A headless recording's one blueprint is written at its end (close), when the
+        # fitness view's range is known; a live viewer gets one now.
+        self._layouts = (grid, generations, titles)
+        self._lanes = self._lane_count(generations)
+        self._curve_span = [[np.inf, -np.inf] for _ in titles]  # per trial, as sent
         self.streams = open_streams(paths, names, [self._layout(grid, generations, title)
-                                                   for title in titles], viewer)
+                                                   for title in titles]
+                                    if self._live else None, viewer)
         labels = list(dict.fromkeys(self.treatments))  # in order of appearance
         self.compare: rr.RecordingStream | None = None
         if len(labels) > 1:
@@ -174,16 +183,21 @@ class TrialRecordings:
         # Lane edges along y (metres), per trial: the first lane starts at y = 0.
         self._lane_top = [-LANE_GAP * self.sim.voxel_size] * len(self.seeds)
 
-    def _layout(self, grid: int | None, generations: int | None, title: str = ""):
+    def _layout(self, grid: int | None, generations: int | None, title: str = "",
+                fitness_range: tuple[float, float] | None = None):
         """The blueprint of the recording called ``title``, its gait camera sized for the
         gaits this run will log, each ~0.75 voxel lengths per cycle long (a fair walker's
         pace)."""
+        return blueprint(self.sim.voxel_size, grid, self._lane_count(generations),
+                         0.75 * float(self.sim.cycles), title=title,
+                         fitness_range=fitness_range)
+
+    def _lane_count(self, generations: int | None) -> int:
+        """The gait lanes this run will log (0: unknown or none)."""
         every, lanes = self.settings.gait_every, 0
         if generations is not None and self.settings.gait_frames > 0:
             lanes = 1 if every <= 0 else generations // every + 1 + (generations % every > 0)
-        self._lanes = lanes
-        return blueprint(self.sim.voxel_size, grid, lanes, 0.75 * float(self.sim.cycles),
-                         title=title)
+        return lanes
 
     def _log_treatment_styles(self, labels: list[str]) -> None:
         for k, label in enumerate(labels):
@@ -322,7 +336,8 @@ class TrialRecordings:
         gens = np.array([b["generation"] for b in self._buffer], dtype=np.int64)  # [G]
         best = []  # T x [G]
         for t, stream in enumerate(self.streams):
-            best.append(self._send_curves(stream, self.waterfalls[t], gens, [
+            best.append(self._send_curves(stream, self.waterfalls[t], self._curve_span[t],
+                                          gens, [
                 {k: v[t] if k != "generation" else v for k, v in b.items()}
                 for b in self._buffer]))
         if self.compare is not None:
@@ -353,9 +368,10 @@ class TrialRecordings:
                     self.compare.send_columns(entity, indexes=index,
                                               columns=rr.Scalars.columns(scalars=values))
 
-    def _send_curves(self, stream: rr.RecordingStream, waterfall: Waterfall,
+    def _send_curves(self, stream: rr.RecordingStream, waterfall: Waterfall, span: list,
                      gens: np.ndarray, rows: list[dict]) -> np.ndarray:
-        """Send one trial's buffered generations; returns its [G] best fitness."""
+        """Send one trial's buffered generations, widening ``span`` ([lowest, highest]
+        value sent) to hold them; returns its [G] best fitness."""
         curves = {"best": [], "median": [], "age_zero": []}
         for r in rows:
             f, alive = r["fitness"], r["survived"]
@@ -368,6 +384,7 @@ class TrialRecordings:
             v = np.asarray(v, dtype=np.float64)
             ok = np.isfinite(v)
             if ok.any():
+                span[0], span[1] = min(span[0], v[ok].min()), max(span[1], v[ok].max())
                 stream.send_columns(f"fitness/{name}",
                                     indexes=[rr.TimeColumn("generation", sequence=gens[ok])],
                                     columns=rr.Scalars.columns(scalars=v[ok]))
@@ -408,9 +425,16 @@ class TrialRecordings:
 
     def close(self) -> None:
         self.flush()
+        grid, generations, titles = self._layouts
+        for stream, title, span in zip(self.streams, titles, self._curve_span, strict=True):
+            y = (fitness_range(float(span[0]), HEADROOM * float(span[1]))
+                 if np.isfinite(span).all() else None)  # room above the curves, now known
+            stream.send_blueprint(self._layout(grid, generations, title, y),
+                                  make_active=True, make_default=True)
         if self.compare is not None:
             # one y range for every treatment's view, now that it is known
-            span = fitness_range(*self._span) if np.isfinite(self._span).all() else None
+            span = (fitness_range(self._span[0], HEADROOM * self._span[1])
+                    if np.isfinite(self._span).all() else None)
             self.compare.send_blueprint(treatments_blueprint(*self._compare_layout,
                                                              fitness_range=span),
                                         make_active=True, make_default=True)
