@@ -1,1 +1,0 @@
-"""Batched explicit voxel-spring physics (see docs/physics.md)."""

@@ -1,1 +1,0 @@
-"""The beam model: Voxelyze's rigid voxels joined by beam elements (docs/beam.md)."""

@@ -1,1 +1,0 @@
-"""The 8-corner-node spring lattice: torchsoft's first, fast model (docs/physics.md)."""
