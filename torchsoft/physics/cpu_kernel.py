@@ -60,10 +60,12 @@ _LOCAL_INCLUDE = re.compile(rb'^\s*#include\s+"([^"]+)"', re.MULTILINE)
 
 def local_sources(source: Path) -> list[Path]:
     """``source`` and the local headers it includes (``#include "..."``, recursively, in
-    include order): the files a kernel's build and digest read, which a wheel must ship."""
+    order of first inclusion, each once): the files a kernel's build and digest read,
+    which a wheel must ship."""
     headers = [source.parent / name.decode()
                for name in _LOCAL_INCLUDE.findall(source.read_bytes())]
-    return [source, *(p for h in headers for p in local_sources(h))]
+    found = [source, *(p for h in headers for p in local_sources(h))]
+    return list(dict.fromkeys(p.resolve() for p in found))
 
 
 def _source_bytes(source: Path) -> bytes:

@@ -160,7 +160,6 @@ class TrialRecordings:
                 treatments_blueprint(labels, generations) if self._live else None, viewer,
                 app_id=TREATMENTS_APP)
             self.compare.send_recording_name(f"{TREATMENTS_FILE}: {', '.join(labels)}")
-            self._compare_layout = (labels, generations)
             self._span = [np.inf, -np.inf]  # the lowest and highest best fitness sent
             self._log_treatment_styles(labels)
         self.waterfalls = [Waterfall(generations) for _ in self.streams]
@@ -188,7 +187,7 @@ class TrialRecordings:
         """The blueprint of the recording called ``title``, its gait camera sized for the
         gaits this run will log, each ~0.75 voxel lengths per cycle long (a fair walker's
         pace)."""
-        return blueprint(self.sim.voxel_size, grid, self._lane_count(generations),
+        return blueprint(self.sim.voxel_size, grid, self._lanes,
                          0.75 * float(self.sim.cycles), title=title,
                          fitness_range=fitness_range)
 
@@ -346,10 +345,7 @@ class TrialRecordings:
 
     def _send_treatments(self, gens: np.ndarray, best: np.ndarray) -> None:
         """Every trial's best curve and each treatment's median of them ([T, G] best)."""
-        finite = best[np.isfinite(best)]
-        if finite.size:
-            self._span = [min(self._span[0], float(finite.min())),
-                          max(self._span[1], float(finite.max()))]
+        _widen(self._span, best)
         for t, label in enumerate(self.treatments):
             ok = np.isfinite(best[t])
             if ok.any():
@@ -384,7 +380,7 @@ class TrialRecordings:
             v = np.asarray(v, dtype=np.float64)
             ok = np.isfinite(v)
             if ok.any():
-                span[0], span[1] = min(span[0], v[ok].min()), max(span[1], v[ok].max())
+                _widen(span, v[ok])
                 stream.send_columns(f"fitness/{name}",
                                     indexes=[rr.TimeColumn("generation", sequence=gens[ok])],
                                     columns=rr.Scalars.columns(scalars=v[ok]))
@@ -425,19 +421,15 @@ class TrialRecordings:
 
     def close(self) -> None:
         self.flush()
+        # the blueprints, with y ranges that hold the curves sent (now known)
         grid, generations, titles = self._layouts
         for stream, title, span in zip(self.streams, titles, self._curve_span, strict=True):
-            y = (fitness_range(float(span[0]), HEADROOM * float(span[1]))
-                 if np.isfinite(span).all() else None)  # room above the curves, now known
-            stream.send_blueprint(self._layout(grid, generations, title, y),
+            stream.send_blueprint(self._layout(grid, generations, title, _y_range(span)),
                                   make_active=True, make_default=True)
-        if self.compare is not None:
-            # one y range for every treatment's view, now that it is known
-            span = (fitness_range(self._span[0], HEADROOM * self._span[1])
-                    if np.isfinite(self._span).all() else None)
-            self.compare.send_blueprint(treatments_blueprint(*self._compare_layout,
-                                                             fitness_range=span),
-                                        make_active=True, make_default=True)
+        if self.compare is not None:  # one y range for every treatment's view
+            self.compare.send_blueprint(treatments_blueprint(
+                list(dict.fromkeys(self.treatments)), generations,
+                fitness_range=_y_range(self._span)), make_active=True, make_default=True)
         for stream in [*self.streams, *([self.compare] if self.compare is not None else [])]:
             stream.flush()
             stream.disconnect()
@@ -446,3 +438,18 @@ class TrialRecordings:
 
 def _t(x: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(x))
+
+
+def _widen(span: list[float], values: np.ndarray) -> None:
+    """Widen ``span`` ([lowest, highest]) in place to hold the finite ``values``."""
+    finite = values[np.isfinite(values)]
+    if finite.size:
+        span[0], span[1] = min(span[0], float(finite.min())), max(span[1], float(finite.max()))
+
+
+def _y_range(span: list[float]) -> tuple[float, float] | None:
+    """A fitness plot's y range holding ``span``, to a round number above HEADROOM x its
+    highest value (None: nothing was sent)."""
+    if not np.isfinite(span).all():
+        return None
+    return fitness_range(span[0], HEADROOM * span[1])
