@@ -29,10 +29,9 @@ import rerun.blueprint as rrb
 import torchsoft as ts
 from torchsoft.physics.config import recorded_settings
 from torchsoft.telemetry import hold_web_viewer, open_streams
-from torchsoft.telemetry.layout import MATERIALS, box_eye, lanes_eye
+from torchsoft.telemetry.layout import MATERIALS, box_eye, gait_eye
 from torchsoft.telemetry.voxels import (
-    LANE_GAP,
-    lane_for,
+    LaneColumns,
     morphology_boxes,
     read_gait,
     send_gait,
@@ -114,14 +113,16 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.run_dir / f"replay-{path.stem}.rrd"
     material = robot.material[0].cpu().numpy().astype(np.uint8)
     gait = read_gait(res, 0, robot, sim)
-    lane = lane_for(gait, -LANE_GAP * sim.voxel_size, sim.voxel_size)
+    label = f"fitness {fitness:.2f}"
+    lanes = LaneColumns(sim.voxel_size)
+    lane = lanes.place(gait, label)
     grid = max(material.shape)
     floor = rrb.LineGrid3D(visible=True, spacing=sim.voxel_size)
     layout = rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="/gait", name="gait (sim_time)", line_grid=floor,
-                              eye_controls=lanes_eye(grid, 1, lane.length_voxels(sim.voxel_size)
-                                                     - grid, sim.voxel_size)),
+                              eye_controls=gait_eye(tuple(lanes.extent), grid,
+                                                    sim.voxel_size)),
             rrb.Spatial3DView(origin="/morphology", name=f"morphology ({MATERIALS})",
                               line_grid=floor, eye_controls=box_eye(grid, sim.voxel_size)),
             column_shares=[2, 1]),
@@ -133,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     stream.log("morphology", rr.Boxes3D(centers=centers, half_sizes=half_sizes, colors=colors,
                                         fill_mode="solid"), static=True)
     stream.log("info", rr.TextDocument(json.dumps(meta, indent=2)), static=True)
-    send_gait(stream, "gait", gait, lane, sim.voxel_size, label=f"fitness {fitness:.2f}")
+    send_gait(stream, "gait", gait, lane, sim.voxel_size, label=label)
     stream.flush()
     stream.disconnect()
 

@@ -140,3 +140,39 @@ def test_lanes_hold_every_turned_corner_and_clear_the_image_of_tall_bodies():
     image_edge = first.origin[1] + corners[..., 1].max() + height / math.tan(
         math.radians(VIEW_ELEVATION))
     assert second.origin[1] + second.lo >= image_edge + LANE_GAP * voxel - 1e-12
+
+
+def test_lanes_go_in_columns_and_neither_lanes_nor_labels_meet():
+    """Eleven gaits (a 1000-generation run's) fill columns of LANES_PER_COLUMN lanes side
+    by side: each lane with its label is a rectangle that meets no other, and the extent
+    that frames the camera holds them all (one tall stack left 60% of a wide panel empty
+    and bunched the bodies)."""
+    from torchsoft.telemetry.voxels import (
+        LANES_PER_COLUMN,
+        LaneColumns,
+        gait_label,
+        label_width,
+        lane_grid,
+    )
+
+    voxel, char = 0.01, 0.9
+    columns, boxes = LaneColumns(voxel), []
+    for k, direction in enumerate((0.3, 2.0, -1.0, math.pi, 0.0, 1.2, -2.2, 0.5, 3.0, 1.0, 0)):
+        gait, label = walker(direction, start=(0.1 * k, 0.0)), gait_label(100 * k, 3.14159)
+        lane = columns.place(gait, label, char)
+        x0 = lane.origin[0] + lane.x_lo
+        boxes.append((x0 - (1 + label_width(label, char)) * voxel, lane.origin[1] + lane.lo,
+                      lane.origin[0] + lane.x_hi, lane.origin[1] + lane.hi))
+        c = lane.place(gait.centers)
+        assert x0 <= c[..., 0].min() - 0.5 * voxel + 1e-12
+    assert lane_grid(11) == (LANES_PER_COLUMN, 4)
+    starts = sorted({round(b[0], 9) for b in boxes})
+    assert len(starts) >= 4  # lanes of later columns start further right
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            apart = a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1]
+            assert apart, (a, b)
+    x_lo, x_hi, y_hi = columns.extent
+    assert all(x_lo <= b[0] + 1e-12 and b[2] <= x_hi + 1e-12 and b[3] <= y_hi + 1e-12
+               for b in boxes)
+    assert y_hi < 4 * (boxes[0][3] - boxes[0][1] + 2 * LANE_GAP * voxel)  # not one tall stack

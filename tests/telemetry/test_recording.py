@@ -17,7 +17,7 @@ from torchsoft.evolution.step import simulate_evaluator
 from torchsoft.palette import morph_colors
 from torchsoft.telemetry import chart, layout
 from torchsoft.telemetry.pareto import pareto_front, staircase
-from torchsoft.telemetry.voxels import LABEL_CHAR
+from torchsoft.telemetry.voxels import label_width
 
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent))
 GENERATIONS = 6
@@ -198,6 +198,23 @@ def blueprint_rows(path: Path) -> dict[str, dict]:
     return out
 
 
+def boundary_kinds(path: Path, entity: str) -> dict[str, tuple[str, int]]:
+    """The kind (Absolute, CursorRelative) and value of the two ends of the time range
+    stored at ``entity``/TimeAxis:view_range (to_pylist drops a union's kind)."""
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.blueprints()
+    (c,) = [c for c in reader.stream(store=store).to_chunks() if c.entity_path == entity]
+    ranges = c.to_record_batch().column("TimeAxis:view_range")[-1].values  # StructArray
+    out = {}
+    for end in ("start", "end"):
+        union = ranges.field(end)
+        code = union.type_codes[0].as_py()
+        kind = union.type.field(union.type.type_codes.index(code)).name
+        out[end] = (kind, union.field(union.type.type_codes.index(code))[
+            union.offsets[0].as_py()].as_py())
+    return out
+
+
 def views(rows: dict[str, dict]) -> dict[str, str]:
     """View name -> its entity path in the blueprint."""
     return {r["ViewBlueprint:display_name"]: p for p, r in rows.items()
@@ -221,9 +238,12 @@ def test_plots_have_legends_axis_titles_that_fit_and_margins(run_dirs):
     assert "voxel lengths" in layout.FITNESS and "generation" not in layout.FITNESS
     fitness = named[fitness_name]
     assert rows[f"{fitness}/PlotLegend"]["PlotLegend:visible"] is True
-    # No fixed time range on the fitness plot: it would apply on sim_time too, where the
-    # gaits' distances play (a range of -1..7 generations is -1..7 ns there).
-    assert f"{fitness}/TimeAxis" not in rows
+    # The fitness plot's x range runs from before generation 0 to a margin past the time
+    # cursor (the curves ran into the right edge); not to a fixed generation, which would
+    # apply on sim_time too, where the gaits' distances play (-1..7 generations is
+    # -1..7 ns there).
+    assert boundary_kinds(run_dirs[0] / "trial-3.rrd", f"{fitness}/TimeAxis") == {
+        "start": ("Absolute", -1), "end": ("CursorRelative", 1)}
     # Its y range, written at the run's end, holds every curve with room above the best
     # (the viewer's own ran the best curve into the top edge).
     lo, hi = rows[f"{fitness}/ScalarAxis"]["ScalarAxis:range"]
@@ -294,7 +314,7 @@ def test_on_the_sim_time_timeline_every_view_has_data(run_dirs):
         x = np.asarray(label.column("Points3D:positions").to_pylist()[0][0])[0]
         lane = cs[f"/gait/gen-{g:06d}/lane"][0].to_record_batch()
         x0 = np.asarray(lane.column("LineStrips3D:strips").to_pylist()[0][0])[:, 0].min()
-        assert x + 0.5 * LABEL_CHAR * len(text) * 0.01 < x0, (g, text)
+        assert x + 0.5 * label_width(text) * 0.01 < x0, (g, text)
 
 
 def scalars(cs: list) -> np.ndarray:
@@ -362,14 +382,16 @@ def test_each_gait_has_one_colour_for_its_label_and_its_curve(run_dirs):
 
 
 def test_lane_labels_keep_clear_of_their_lane_as_the_camera_backs_off():
-    """The labels keep their size on screen, so with more lanes (a farther camera) they
-    span more of the floor: their anchor moves left so that the text ends a voxel before
-    the lane starts (with 4 or more lanes it covered its own body)."""
-    from torchsoft.telemetry.voxels import label_anchor, label_char
+    """The labels keep their size on screen, so under a farther camera (more columns of
+    lanes) they span more of the floor: their anchor moves left so that the text ends a
+    voxel before the lane starts (with 4 or more lanes it covered its own body)."""
+    from torchsoft.telemetry.layout import lane_label_char
+    from torchsoft.telemetry.voxels import gait_label, label_anchor, label_char, label_width
 
-    L, x0, text = 0.01, 0.0, "generation 20: fitness 4.11"
-    assert label_char(1) == label_char(3) < label_char(6) == 2 * label_char(3)
-    for lanes in (1, 3, 6, 12):
-        char = label_char(lanes)
+    L, x0, text = 0.01, 0.0, gait_label(20, 4.11)
+    assert label_char(0.5) == label_char(1.0) < label_char(2.0) == 2 * label_char(1.0)
+    chars = [lane_label_char(5, lanes, 6.0, L) for lanes in (1, 3, 6, 12)]
+    assert chars[0] == chars[1] < chars[2] < chars[3]  # one column, then wider and wider
+    for char in chars:
         centre = label_anchor(text, x0, 0.0, L, char)[0]
-        assert centre + 0.5 * char * len(text) * L == pytest.approx(x0 - L)
+        assert centre + 0.5 * label_width(text, char) * L == pytest.approx(x0 - L)

@@ -57,13 +57,13 @@ import torchsoft as ts
 from torchsoft.palette import gait_color
 from torchsoft.telemetry import pareto
 from torchsoft.telemetry.chart import fitness_range, generation_rows
-from torchsoft.telemetry.layout import blueprint, treatments_blueprint
+from torchsoft.telemetry.layout import blueprint, lane_label_char, treatments_blueprint
 from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
 from torchsoft.telemetry.voxels import (
-    LANE_GAP,
-    label_char,
-    lane_for,
+    LABEL_CHAR,
+    LaneColumns,
+    gait_label,
     morphology_boxes,
     read_gait,
     send_gait,
@@ -145,6 +145,7 @@ class TrialRecordings:
         # fitness view's range is known; a live viewer gets one now.
         self._layouts = (grid, generations, titles)
         self._lanes = self._lane_count(generations)
+        self._lane_length = 0.75 * float(self.sim.cycles)  # voxels: a fair walker's pace
         self._curve_span = [[np.inf, -np.inf] for _ in titles]  # per trial, as sent
         self.streams = open_streams(paths, names, [self._layout(grid, generations, title)
                                                    for title in titles]
@@ -179,17 +180,19 @@ class TrialRecordings:
         # Replayable events: best-morphology changes and gaits (kept for resume).
         self.best_ids = np.full(len(self.seeds), -1, dtype=np.int64)
         self.events: list[dict] = []
-        # Lane edges along y (metres), per trial: the first lane starts at y = 0.
-        self._lane_top = [-LANE_GAP * self.sim.voxel_size] * len(self.seeds)
+        # Where each trial's next gait lane goes (columns of lanes, from the origin).
+        self._columns = [LaneColumns(self.sim.voxel_size) for _ in self.seeds]
+        self._char = (lane_label_char(grid, self._lanes, self._lane_length, self.sim.voxel_size)
+                      if grid is not None and self._lanes else LABEL_CHAR)
 
     def _layout(self, grid: int | None, generations: int | None, title: str = "",
-                fitness_range: tuple[float, float] | None = None):
-        """The blueprint of the recording called ``title``, its gait camera sized for the
-        gaits this run will log, each ~0.75 voxel lengths per cycle long (a fair walker's
-        pace)."""
-        return blueprint(self.sim.voxel_size, grid, self._lanes,
-                         0.75 * float(self.sim.cycles), title=title,
-                         fitness_range=fitness_range)
+                fitness_range: tuple[float, float] | None = None,
+                lanes_drawn: tuple[float, float, float] | None = None):
+        """The blueprint of the recording called ``title``, its gait camera framed on the
+        lanes drawn, or before they are, sized for the gaits this run will log."""
+        return blueprint(self.sim.voxel_size, grid, self._lanes, self._lane_length,
+                         title=title, fitness_range=fitness_range, lanes_drawn=lanes_drawn,
+                         generations=generations)
 
     def _lane_count(self, generations: int | None) -> int:
         """The gait lanes this run will log (0: unknown or none)."""
@@ -312,11 +315,10 @@ class TrialRecordings:
         rgb = gait_color(sum(ev["kind"] == "gait" for ev in self.events) - 1)
         for t, stream in enumerate(self.streams):
             gait = read_gait(res, t, robots, self.sim)
-            lane = lane_for(gait, self._lane_top[t], voxel)
-            self._lane_top[t] = lane.top
+            label = gait_label(g, float(res.fitness[t]))
+            lane = self._columns[t].place(gait, label, self._char)
             send_gait(stream, f"gait/gen-{g:06d}", gait, lane, voxel, generation=g,
-                      label=f"generation {g}: fitness {float(res.fitness[t]):.2f}",
-                      label_rgb=rgb, char=label_char(self._lanes))
+                      label=label, label_rgb=rgb, char=self._char)
             # How far it has come, on sim_time only (the generation timeline has the curves).
             travel = (lane.place(gait.com)[:, 0] - lane.origin[0]) / voxel  # [F]
             stream.log(f"fitness/gait-{g:06d}", rr.SeriesLines(
@@ -423,9 +425,11 @@ class TrialRecordings:
         self.flush()
         # the blueprints, with y ranges that hold the curves sent (now known)
         grid, generations, titles = self._layouts
-        for stream, title, span in zip(self.streams, titles, self._curve_span, strict=True):
-            stream.send_blueprint(self._layout(grid, generations, title, _y_range(span)),
-                                  make_active=True, make_default=True)
+        for stream, title, span, columns in zip(self.streams, titles, self._curve_span,
+                                                self._columns, strict=True):
+            drawn = tuple(columns.extent) if columns.count else None
+            stream.send_blueprint(self._layout(grid, generations, title, _y_range(span),
+                                               drawn), make_active=True, make_default=True)
         if self.compare is not None:  # one y range for every treatment's view
             self.compare.send_blueprint(treatments_blueprint(
                 list(dict.fromkeys(self.treatments)), generations,

@@ -13,7 +13,9 @@ body's height covers behind it as the gait camera sees it, ``VIEW_ELEVATION`` de
 up (height / tan(elevation)): so neither bodies nor their images overlap, whatever
 their direction. A lane has a label (generation, fitness) to the left of its start,
 clear of the body, and its trail is drawn just above the floor in a bright colour,
-where the body does not hide it behind itself.
+where the body does not hide it behind itself. Lanes go in columns of
+``LANES_PER_COLUMN``: a run with many gaits fills a wide panel side by side instead of
+one tall stack, which a wide view shrank to a strip (:class:`LaneColumns`).
 
 A gait's rows carry two indexes, ``sim_time`` (its frames, to play it) and
 ``generation`` (all frames at the generation it was recorded), so on the ``generation``
@@ -45,13 +47,31 @@ LANE_RGB = (170, 170, 170)
 LANE_GAP = 2  # voxels between lanes
 VIEW_ELEVATION = 60.0  # degrees above the floor of the gait camera (layout.lanes_eye)
 LABEL_CHAR = 0.7  # voxels per character of a lane label at the gait camera's framing of ~3 lanes
+LANES_PER_COLUMN = 3  # lanes stacked along +y before the next column starts along +x
 
 
-def label_char(lanes: int) -> float:
-    """Voxels per character of a lane label when the gait camera frames ``lanes`` lanes:
-    the text keeps its size on screen while the camera backs off in proportion to the
-    lanes (layout.lanes_eye), so it spans more of the floor."""
-    return LABEL_CHAR * max(1.0, lanes / 3)
+def lane_grid(lanes: int) -> tuple[int, int]:
+    """(rows, columns) of ``lanes`` lanes: columns of up to LANES_PER_COLUMN, filled in turn."""
+    lanes = max(1, lanes)
+    return min(lanes, LANES_PER_COLUMN), -(-lanes // LANES_PER_COLUMN)
+
+
+def label_char(scale: float) -> float:
+    """Voxels per character of a lane label when the gait camera stands ``scale`` times
+    as far as it does for one column of LANES_PER_COLUMN lanes (layout.gait_framing): the
+    text keeps its size on screen while the camera backs off, so it spans more floor."""
+    return LABEL_CHAR * max(1.0, scale)
+
+
+def gait_label(generation: int, fitness: float) -> str:
+    """A lane's caption, short, so that a column's labels stay narrow (Rerun draws a
+    3D label on one line)."""
+    return f"gen {generation}: fitness {fitness:.2f}"
+
+
+def label_width(label: str, char: float = LABEL_CHAR) -> float:
+    """The floor a label spans along x, in voxels (its longest line)."""
+    return char * max(len(line) for line in label.split("\n"))
 
 
 def morphology_boxes(material: np.ndarray,
@@ -151,10 +171,6 @@ class Lane:
         """The lane's far edge along y, its body's image included: the next lane's floor."""
         return float(self.origin[1] + self.hi + self.behind)
 
-    def length_voxels(self, voxel_size: float) -> float:
-        """The lane's extent along x, in voxel lengths."""
-        return (self.x_hi - self.x_lo) / voxel_size
-
     def place(self, p: np.ndarray) -> np.ndarray:
         """[..., 3] world positions -> positions in the lane."""
         c, s = math.cos(self.angle), math.sin(self.angle)
@@ -186,9 +202,11 @@ def box_corners(centers: np.ndarray, quaternions: np.ndarray | None,
     return centers[:, :, None] + offsets
 
 
-def lane_for(gait: Gait, below: float, voxel_size: float) -> Lane:
+def lane_for(gait: Gait, below: float, voxel_size: float,
+             start_x: float | None = None) -> Lane:
     """The lane of a gait above the lane edge ``below`` (metres along y): bounded by its
-    boxes' corners, as drawn, over the whole gait (see the module docstring)."""
+    boxes' corners, as drawn, over the whole gait (see the module docstring). With
+    ``start_x`` its boxes start there along x; otherwise its start sits at x = 0."""
     com = gait.com
     travel = com[-1, :2] - com[0, :2]
     angle = -math.atan2(travel[1], travel[0]) if np.hypot(*travel) > 1e-9 else 0.0
@@ -199,9 +217,41 @@ def lane_for(gait: Gait, below: float, voxel_size: float) -> Lane:
     lo, hi = corners[..., 1].min(), corners[..., 1].max()
     x_lo, x_hi = corners[..., 0].min(), corners[..., 0].max()
     behind = max(float(corners[..., 2].max()), 0.0) / math.tan(math.radians(VIEW_ELEVATION))
-    origin = np.array([0.0, below + LANE_GAP * voxel_size - lo, 0.0])
+    x = 0.0 if start_x is None else start_x - float(x_lo)
+    origin = np.array([x, below + LANE_GAP * voxel_size - lo, 0.0])
     return Lane(angle, start, origin, float(lo), float(hi), float(x_lo), float(x_hi),
                 behind)
+
+
+class LaneColumns:
+    """Where a trial's next lane goes: up the current column (along +y) until it holds
+    LANES_PER_COLUMN lanes, then at the foot of a new column to the right of everything
+    drawn so far (the previous column's lanes and the new lane's label), so that no lane
+    or label meets another."""
+
+    def __init__(self, voxel_size: float) -> None:
+        self.voxel = voxel_size
+        self.count = 0
+        self.below = -LANE_GAP * voxel_size  # the lane edge the next lane rests on (y)
+        self.start_x: float | None = None  # the current column's lane start (x); None: 0
+        self.right = -math.inf  # the right edge of every lane so far (x)
+        self.extent = [math.inf, -math.inf, -math.inf]  # x low (labels), x high, y high
+
+    def place(self, gait: Gait, label: str = "", char: float = LABEL_CHAR) -> Lane:
+        """The lane of ``gait`` (captioned ``label``), and the next lane's place."""
+        v = self.voxel
+        room = (1 + label_width(label, char)) * v if label else 0.0
+        if self.count and self.count % LANES_PER_COLUMN == 0:  # a new column
+            self.below = -LANE_GAP * v
+            self.start_x = self.right + LANE_GAP * v + room
+        lane = lane_for(gait, self.below, v, self.start_x)
+        self.count += 1
+        self.below = lane.top
+        x0 = lane.origin[0] + lane.x_lo
+        self.right = max(self.right, lane.origin[0] + lane.x_hi)
+        self.extent = [min(self.extent[0], x0 - room), self.right,
+                       max(self.extent[2], lane.top)]
+        return lane
 
 
 def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
@@ -259,5 +309,5 @@ def label_anchor(label: str, x0: float, y: float, voxel_size: float,
                  char: float = LABEL_CHAR) -> list[float]:
     """Where a lane's label goes: centred on its text, so its right end stays a voxel left
     of the lane's start (``x0``), where no body of the lane ever stands."""
-    width = char * max(len(line) for line in label.split("\n"))  # voxels
+    width = label_width(label, char)  # voxels
     return [x0 - (1 + 0.5 * width) * voxel_size, y, 0.0]
