@@ -67,16 +67,10 @@ class WebViewer:
             preexec_fn=_die_with_parent)
         atexit.register(self.stop)
         self._handlers = _stop_on_signals(self.stop)
-        end = time.monotonic() + 30
-        while True:
-            try:
-                urllib.request.urlopen(f"http://{HOST}:{web_port}/", timeout=2).close()
-                break
-            except OSError:
-                if self.process.poll() is not None or time.monotonic() > end:
-                    self.stop()
-                    raise ValueError("log.viewer: the rerun web viewer did not start") from None
-                time.sleep(0.2)
+        if _await_start(self.process, lambda: _serves(f"http://{HOST}:{web_port}/"),
+                        30.0) is not None:
+            self.stop()
+            raise ValueError("log.viewer: the rerun web viewer did not start")
 
     @property
     def running(self) -> bool:
@@ -190,16 +184,35 @@ def spawn_desktop_viewer(port: int, *, headless: bool = False, stderr=None,
     process = subprocess.Popen(viewer_command(port, headless=headless),
                                stdout=subprocess.DEVNULL, stderr=stderr,
                                start_new_session=True)
-    end = time.monotonic() + timeout
-    while not _in_use(port):
-        if process.poll() is not None:
-            raise ViewerStartError(f"the viewer exited at start (code {process.returncode})")
-        if time.monotonic() > end:
-            stop_process_group(process)
-            raise ViewerStartError(f"the viewer did not listen on {HOST}:{port} within "
-                                   f"{timeout:.0f} s")
-        time.sleep(0.1)
+    failed = _await_start(process, lambda: _in_use(port), timeout)
+    if failed == "exited":
+        raise ViewerStartError(f"the viewer exited at start (code {process.returncode})")
+    if failed == "timeout":
+        stop_process_group(process)
+        raise ViewerStartError(f"the viewer did not listen on {HOST}:{port} within "
+                               f"{timeout:.0f} s")
     return process
+
+
+def _await_start(process: subprocess.Popen, ready, timeout: float) -> str | None:
+    """Poll ``ready()`` until it holds (None), ``process`` exits ("exited") or ``timeout``
+    seconds pass ("timeout")."""
+    end = time.monotonic() + timeout
+    while not ready():
+        if process.poll() is not None:
+            return "exited"
+        if time.monotonic() > end:
+            return "timeout"
+        time.sleep(0.1)
+    return None
+
+
+def _serves(url: str) -> bool:
+    try:
+        urllib.request.urlopen(url, timeout=2).close()
+        return True
+    except OSError:
+        return False
 
 
 def viewer_failure(log: str) -> str | None:
