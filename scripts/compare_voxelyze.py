@@ -173,7 +173,7 @@ def compare(robots: ts.Robots, cfg: ts.SimConfig, references: dict[str, str],
     n = robots.batch_size
     report = {
         "robots": n,
-        "sim": {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.__dict__.items()},
+        "sim": cfg.record(),
         "torchsoft": {"fitness": ours, "dt": float(res.dt.double().mean()),
                       "diverged": int(res.diverged.sum()), "wall_s": ts_wall,
                       "evaluations_per_s": n / ts_wall},

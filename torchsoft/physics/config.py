@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import torch
 
-from torchsoft.physics.preset import PRESETS, Preset
+from torchsoft.physics.preset import FLOOR_FRICTIONS, PRESETS, Preset
 from torchsoft.physics.robots import resolve_device
+from torchsoft.physics.world import World
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "eager", "native", "triton")
@@ -27,7 +29,10 @@ SWING = 1.0 + 1e-6
 MODEL_BACKENDS = {"beam": ("auto", "eager", "native"), "lattice": BACKENDS}
 # What a record of SimConfig fields (a robot file's "sim", a run's checkpoint) made before a
 # field existed ran with: its value then, not today's default.
-UNRECORDED = {"model": "lattice", "volumetric": False, "voxelyze": "vx2"}
+UNRECORDED = {"model": "lattice", "volumetric": False, "voxelyze": "vx2",
+              "world": dataclasses.asdict(World()), "friction": "preset"}
+# SimConfig.friction: the preset's floor friction, or one named (preset.FLOOR_FRICTIONS)
+FRICTIONS = ("preset", *FLOOR_FRICTIONS)
 
 
 def recorded_settings(sim: dict) -> dict:
@@ -76,7 +81,12 @@ class SimConfig:
         hard_modulus: E of the optional hard material, Pa.
         density: kg/m^3 (1e6 makes a 1 cm voxel weigh 1 kg).
         gravity: 3-vector, m/s^2.
-        floor: whether the flat floor at z = 0 exists.
+        floor: whether the ground exists (without it robots fall freely).
+        world: the ground (physics/world.py): 'flat' (z = 0, the paper's), 'slope',
+            'steps' or 'rough', as a World, a dict of its fields or a kind.
+        friction: the floor friction rule: 'preset' (the Voxelyze preset's: VX1's or VX2's),
+            or 'vx1', 'vx2', 'stick_slip' (Coulomb with a memory of static contact, which
+            holds a block on a slope; preset.py). Along the ground's normal on any world.
         static_friction, kinetic_friction: Coulomb coefficients mu_s >= mu_d >= 0.
         internal_damping, global_damping, floor_damping: damping ratios zeta in
             Voxelyze's sense (see docs/physics.md).
@@ -116,6 +126,8 @@ class SimConfig:
     density: float = 1e6
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     floor: bool = True
+    world: World = World()
+    friction: str = "preset"
     static_friction: float = 1.0
     kinetic_friction: float = 0.5
     internal_damping: float = 1.0
@@ -161,6 +173,14 @@ class SimConfig:
                                                 for c in g):
             raise ValueError(f"gravity: must be a 3-vector of finite m/s^2, got {self.gravity!r}")
         object.__setattr__(self, "gravity", tuple(float(c) for c in g))
+        object.__setattr__(self, "world", World.of(self.world))
+        if self.friction not in FRICTIONS:
+            raise ValueError(f"friction: must be one of {list(FRICTIONS)}, got {self.friction!r}")
+        if not self.world.flat and not self.floor:
+            raise ValueError(f"world: {self.world.kind!r} is ground; it needs floor=True")
+        if self.model == "lattice" and (not self.world.flat or self.friction != "preset"):
+            raise ValueError("world, friction: the lattice model has only the flat floor and "
+                             "its own friction; use model='beam' for other worlds and rules")
         if self.fitness not in ("xy", "x"):
             raise ValueError(f"fitness: must be 'xy' or 'x', got {self.fitness!r}")
         if isinstance(self.dtype, torch.dtype):  # torch.float64 -> 'float64': records stay JSON
@@ -221,8 +241,12 @@ class SimConfig:
 
     @property
     def preset(self) -> Preset:
-        """The named behaviours of the Voxelyze the beam model follows (preset.py)."""
-        return PRESETS[self.voxelyze]
+        """The named behaviours of the Voxelyze the beam model follows (preset.py), with
+        ``friction`` as its floor friction when one is named."""
+        preset = PRESETS[self.voxelyze]
+        if self.friction == "preset":
+            return preset
+        return dataclasses.replace(preset, floor_friction=self.friction)
 
     @property
     def torch_dtype(self) -> torch.dtype:
@@ -231,6 +255,11 @@ class SimConfig:
     @property
     def torch_device(self) -> torch.device:
         return resolve_device(self.device)
+
+    def record(self) -> dict:
+        """The fields as JSON-ready values (the world as a dict, tuples as lists): what a
+        run, a champion's file or a report stores, and ``SimConfig(**record)`` reads."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
 
     def replace(self, **changes) -> SimConfig:
         return dataclasses.replace(self, **changes)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 
 # Allowed values of the named behaviours, each documented on Preset.
-FLOOR_FRICTIONS = ("vx1", "vx2")
+FLOOR_FRICTIONS = ("vx1", "vx2", "stick_slip")
 TIME_STEPS = ("e_l", "e_hat")
 ROTATIONS = ("first_order", "exact")
 COLLISIONS = ("series_undamped", "damped")
@@ -43,6 +43,11 @@ class Preset:
             'vx2': a static voxel stays so until |F_xy| > mu_s N, a sliding one feels
             mu_d N and becomes static when the friction's work would reverse it; contact
             is a penetration >= 0.
+            'stick_slip': Coulomb friction that remembers static contact: a static voxel
+            (or one touching at rest) stays so while |F_t| <= mu_s N; a sliding one feels
+            mu_d N and sticks when that would reverse it within the step while
+            |F_t| <= mu_s N (neither Voxelyze's; SimConfig.friction picks it; it holds a
+            block on a slope as Coulomb does, physics/beam/step.py translate_ground).
         contact_envelope: the self-collision contact radius per unit actuated size, in L
             (0.75 VX1, 0.625 VX2).
         link_exclusion_depth: voxels joined by at most this many links never collide

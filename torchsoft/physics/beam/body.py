@@ -30,6 +30,7 @@ import torch.nn.functional as F
 from torchsoft.physics.config import SimConfig
 from torchsoft.physics.robots import Robots
 from torchsoft.physics.schedule import actuation_fields, evaluation_schedule
+from torchsoft.physics.world import placement
 from torchsoft.types import HARD, Tensor
 
 
@@ -245,6 +246,8 @@ def build_body(robots: Robots, cfg: SimConfig) -> BeamBody:
         kz = torch.arange(Z, device=dev).view(1, 1, Z, 1).expand_as(material)
         lowest = torch.where(present, kz, Z).flatten(0, 2).amin(0)
         rest_x[2] -= torch.where(exists, lowest, 0).to(dt_) * L
+    if cfg.floor and not cfg.world.flat:  # on the ground: lifted (on steps, moved) onto it
+        rest_x += placement(cfg.world, rest_x, cells_present, L)[:, None, None, None, :]
 
     actuation, sin_phase, cos_phase = (pad_high(f) for f in actuation_fields(robots, cfg))
     strain_share, tension = strain_weights(cells_E, link_E, pad_high(fixed))

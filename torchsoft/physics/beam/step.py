@@ -35,6 +35,7 @@ from typing import Any
 
 import torch
 
+from torchsoft.physics import world as wd
 from torchsoft.physics.beam import quaternion as qt
 from torchsoft.physics.beam import volume
 from torchsoft.physics.beam.body import BeamBody, own
@@ -231,7 +232,101 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         v = torch.stack([vx, vy, vz])
         return v, state.x + step_dt * v, static
 
-    # the translational update: the preset's floor friction, or none without a floor
-    move = (free_flight if not floor
-            else {"vx1": translate_vx1, "vx2": translate}[preset.floor_friction])
+    world, rule = cfg.world, preset.floor_friction
+
+    def translate_ground(body: BeamBody, state: BeamState, force: Tensor, size: Tensor,
+                         dt: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Contact and friction along the ground's normal (physics/world.py), then the
+        translational update: the preset's friction rule ('vx1', 'vx2' or 'stick_slip')
+        in the ground's tangent plane. The normal force N = k depth, with damping on the
+        normal velocity; the friction acts on the tangential force F_t and velocity v_t.
+
+        'stick_slip' (Coulomb with a memory of static contact): a voxel in static contact
+        stays so while |F_t| <= mu_s N, and so does one that touches at rest; otherwise it
+        slides, feeling mu_d N against v_t (against F_t when v_t = 0), and it sticks when
+        that friction would reverse v_t within the step while |F_t| <= mu_s N. Its N is
+        the larger of the spring's k depth and the load pressing the voxel in.
+        """
+        depth, nx, ny, nz = wd.ground(world, state.x, (0.5 * L) * size, L)
+        touching = (depth > 0 if rule == "vx1" else depth >= 0) & body.present
+        normal = body.floor_k * depth
+        vx, vy, vz = state.v.unbind(0)
+        vn = (vx * nx + vy * ny) + vz * nz
+        push = torch.where(touching, normal - body.floor_c * vn, 0.0)
+        fx, fy, fz = force.unbind(0)
+        load = -((fx * nx + fy * ny) + fz * nz)  # what presses the voxel into the ground
+        fx, fy, fz = fx + push * nx, fy + push * ny, fz + push * nz
+        fn = (fx * nx + fy * ny) + fz * nz
+        tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz  # F_t
+        ux, uy, uz = vx - vn * nx, vy - vn * ny, vz - vn * nz  # v_t
+        ft2 = (tx * tx + ty * ty) + tz * tz
+        vt2 = (ux * ux + uy * uy) + uz * uz
+        speed = qt.sqrt(vt2)
+        lim = mu_s * normal
+        step_dt = dt * body.movable
+        ax = step_dt / m
+        if rule == "vx1":  # translate_vx1 in the tangent plane
+            at_rest = vt2 == 0
+            held = touching & at_rest & (ft2 < lim * lim)
+            drag = mu_d * normal
+            stops = touching & ~at_rest & ~(drag * dt < m * speed)
+            sliding = touching & ~at_rest & ~stops
+            kinetic = torch.where(sliding, drag / speed.clamp_min(qt.TINY), 0.0)
+            static = held | stops
+            keep = (~static).to(fx.dtype)
+            tx, ty, tz = (tx - kinetic * ux) * keep, (ty - kinetic * uy) * keep, (
+                tz - kinetic * uz) * keep
+            ux, uy, uz = ux * keep, uy * keep, uz * keep
+        elif rule == "vx2":  # translate in the tangent plane
+            breaks = ft2 > lim * lim
+            was_static = state.static & touching
+            sliding = touching & ~was_static
+            kinetic = torch.where(sliding & (speed > 0),
+                                  mu_d * normal / speed.clamp_min(qt.TINY), 0.0)
+            rx, ry, rz = -kinetic * ux, -kinetic * uy, -kinetic * uz
+            tx, ty, tz = tx + rx, ty + ry, tz + rz
+            wx, wy, wz = ux + ax * tx, uy + ax * ty, uz + ax * tz  # v_t after the step
+            work = ((rx * wx + ry * wy) + rz * wz) * step_dt
+            stops = 0.5 * m * ((wx * wx + wy * wy) + wz * wz) + work <= 0
+            static = touching & ((was_static & ~breaks) | stops)
+            keep = (~static).to(fx.dtype)
+            vn = vn + ax * fn
+            v = torch.stack([vn * nx + wx * keep, vn * ny + wy * keep, vn * nz + wz * keep])
+            return v, state.x + step_dt * v, static
+        else:  # 'stick_slip'
+            # The friction's normal force: the contact spring's, or the load pressing the
+            # voxel in when larger, as a rigid contact bears it from its first step (the
+            # spring takes a few steps to build up, and a block on a slope slid meanwhile).
+            bearing = torch.maximum(normal, load)
+            lim = mu_s * bearing
+            fits = ft2 <= lim * lim
+            stuck = touching & fits & ((state.static & touching) | (vt2 == 0))
+            sliding = touching & ~stuck
+            pull = qt.sqrt(ft2)
+            along = torch.where(speed > 0, speed, pull).clamp_min(qt.TINY)
+            kinetic = torch.where(sliding & ((speed > 0) | (pull > 0)), mu_d * bearing / along,
+                                  0.0)
+            moving = speed > 0
+            rx = -kinetic * torch.where(moving, ux, tx)
+            ry = -kinetic * torch.where(moving, uy, ty)
+            rz = -kinetic * torch.where(moving, uz, tz)
+            wx, wy, wz = ux + ax * (tx + rx), uy + ax * (ty + ry), uz + ax * (tz + rz)
+            reverses = sliding & moving & (((wx * ux + wy * uy) + wz * uz) <= 0)
+            static = stuck | (reverses & fits)
+            keep = (~static).to(fx.dtype)
+            vn = vn + ax * fn
+            v = torch.stack([vn * nx + wx * keep, vn * ny + wy * keep, vn * nz + wz * keep])
+            return v, state.x + step_dt * v, static
+        vn = vn + ax * fn
+        v = torch.stack([vn * nx + ux + ax * tx, vn * ny + uy + ax * ty, vn * nz + uz + ax * tz])
+        return v, state.x + step_dt * v, static
+
+    # the translational update: the preset's floor friction on the flat floor (its own
+    # code, bit for bit the paper's), along the ground's normal otherwise, or no floor
+    if not floor:
+        move = free_flight
+    elif world.flat and rule in ("vx1", "vx2"):
+        move = {"vx1": translate_vx1, "vx2": translate}[rule]
+    else:
+        move = translate_ground
     return step
