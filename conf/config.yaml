@@ -7,6 +7,7 @@ defaults:
   - protection: morph      # none | morph | control
   - controller: phase      # phase | neural (closed-loop networks, docs/neural.md)
   - physics: vx1           # vx1 (the paper's simulator) | vx2 (the Voxelyze library)
+  - task: flat             # flat (the paper's) | climb_steps | rough_walk | jump | slope
 
 threshold: 0.0             # fraction of R^3 cells a body mutation must change to reset age
 treatments: []             # several in one batch, replacing protection: [none,morph,control]

@@ -31,6 +31,7 @@ from torchsoft.physics.config import recorded_settings
 from torchsoft.telemetry import hold_web_viewer, open_streams
 from torchsoft.telemetry.layout import MATERIALS, box_eye, gait_eye
 from torchsoft.telemetry.voxels import (
+    GROUND_AHEAD,
     LaneColumns,
     morphology_boxes,
     read_gait,
@@ -114,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     material = robot.material[0].cpu().numpy().astype(np.uint8)
     gait = read_gait(res, 0, robot, sim)
     label = f"fitness {fitness:.2f}"
-    lanes = LaneColumns(sim.voxel_size)
+    lanes = LaneColumns(sim.voxel_size, 0 if sim.world.flat else GROUND_AHEAD)
     lane = lanes.place(gait, label)
     grid = max(material.shape)
     floor = rrb.LineGrid3D(visible=True, spacing=sim.voxel_size)
@@ -134,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     stream.log("morphology", rr.Boxes3D(centers=centers, half_sizes=half_sizes, colors=colors,
                                         fill_mode="solid"), static=True)
     stream.log("info", rr.TextDocument(json.dumps(meta, indent=2)), static=True)
-    send_gait(stream, "gait", gait, lane, sim.voxel_size, label=label)
+    send_gait(stream, "gait", gait, lane, sim.voxel_size, label=label, world=sim.world)
     stream.flush()
     stream.disconnect()
 

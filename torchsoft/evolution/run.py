@@ -229,6 +229,9 @@ def run_evolution(
             ckpt["history_parts"] = 1
             save_checkpoint(run_dir, ckpt)
             history.reopen()
+    if s.task != "flat" or not sim.world.flat or sim.fitness != "xy":
+        log.info("task %s: %s, fitness %s, friction %s", s.task, sim.world.describe(),
+                 sim.fitness, sim.preset.floor_friction)
     recordings = _recordings(s, run_dir, seeds, names, sim) if s.log.rerun else None
     stats = {"evaluations": 0, "physics": 0.0}
     dead = DeadGenerations(names, s.population)

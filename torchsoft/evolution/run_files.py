@@ -56,6 +56,7 @@ class RunFiles:
             "resolution": s.resolution,
             "seeds": list(self.seeds), "seed": s.seed, "trials": s.trials,
             "generations": s.generations, "population": s.population, "device": s.device,
+            "task": s.task, "world": self.sim.world.describe(), "fitness": self.sim.fitness,
             "model": self.sim.model, "physics_code": self.code, "sim": identity["sim"],
             "genome": identity["genome"],
         })

@@ -83,6 +83,8 @@ class EvolveSettings:
         checkpoint_every: generations between checkpoints.
         device: 'cpu', 'cuda' or 'cuda:N', where the physics runs (genomes, ages and
             selection always run on the CPU).
+        task: the task's name (conf/task/: a world and a fitness, set in ``sim``), a label
+            recorded in run.json.
         sim: ``torchsoft.SimConfig`` fields (the evaluation).
         genome: ``torchsoft.genome.GenomeConfig`` fields.
         log: outputs besides the history.
@@ -100,6 +102,7 @@ class EvolveSettings:
     population: int = 25
     checkpoint_every: int = 10
     device: str = "cpu"
+    task: str = "flat"
     sim: dict[str, Any] = dataclasses.field(default_factory=dict)
     genome: dict[str, Any] = dataclasses.field(default_factory=dict)
     log: LogSettings = dataclasses.field(default_factory=LogSettings)
@@ -204,6 +207,8 @@ def validate(s: EvolveSettings) -> EvolveSettings:
     if s.log.progress not in ("auto", "bar", "lines", "off"):
         raise ValueError(f"log.progress: must be one of auto, bar, lines, off, "
                          f"got {s.log.progress!r}")
+    if not isinstance(s.task, str) or not s.task:
+        raise ValueError(f"task: must be a task's name (conf/task/), got {s.task!r}")
     resolve_device(s.device)
     return dataclasses.replace(s, resolution=resolution, threshold=float(t),
                                treatments=treatments)
@@ -213,9 +218,14 @@ def _every_field_of(cls: type, name: str, **defaults: Any) -> type:
     """A schema with every field of ``cls`` and its default (``defaults`` override some), so
     that ``--help`` and ``--cfg job`` show the values a run uses. Values are left untyped
     here: ``cls`` checks them, with errors that name the field."""
+    def field(f: dataclasses.Field) -> dataclasses.Field:
+        value = defaults.get(f.name, f.default)
+        if dataclasses.is_dataclass(value):  # a frozen one (World) as a plain, editable dict
+            return dataclasses.field(default_factory=lambda: dataclasses.asdict(value))
+        return dataclasses.field(default=value)
+
     schema = dataclasses.make_dataclass(
-        name, [(f.name, Any, dataclasses.field(default=defaults.get(f.name, f.default)))
-               for f in dataclasses.fields(cls)])
+        name, [(f.name, Any, field(f)) for f in dataclasses.fields(cls)])
     schema.__module__ = __name__  # importable by name, so that configs pickle (joblib)
     schema.__doc__ = f"Every ``{cls.__name__}`` field, for ``conf/``, with its default."
     return schema

@@ -8,6 +8,7 @@ import math
 
 import torch
 
+from torchsoft.physics.fitness import resolve as resolve_fitness
 from torchsoft.physics.preset import FLOOR_FRICTIONS, PRESETS, Preset
 from torchsoft.physics.robots import resolve_device
 from torchsoft.physics.world import World
@@ -30,7 +31,7 @@ MODEL_BACKENDS = {"beam": ("auto", "eager", "native"), "lattice": BACKENDS}
 # What a record of SimConfig fields (a robot file's "sim", a run's checkpoint) made before a
 # field existed ran with: its value then, not today's default.
 UNRECORDED = {"model": "lattice", "volumetric": False, "voxelyze": "vx2",
-              "world": dataclasses.asdict(World()), "friction": "preset"}
+              "world": dataclasses.asdict(World()), "friction": "preset", "sample_every": 10}
 # SimConfig.friction: the preset's floor friction, or one named (preset.FLOOR_FRICTIONS)
 FRICTIONS = ("preset", *FLOOR_FRICTIONS)
 
@@ -104,7 +105,13 @@ class SimConfig:
         settle_time: seconds without actuation before fitness is measured.
         cycles: actuation cycles after the settle, at each robot's own frequency.
         amplitude: muscle linear size change, s(t) = 1 + amplitude*sin(...).
-        fitness: 'xy' (planar centre-of-mass distance) or 'x' (signed +x distance).
+        fitness: what the evaluation measures (physics/fitness.py): 'xy' (the planar
+            distance of the centre of mass, the paper's), 'x' (its signed +x distance),
+            'lift' (its highest rise: jumping), 'climb' (the height it gains), all in
+            voxel lengths from the settle's end; or 'module:function', a Python function
+            of a fitness.Trajectory returning [B].
+        sample_every: steps between the trajectory's samples, for fitness functions
+            that read them ('lift', custom ones).
         max_strain: an edge strained beyond this marks the robot diverged.
         check_every: steps between divergence checks (a robot is checked at its last
             step too).
@@ -142,6 +149,7 @@ class SimConfig:
     cycles: float = 20.0
     amplitude: float = 0.14
     fitness: str = "xy"
+    sample_every: int = 10
     max_strain: float = 2.0
     check_every: int = 256
     device: str = "cpu"
@@ -181,8 +189,7 @@ class SimConfig:
         if self.model == "lattice" and (not self.world.flat or self.friction != "preset"):
             raise ValueError("world, friction: the lattice model has only the flat floor and "
                              "its own friction; use model='beam' for other worlds and rules")
-        if self.fitness not in ("xy", "x"):
-            raise ValueError(f"fitness: must be 'xy' or 'x', got {self.fitness!r}")
+        resolve_fitness(self.fitness)  # a name, or an importable function
         if isinstance(self.dtype, torch.dtype):  # torch.float64 -> 'float64': records stay JSON
             object.__setattr__(self, "dtype", str(self.dtype).removeprefix("torch."))
         if self.dtype not in _DTYPES:
@@ -217,7 +224,7 @@ class SimConfig:
                     f"1 + amplitude would reach past the 2.5-voxel watch radius of the "
                     f"collision lists), got {self.amplitude!r}; lower it or set "
                     "self_collision=False")
-        for name in ("check_every", "chunk_size"):
+        for name in ("check_every", "chunk_size", "sample_every"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name}: must be an int >= 1, got {value!r}")

@@ -16,8 +16,11 @@ import warnings
 import torch
 
 from torchsoft.physics.config import SimConfig
+from torchsoft.physics.fitness import Fitness, Trajectory, needs_samples
+from torchsoft.physics.fitness import resolve as resolve_fitness
 from torchsoft.physics.model import Model, build_model, evaluation_steps, resolve_backend
 from torchsoft.physics.robots import Robots
+from torchsoft.physics.world import ground
 from torchsoft.types import Tensor
 
 
@@ -79,7 +82,7 @@ class SimResult:
 
 
 def simulate(robots: Robots, cfg: SimConfig | None = None, *,
-             record_every: int | None = None) -> SimResult:
+             record_every: int | None = None, fitness: Fitness | None = None) -> SimResult:
     """Simulate every robot for its settle plus ``cfg.cycles`` actuation cycles.
 
     Args:
@@ -87,8 +90,16 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
         cfg: world and evaluation settings; defaults to the paper's.
         record_every: record voxel positions (and orientations or corner nodes) every
             this many steps into ``trace``.
+        fitness: a function of a :class:`torchsoft.physics.fitness.Trajectory` returning
+            [B] fitness, instead of ``cfg.fitness`` (physics/fitness.py).
     """
     cfg = cfg or SimConfig()
+    if fitness is not None and not callable(fitness):
+        raise ValueError(f"fitness: must be a function of a Trajectory, got {fitness!r}")
+    if robots.synapses is not None and (not cfg.world.flat or cfg.friction != "preset"):
+        raise ValueError("world, friction: the closed-loop (neural) controller's touch "
+                         "sensors and floor grip assume the flat floor and its preset's "
+                         "friction; use world='flat' and friction='preset' with it")
     if not isinstance(robots, Robots):
         raise ValueError(f"robots: expected ts.Robots, got {type(robots).__name__}")
     if record_every is not None and not (isinstance(record_every, int) and record_every >= 1):
@@ -107,7 +118,8 @@ def simulate(robots: Robots, cfg: SimConfig | None = None, *,
     if record_every is not None:  # every chunk's trace needs the longest robot's frames
         models = list(models)
         frames = max(int(m.end_steps.max()) for m, _ in models) // record_every + 1
-    parts = [_run_sorted(m, inverse, cfg, record_every, frames) for m, inverse in models]
+    score = fitness or resolve_fitness(cfg.fitness)
+    parts = [_run_sorted(m, inverse, cfg, record_every, frames, score) for m, inverse in models]
     out = {k: torch.cat([p[k] for p in parts], -1) for k in parts[0]}
     trace = None
     if record_every is not None:
@@ -150,16 +162,17 @@ def _sorted_model(robots: Robots, cfg: SimConfig) -> tuple[Model, Tensor]:
 
 
 def _run_sorted(model: Model, inverse: Tensor, cfg: SimConfig, record_every: int | None,
-                frames: int | None) -> dict[str, Tensor]:
+                frames: int | None, score: Fitness) -> dict[str, Tensor]:
     """Run a sorted chunk (:func:`_sorted_model`); results come back in the input order."""
-    out = _run(model, cfg, record_every, frames)
+    out = _run(model, cfg, record_every, frames, score)
     return {k: v[..., inverse] for k, v in out.items()}
 
 
 def _run(model: Model, cfg: SimConfig, record_every: int | None,
-         frames: int | None) -> dict[str, Tensor]:
-    """Run one chunk to the end of its longest evaluation (or of the trace)."""
-    state = model.rest_state()
+         frames: int | None, score: Fitness, state=None) -> dict[str, Tensor]:
+    """Run one chunk to the end of its longest evaluation (or of the trace), from its
+    rest state (or ``state``), and score it with ``score``."""
+    state = model.rest_state() if state is None else state
     B = model.batch_size
     diverged = torch.zeros(B, dtype=torch.bool, device=model.dt.device)
     com_settle = model.center_of_mass(state)
@@ -170,8 +183,12 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
     events = settle_marks | {last}  # (the divergence checks run inside model.run)
     if record_every is not None:
         events |= set(range(0, last + 1, record_every))
+    sampling = needs_samples(score)
+    if sampling:
+        events |= set(range(0, last + 1, cfg.sample_every))
     recorded: list[dict[str, Tensor]] = []
     times = []
+    samples: list[tuple[int, Tensor, Tensor]] = []
     k = 0
     for event in sorted(e for e in events if 0 <= e <= last):
         state, diverged = model.run(state, diverged, k, event - k)
@@ -184,14 +201,23 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
         if record_every is not None and k % record_every == 0 and len(recorded) < frames:
             recorded.append(model.frame(state))
             times.append(torch.clamp(model.end_steps, max=k).double() * model.dt.double())
+        if sampling and k % cfg.sample_every == 0:
+            samples.append((k, model.center_of_mass(state), _touching(model, state, cfg)))
 
     com_end = model.center_of_mass(state)
     dtype = model.dt.dtype
     disp = ((com_end - com_settle) / cfg.voxel_size).to(dtype)  # [3, B]
-    fit = torch.sqrt(disp[0] * disp[0] + disp[1] * disp[1]) if cfg.fitness == "xy" else disp[0]
+    centers = model.voxel_centers(state)  # [3, X, Y, Z, B]
+    trajectory = _trajectory(model, cfg, samples, disp, com_settle, com_end, centers,
+                             diverged)
+    fit = score(trajectory)
+    if not (isinstance(fit, torch.Tensor) and fit.shape == (B,)):
+        raise ValueError(f"fitness: must return a [B] = [{B}] tensor, got "
+                         f"{getattr(fit, 'shape', type(fit).__name__)}")
+    fit = fit.to(dtype)
     fit = torch.where(diverged, -torch.inf, torch.where(model.exists, fit, 0.0))
     disp = torch.where(diverged, torch.nan, disp)
-    centers = torch.where(diverged, torch.nan, model.voxel_centers(state))
+    centers = torch.where(diverged, torch.nan, centers)
     out = {"fitness": fit, "displacement": disp, "centers": centers, "diverged": diverged,
            "dt": model.dt, "steps": model.end_steps}
     if record_every is not None:
@@ -199,3 +225,41 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
             out[key] = torch.stack([f[key] for f in recorded])  # [F, C, *grid, B]
         out["time"] = torch.stack(times).to(dtype)  # [F, B]
     return out
+
+
+def _touching(model: Model, state, cfg: SimConfig) -> Tensor:
+    """[B] voxels within their rest contact radius of the ground."""
+    x = model.voxel_centers(state)  # [3, X, Y, Z, B], NaN where empty
+    depth = ground(cfg.world, x, torch.full_like(x[0], 0.5 * cfg.voxel_size),
+                   cfg.voxel_size)[0]
+    return (depth >= 0).flatten(0, 2).sum(0)  # NaN compares False
+
+
+def _trajectory(model: Model, cfg: SimConfig, samples: list, disp: Tensor,
+                com_settle: Tensor, com_end: Tensor, centers: Tensor,
+                diverged: Tensor) -> Trajectory:
+    """The chunk's Trajectory (fitness.py), robots first."""
+    B, dev = model.batch_size, model.dt.device
+    if samples:
+        steps = torch.tensor([s[0] for s in samples], device=dev)  # [S]
+        at = torch.minimum(steps[None], model.end_steps[:, None])  # [B, S]
+        time = at.double() * model.dt.double()[:, None]
+        com = torch.stack([s[1] for s in samples], 1).permute(2, 1, 0)  # [B, S, 3]
+        touching = torch.stack([s[2] for s in samples], 1)  # [B, S]
+        measured = (steps[None] >= model.settle_steps[:, None]) & (
+            steps[None] <= model.end_steps[:, None])
+    else:
+        time = torch.zeros((B, 0), dtype=torch.float64, device=dev)
+        com = torch.zeros((B, 0, 3), dtype=torch.float64, device=dev)
+        touching = torch.zeros((B, 0), dtype=torch.long, device=dev)
+        measured = torch.zeros((B, 0), dtype=torch.bool, device=dev)
+    return Trajectory(displacement=disp.T, com_settle=com_settle.T, com_end=com_end.T,
+                      time=time, com=com, touching=touching, measured=measured,
+                      voxel_centers=centers.permute(4, 1, 2, 3, 0),
+                      present=_present(centers),
+                      voxel_size=cfg.voxel_size, diverged=diverged)
+
+
+def _present(centers: Tensor) -> Tensor:
+    """[B, X, Y, Z] the voxels of [3, X, Y, Z, B] centres (NaN where empty)."""
+    return ~torch.isnan(centers[0]).permute(3, 0, 1, 2)

@@ -70,6 +70,7 @@ def save_vxa(path: str | os.PathLike, robots: Robots, cfg: SimConfig | None = No
     if cfg.dt is not None:
         raise ValueError("dt: a VXA file has no fixed time step (VoxCad uses DtFrac); "
                          "set dt=None and use dt_fraction")
+    _expressible(cfg)
     if not fitness_file or any(c in fitness_file for c in "<>&\n"):
         raise ValueError(f"fitness_file: must be a plain non-empty file name, got {fitness_file!r}")
     material = robots.material[i].detach().cpu().numpy().astype(np.int64)  # [X, Y, Z]
@@ -85,6 +86,20 @@ def save_vxa(path: str | os.PathLike, robots: Robots, cfg: SimConfig | None = No
     frequency = float(robots.frequency[i])
     text = _document(cfg, material, phase, fixed, frequency, gz, fitness_file, synapses)
     return write_atomically(Path(path), lambda f: f.write(text.encode("iso-8859-1")))
+
+
+def _expressible(cfg: SimConfig) -> None:
+    """Refuse settings a VX1 file cannot say (rather than write a file of another task)."""
+    if not cfg.world.flat:
+        raise ValueError(f"world: a VXA file has only VoxCad's flat floor; this robot was "
+                         f"evaluated on {cfg.world.describe()}, which VX1 cannot express "
+                         "(export it with world='flat' to compare on the floor)")
+    if cfg.friction not in ("preset", "vx1"):
+        raise ValueError(f"friction: VoxCad has VX1's floor friction only, not "
+                         f"{cfg.friction!r}")
+    if cfg.fitness != "xy":
+        raise ValueError(f"fitness: VoxCad's fitness file holds the planar distance ('xy'), "
+                         f"not {cfg.fitness!r}")
 
 
 def _robot_index(robots: Robots, index: int | None) -> int:

@@ -74,7 +74,8 @@ class World:
             raise ValueError(f"world.kind: must be one of {list(WORLDS)}, got {self.kind!r}")
         for name in ("angle", "rise", "run", "start", "height", "wavelength"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not number or not math.isfinite(value):
                 raise ValueError(f"world.{name}: must be a finite number, got {value!r}")
             object.__setattr__(self, name, float(value))
         if not -MAX_ANGLE < self.angle < MAX_ANGLE:

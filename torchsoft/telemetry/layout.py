@@ -13,9 +13,9 @@ The waterfall and the treatments' plots span the run's generations with a margin
 side, and the fitness curves run from a margin before generation 0 to a margin past the
 time cursor, so that the first and the newest generation stand clear of the borders; the
 fitness curves have a legend of series names. The gait camera frames the lanes, in
-columns of three (:class:`torchsoft.telemetry.voxels.LaneColumns`). Rerun's time-series plots have no axis titles, so
-each view's name says what its axes are, short enough for a 1280-pixel-wide window
-(:data:`TITLE_CHARS`). The waterfall and the Pareto front are 2D charts with their own
+columns of three (:class:`torchsoft.telemetry.voxels.LaneColumns`). Rerun's time-series
+plots have no axis titles, so each view's name says what its axes are, short enough
+for a 1280-pixel-wide window (:data:`TITLE_CHARS`). The waterfall and the Pareto front are 2D charts with their own
 axes (:mod:`torchsoft.telemetry.chart`), each view framed to its chart's box, and their
 points name the individual they are on hover. 3D views draw a floor grid of one voxel
 per line.
@@ -223,7 +223,7 @@ def gait_distance(extent: tuple[float, float, float], grid: int, voxel_size: flo
     x_lo, x_hi, y_hi = extent
     # measured on 1280x800 and 1920x1080 screenshots: the lanes fill about 80% of the
     # panel's width, or 70% of its height
-    return max(0.5 * (x_hi - x_lo), 0.75 * y_hi, 3 * grid * voxel_size)
+    return max(0.5 * (x_hi - x_lo), 1.4 * y_hi, 3 * grid * voxel_size)
 
 
 def lane_label_char(grid: int, lanes: int, length: float, voxel_size: float) -> float:

@@ -61,6 +61,7 @@ from torchsoft.telemetry.layout import blueprint, lane_label_char, treatments_bl
 from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
 from torchsoft.telemetry.voxels import (
+    GROUND_AHEAD,
     LABEL_CHAR,
     LaneColumns,
     gait_label,
@@ -181,7 +182,8 @@ class TrialRecordings:
         self.best_ids = np.full(len(self.seeds), -1, dtype=np.int64)
         self.events: list[dict] = []
         # Where each trial's next gait lane goes (columns of lanes, from the origin).
-        self._columns = [LaneColumns(self.sim.voxel_size) for _ in self.seeds]
+        reach = 0 if self.sim.world.flat else GROUND_AHEAD  # the ground drawn ahead
+        self._columns = [LaneColumns(self.sim.voxel_size, reach) for _ in self.seeds]
         self._char = (lane_label_char(grid, self._lanes, self._lane_length, self.sim.voxel_size)
                       if grid is not None and self._lanes else LABEL_CHAR)
 
@@ -318,7 +320,7 @@ class TrialRecordings:
             label = gait_label(g, float(res.fitness[t]))
             lane = self._columns[t].place(gait, label, self._char)
             send_gait(stream, f"gait/gen-{g:06d}", gait, lane, voxel, generation=g,
-                      label=label, label_rgb=rgb, char=self._char)
+                      label=label, label_rgb=rgb, char=self._char, world=self.sim.world)
             # How far it has come, on sim_time only (the generation timeline has the curves).
             travel = (lane.place(gait.com)[:, 0] - lane.origin[0]) / voxel  # [F]
             stream.log(f"fitness/gait-{g:06d}", rr.SeriesLines(

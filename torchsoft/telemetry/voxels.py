@@ -35,10 +35,12 @@ import math
 
 import numpy as np
 import rerun as rr
+import torch
 
 import torchsoft as ts
 from torchsoft.palette import material_colors, muscle_shade
 from torchsoft.physics.model import evaluation_steps
+from torchsoft.physics.world import World, height
 from torchsoft.telemetry.neural import output_shades
 from torchsoft.types import MUSCLE
 
@@ -229,8 +231,9 @@ class LaneColumns:
     drawn so far (the previous column's lanes and the new lane's label), so that no lane
     or label meets another."""
 
-    def __init__(self, voxel_size: float) -> None:
+    def __init__(self, voxel_size: float, reach: float = 0.0) -> None:
         self.voxel = voxel_size
+        self.reach = reach  # voxels drawn from each lane's start at least (its ground)
         self.count = 0
         self.below = -LANE_GAP * voxel_size  # the lane edge the next lane rests on (y)
         self.start_x: float | None = None  # the current column's lane start (x); None: 0
@@ -248,16 +251,48 @@ class LaneColumns:
         self.count += 1
         self.below = lane.top
         x0 = lane.origin[0] + lane.x_lo
-        self.right = max(self.right, lane.origin[0] + lane.x_hi)
+        self.right = max(self.right, lane.origin[0] + lane.x_hi, x0 + (self.reach - 1) * v)
         self.extent = [min(self.extent[0], x0 - room), self.right,
                        max(self.extent[2], lane.top)]
         return lane
 
 
+GROUND_RGB = (150, 128, 100)
+GROUND_AHEAD = 14  # voxels of ground drawn from a lane's start at least
+
+
+def ground_mesh(world: World, lane: Lane, voxel_size: float,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ground under a lane as a height-field mesh in lane coordinates: vertices
+    [N, 3], triangles [M, 3] and normals [N, 3], sampled every quarter voxel over the
+    lane's floor outline (with a voxel's margin) and GROUND_AHEAD voxels past its
+    start, so that a robot that hardly moved still shows what lay ahead of it, and
+    risers read as walls."""
+    L = voxel_size
+    x0 = lane.origin[0] + lane.x_lo - L
+    x1 = max(lane.origin[0] + lane.x_hi + L, x0 + GROUND_AHEAD * L)
+    y0, y1 = lane.origin[1] + lane.lo - L, lane.origin[1] + lane.hi + L
+    nx, ny = int(np.ceil((x1 - x0) / (0.25 * L))) + 1, int(np.ceil((y1 - y0) / (0.25 * L))) + 1
+    gx, gy = np.meshgrid(np.linspace(x0, x1, nx), np.linspace(y0, y1, ny), indexing="ij")
+    c, s = math.cos(lane.angle), math.sin(lane.angle)  # lane -> world: the turn undone
+    dx, dy = gx - lane.origin[0], gy - lane.origin[1]
+    wx, wy = c * dx + s * dy + lane.start[0], -s * dx + c * dy + lane.start[1]
+    z = height(world, torch.from_numpy(wx), torch.from_numpy(wy), L).numpy()
+    vertices = np.stack([gx, gy, z], axis=-1).reshape(-1, 3)
+    i = np.arange(nx * ny).reshape(nx, ny)
+    a, b, d, e = i[:-1, :-1], i[1:, :-1], i[:-1, 1:], i[1:, 1:]
+    triangles = np.concatenate([np.stack([a, b, e], -1).reshape(-1, 3),
+                                np.stack([a, e, d], -1).reshape(-1, 3)])
+    zx, zy = np.gradient(z, gx[:, 0], gy[0], edge_order=1)
+    normals = np.stack([-zx, -zy, np.ones_like(z)], axis=-1).reshape(-1, 3)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return vertices, triangles, normals
+
+
 def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
               voxel_size: float, *, generation: int | None = None, label: str = "",
               label_rgb: tuple[int, int, int] | None = None,
-              char: float = LABEL_CHAR) -> None:
+              char: float = LABEL_CHAR, world: World | None = None) -> None:
     """Log a gait under ``entity``/body, /com, /lane and /label.
 
     Args:
@@ -269,6 +304,8 @@ def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
         generation: also index every row by this generation (see the module docstring).
         label: the lane's caption, and label_rgb its colour (None: the viewer's).
         char: voxels per character of the caption at the camera's framing (label_char).
+        world: the ground the gait walked on; other than flat, it is drawn under the lane
+            (``entity``/ground) and the trail follows it.
     """
     f, v = gait.centers.shape[:2]
     times = [rr.TimeColumn("sim_time", duration=gait.time)]
@@ -288,6 +325,15 @@ def send_gait(stream: rr.RecordingStream, entity: str, gait: Gait, lane: Lane,
                         columns=rr.Boxes3D.columns(**body).partition([v] * f))
     com = lane.place(gait.com)  # [F, 3]
     com[:, 2] = 0.15 * voxel_size  # just above the floor
+    if world is not None and not world.flat:
+        vertices, triangles, normals = ground_mesh(world, lane, voxel_size)
+        for part, n in (({"vertex_positions": vertices, "vertex_normals": normals},
+                         len(vertices)), ({"triangle_indices": triangles}, len(triangles)),
+                        ({"albedo_factor": [GROUND_RGB]}, 1)):  # one row each, lengths apart
+            stream.send_columns(f"{entity}/ground", indexes=first,
+                                columns=rr.Mesh3D.columns(**part).partition([n]))
+        com[:, 2] += height(world, torch.from_numpy(gait.com[:, 0]),
+                            torch.from_numpy(gait.com[:, 1]), voxel_size).numpy()
     stream.send_columns(f"{entity}/com", indexes=first, columns=rr.LineStrips3D.columns(
         colors=[TRAIL_RGB], radii=[0.12 * voxel_size]))
     stream.send_columns(f"{entity}/com", indexes=times,
