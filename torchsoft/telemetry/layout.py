@@ -15,10 +15,10 @@ time cursor, so that the first and the newest generation stand clear of the bord
 fitness curves have a legend of series names. The gait camera frames the lanes, in
 columns of three (:class:`torchsoft.telemetry.voxels.LaneColumns`). Rerun's time-series
 plots have no axis titles, so each view's name says what its axes are, short enough
-for a 1280-pixel-wide window (:data:`TITLE_CHARS`). The waterfall and the Pareto front are 2D charts with their own
-axes (:mod:`torchsoft.telemetry.chart`), each view framed to its chart's box, and their
-points name the individual they are on hover. 3D views draw a floor grid of one voxel
-per line.
+for a 1280-pixel-wide window (:data:`TITLE_CHARS`). The waterfall and the Pareto
+front are 2D charts with their own axes (:mod:`torchsoft.telemetry.chart`), each view
+framed to its chart's box, and their points name the individual they are on hover. 3D
+views draw a floor grid of one voxel per line.
 
 A run of several treatments also writes ``treatments.rrd`` (:func:`treatments_blueprint`):
 every trial's best fitness, one view per treatment side by side, and each treatment's
