@@ -12,7 +12,9 @@ User errors (a bad or misspelt key, an unreadable checkpoint) exit with status 2
 line; a launch rejected so leaves no run directory behind, and a refused relaunch leaves
 its run's directory (``.hydra/`` included) as it was. A run in which no new
 robot can be scored for several generations stops with status 1; Ctrl-C stops with
-status 130 and one line saying how to resume.
+status 130 and one line saying how to resume; SIGTERM, SIGUSR1 or SIGUSR2 (scancel, a
+SLURM time limit) checkpoint the last whole generation and stop with 128 + the signal and
+one line (under submitit, SIGUSR2 then requeues the job).
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ import dataclasses
 import difflib
 import logging
 import math
-import os
 import shutil
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -49,7 +51,8 @@ from torchsoft.evolution.settings import (
     from_config,
     treatments_of,
 )
-from torchsoft.evolution.stops import Interrupted, RunFailed
+from torchsoft.evolution.stops import Interrupted, RunFailed, Stopped
+from torchsoft.threads import allowed_cpus
 
 CONF = str(Path(__file__).resolve().parent.parent / "conf")
 ConfigStore.instance().store(name="evolve_schema", node=EvolveSchema)
@@ -217,7 +220,22 @@ def where_best(settings: EvolveSettings, best: tuple[float, ...], seeds: tuple[i
 
 
 def interrupted(err: KeyboardInterrupt, run_dir: Path, checkpoint_every: int) -> str:
-    """One line for Ctrl-C: where the run was, its last checkpoint, how to resume."""
+    """One line for Ctrl-C or a stop signal: where the run was, its last checkpoint, how to
+    resume."""
+    hc = HydraConfig.get()
+    if hc.mode == RunMode.MULTIRUN:  # the sweep directory is the command's (conf/config.yaml)
+        relaunch = "relaunch the same command"
+    else:
+        relaunch = "relaunch the same command" + (
+            "" if "hydra.run.dir=" in " ".join(hc.overrides.hydra)
+            else f" with hydra.run.dir={run_dir}")
+    if isinstance(err, Stopped):
+        name = signal.Signals(err.signal).name
+        if err.checkpoint < 0:
+            return f"stopped by {name} while starting, before generation 0; {relaunch} " \
+                   "to start again"
+        return (f"stopped by {name} after generation {err.generation}; checkpoint written "
+                f"at generation {err.checkpoint}; {relaunch} to resume from it")
     if isinstance(err, Interrupted):
         where, last = f"after generation {err.generation}", err.checkpoint
     else:  # before the generation loop began
@@ -226,13 +244,6 @@ def interrupted(err: KeyboardInterrupt, run_dir: Path, checkpoint_every: int) ->
         except ValueError:
             ckpt = None
         where, last = "while starting", -1 if ckpt is None else int(ckpt["generation"])
-    hc = HydraConfig.get()
-    if hc.mode == RunMode.MULTIRUN:
-        given, again = "hydra.sweep.dir=" in " ".join(hc.overrides.hydra), \
-            f"hydra.sweep.dir={hc.sweep.dir}"
-    else:
-        given, again = "hydra.run.dir=" in " ".join(hc.overrides.hydra), f"hydra.run.dir={run_dir}"
-    relaunch = "relaunch the same command" + ("" if given else f" with {again}")
     if last < 0:
         return (f"interrupted {where}, before the first checkpoint (generation "
                 f"{checkpoint_every}); {relaunch} to start again")
@@ -241,7 +252,8 @@ def interrupted(err: KeyboardInterrupt, run_dir: Path, checkpoint_every: int) ->
 
 
 def _threads(cfg: DictConfig) -> int:
-    """Torch threads for this job: 1 per joblib job, else the CPUs this process may use."""
+    """Torch threads for this job: 1 per joblib job, else the CPUs it is given (a SLURM
+    job's SLURM_CPUS_PER_TASK, else its CPU affinity)."""
     if int(cfg.get("threads", 0) or 0) > 0:
         return int(cfg.threads)
     try:
@@ -249,7 +261,7 @@ def _threads(cfg: DictConfig) -> int:
             return 1
     except ValueError:
         pass
-    return len(os.sched_getaffinity(0))
+    return allowed_cpus()
 
 
 @hydra.main(version_base="1.3", config_path=CONF, config_name="config")
@@ -284,6 +296,12 @@ def main(cfg: DictConfig) -> float:
     except RunFailed as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(1)
+    except Stopped as err:
+        print(interrupted(err, run_dir, cfg.checkpoint_every), file=sys.stderr)
+        handler = signal.getsignal(err.signal)  # the one before the run's, now back
+        if err.signal != signal.SIGTERM and callable(handler):
+            handler(err.signal, None)  # submitit's requeue (SIGUSR2); it exits
+        sys.exit(128 + err.signal)
     except KeyboardInterrupt as err:
         print(interrupted(err, run_dir, cfg.checkpoint_every), file=sys.stderr)
         sys.exit(130)

@@ -1,9 +1,9 @@
 """A single-node SLURM on this (Debian) machine, for testing the cluster path.
 
-    python scripts/slurm_local.py up                 # install if needed, start munged, slurmctld, slurmd
-    python scripts/slurm_local.py up --accounting    # and slurmdbd over a local MariaDB (sacct works)
-    python scripts/slurm_local.py status             # the daemons, sinfo, and the SLURM_CONF to export
-    python scripts/slurm_local.py down               # stop what `up` started, by PID
+    python scripts/slurm_local.py up               # install if needed; munged, slurmctld, slurmd
+    python scripts/slurm_local.py up --accounting  # and slurmdbd over a local MariaDB (sacct)
+    python scripts/slurm_local.py status           # the daemons, sinfo, the SLURM_CONF to export
+    python scripts/slurm_local.py down             # stop what `up` started, by PID
 
 Everything it writes (slurm.conf, the munge key and socket, pid files, logs, spool and
 state) lives in one directory, ``--dir`` (default ``$TORCHSOFT_SLURM_DIR`` or

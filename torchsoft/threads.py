@@ -12,12 +12,23 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
 import torch
 
 F = TypeVar("F", bound=Callable)
+
+
+def allowed_cpus() -> int:
+    """The CPUs this process is given: ``SLURM_CPUS_PER_TASK`` inside a SLURM job that
+    asked for CPUs (without CPU binding, task/none, a job's affinity is the whole node, so
+    threads that followed it would crowd the other jobs there), else its CPU affinity."""
+    slurm = os.environ.get("SLURM_CPUS_PER_TASK", "")
+    if slurm.isdigit() and int(slurm) > 0:
+        return int(slurm)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 @contextlib.contextmanager

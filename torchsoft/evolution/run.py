@@ -39,6 +39,7 @@ import torchsoft as ts
 from torchsoft.evolution.checkpoint import load_checkpoint, save_checkpoint
 from torchsoft.evolution.population import Population
 from torchsoft.evolution.run_files import RunFiles, best_ids, champions, trial_names
+from torchsoft.evolution.run_lock import RunLock, check_free
 from torchsoft.evolution.run_state import RunState, curve_point
 from torchsoft.evolution.settings import EvolveSettings, validate
 from torchsoft.evolution.step import (
@@ -48,7 +49,13 @@ from torchsoft.evolution.step import (
     generation_step,
     simulate_evaluator,
 )
-from torchsoft.evolution.stops import DeadGenerations, Interrupted
+from torchsoft.evolution.stops import (
+    DeadGenerations,
+    GenerationAbandoned,
+    Interrupted,
+    Stopped,
+    StopSignals,
+)
 from torchsoft.genome import GenomeConfig
 from torchsoft.physics.config import recorded_settings
 from torchsoft.physics.model import physics_code
@@ -177,6 +184,7 @@ def check_launch(settings: EvolveSettings, run_dir: str | os.PathLike) -> ts.Sim
     physics settings."""
     s = validate(settings)
     rules, sim = _build(s)
+    check_free(run_dir)
     _resumable(s, _identity(s, rules, sim), Path(run_dir))
     return sim
 
@@ -184,7 +192,8 @@ def check_launch(settings: EvolveSettings, run_dir: str | os.PathLike) -> ts.Sim
 def run_evolution(
     settings: EvolveSettings, run_dir: str | os.PathLike, *, evaluate: Evaluator | None = None
 ) -> RunSummary:
-    """Run (or resume) evolution in ``run_dir``.
+    """Run (or resume) evolution in ``run_dir``, holding its lock (run_lock.RunLock) and
+    catching SIGTERM, SIGUSR1 and SIGUSR2 (stops.StopSignals) while it runs.
 
     Args:
         settings: the run settings; validated here.
@@ -199,11 +208,21 @@ def run_evolution(
             ``stops.PATIENCE`` generations in a row (each such generation is logged
             as a warning).
         torchsoft.evolution.stops.Interrupted: Ctrl-C; it names the last checkpoint.
+        torchsoft.evolution.stops.Stopped: a signal; the last whole generation was
+            checkpointed.
+        torchsoft.evolution.run_lock.RunBusy: another live process holds ``run_dir``.
     """
+    _build(validate(settings))  # a bad setting is refused before the lock makes run_dir
+    with RunLock(run_dir), StopSignals() as stop:
+        return _evolve(settings, Path(run_dir), evaluate, stop)
+
+
+def _evolve(settings: EvolveSettings, run_dir: Path, evaluate: Evaluator | None,
+            stop: StopSignals) -> RunSummary:
+    """run_evolution's body, in the locked ``run_dir`` with ``stop`` catching signals."""
     launch = time.perf_counter()
     s = validate(settings)
     rules, sim = _build(s)
-    run_dir = Path(run_dir)
     identity = _identity(s, rules, sim)
     ckpt = _resumable(s, identity, run_dir)  # refused before anything is written
     code = physics_code(sim)
@@ -257,7 +276,12 @@ def run_evolution(
                         code)
     else:
         history.resume(0)
-        state, record = RunState.start(seeds, rules, evaluate)
+        try:
+            with stop.abortable():
+                state, record = RunState.start(seeds, rules, evaluate)
+        except GenerationAbandoned:
+            history.close()
+            raise Stopped(stop.received, -1, -1) from None
         account(record, state.pop)
 
     progress = Progress(s.generations, state.pop.generation, s.log.progress,
@@ -274,7 +298,16 @@ def run_evolution(
         if ckpt is None:
             files.save_champions(state.pop, "gen-000000")
         while state.pop.generation < s.generations:
-            pop, record = generation_step(state.pop, state.streams, rules, evaluate)
+            streams = state.streams.state_dict()
+            try:
+                with stop.abortable():
+                    pop, record = generation_step(state.pop, state.streams, rules, evaluate)
+            except GenerationAbandoned:  # a signal: keep the last whole generation
+                state.streams.load_state_dict(streams)
+                if last_checkpoint != state.pop.generation:
+                    checkpoint()
+                raise Stopped(stop.received, state.pop.generation,
+                              state.pop.generation) from None
             account(record, pop)
             state.advanced(pop)
             b = state.best_curve[-1]
@@ -291,6 +324,8 @@ def run_evolution(
         if recordings is not None:
             recordings.finish(state.pop.generation, lambda: champions(state.pop, rules))
         history.merge()
+    except Stopped:
+        raise
     except KeyboardInterrupt as err:
         # Ctrl-C may land between a checkpoint's atomic write and last_checkpoint's update:
         # the file on disk is the truth
