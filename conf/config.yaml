@@ -18,7 +18,7 @@ generations: 150
 population: 25
 checkpoint_every: 25
 device: cpu
-threads: 0                 # torch threads; 0: 1 per joblib job, else all allowed CPUs
+threads: 0                 # torch threads; 0: 1 per joblib job, else SLURM_CPUS_PER_TASK or all allowed CPUs
 
 # torchsoft.SimConfig fields. The demo evaluates for a short time; the paper used
 # settle_time 0.5 s and 20 cycles (the SimConfig defaults, see experiment/paper_*.yaml).
@@ -45,6 +45,6 @@ hydra:
   output_subdir: null      # scripts/evolve.py writes .hydra/ once a launch is accepted
   run:  # treatments_name: the treatments' labels, e.g. morph-t0 or none+morph-t0 (scripts/evolve.py)
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${treatments_name:${protection},${threshold},${treatments}}-s${seed}
-  sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:  # sweep_name: the command's overrides, so that the same command finds its sweep again
+    dir: multirun/${sweep_name:${hydra.overrides.task}}
     subdir: ${treatments_name:${protection},${threshold},${treatments}}-s${seed}-r${resolution}

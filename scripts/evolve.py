@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import hashlib
 import logging
 import math
 import shutil
@@ -74,6 +75,30 @@ def treatments_name(protection: str, threshold: float, treatments: Any) -> str:
 
 
 OmegaConf.register_new_resolver("treatments_name", treatments_name, replace=True)
+
+# Overrides left out of a sweep's name: they do not change results, or (generations) a
+# relaunch with more extends the same runs
+NO_EFFECT = ("threads", "generations", "log.progress", "log.line_every_s", "log.viewer")
+
+
+def sweep_name(overrides: Any) -> str:
+    """The sweep directory's name (conf/config.yaml: ``multirun/NAME``): the command's
+    overrides, sorted, without ``+``/``~`` and those in NO_EFFECT (``experiment=paper_low``,
+    ``protection=none,morph,seed=range(1,4)``; ``defaults`` when there are none), so that
+    relaunching the same command finds the same sweep and resumes it. Names past 120
+    characters are cut and end in a hash of the whole. ``overrides`` is
+    ``${hydra.overrides.task}``; the resolver is cached under that text, and Hydra copies
+    the sweep's cache into each job's config, so a job (whose overrides are its own
+    point's) gets the sweep's name."""
+    given = [str(o).lstrip("+~") for o in overrides]
+    kept = sorted(o for o in given if o.partition("=")[0] not in NO_EFFECT)
+    name = ",".join(kept).replace("/", "-") or "defaults"
+    if len(name) > 120:
+        name = f"{name[:100]}-{hashlib.sha1(name.encode()).hexdigest()[:10]}"
+    return name
+
+
+OmegaConf.register_new_resolver("sweep_name", sweep_name, replace=True, use_cache=True)
 
 
 def to_settings(cfg: DictConfig) -> EvolveSettings:

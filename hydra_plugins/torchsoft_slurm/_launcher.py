@@ -1,0 +1,202 @@
+"""torchsoft's SLURM launcher: Hydra's submitit SlurmLauncher, sized, watched and reported.
+
+On top of ``hydra_submitit_launcher``'s SlurmLauncher (one array job per sweep) it
+
+* refuses, before submitting, a request that no node of the partition can ever run
+  (``_sizing.refusal``: CPUs, memory, nodes, MaxTime), in one line naming the setting;
+* while jobs wait, logs now and then how many are pending and why (squeue's reason);
+* waits with ``squeue`` (which needs no accounting), so it returns once every job has
+  ended, with or without slurmdbd; the results come from submitit's result files;
+* reports each job that did not finish (cancelled, failed, timed out for good) in one
+  line with its overrides and the job's own last word (scripts/evolve.py's one line),
+  then ends the sweep with one line (a CompactHydraException: no traceback, exit 1).
+
+Timeouts are requeued (``max_num_timeout: 3``): SLURM sends SIGUSR2 ``signal_delay_s``
+before the limit, the run checkpoints and submitit requeues it, and it resumes there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import subprocess
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from hydra.core.singleton import Singleton
+from hydra.core.utils import JobReturn, JobStatus, filter_overrides
+from hydra.errors import CompactHydraException
+from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf, SlurmQueueConf
+from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher
+from omegaconf import OmegaConf
+
+from hydra_plugins.torchsoft_slurm._sizing import NEVER, find_partition, refusal
+
+log = logging.getLogger(__name__)
+LIVE = ("PENDING", "RUNNING", "CONFIGURING", "COMPLETING", "REQUEUED", "REQUEUE_HOLD",
+        "REQUEUE_FED", "RESIZING", "SUSPENDED", "STOPPED", "SIGNALING", "STAGE_OUT")
+OWN_KEYS = ("pending_report_s", "poll_s", "check_size")
+
+
+@dataclasses.dataclass
+class TorchsoftSlurmConf(SlurmQueueConf):
+    """submitit_slurm's settings, plus: seconds between pending-reason lines, seconds
+    between polls, and whether to check the request against the partition first."""
+
+    _target_: str = "hydra_plugins.torchsoft_slurm._launcher.TorchsoftSlurmLauncher"
+    max_num_timeout: int = 3
+    pending_report_s: float = 120.0
+    poll_s: float = 5.0
+    check_size: bool = True
+
+
+ConfigStore.instance().store(group="hydra/launcher", name="torchsoft_slurm",
+                             node=TorchsoftSlurmConf(), provider="torchsoft")
+
+
+class SweepIncomplete(CompactHydraException):
+    """Some jobs of a sweep ended without a result (printed as one line by Hydra)."""
+
+
+class TorchsoftSlurmLauncher(SlurmLauncher):
+    def __init__(self, **params: Any) -> None:
+        own = {k: params.pop(k) for k in OWN_KEYS if k in params}
+        super().__init__(**params)
+        self.pending_report_s = float(own.get("pending_report_s", 120.0))
+        self.poll_s = float(own.get("poll_s", 5.0))
+        self.check_size = bool(own.get("check_size", True))
+
+    def _executor(self):
+        """submitit's executor with this launcher's parameters (as the base class builds it)."""
+        import submitit
+
+        params = self.params
+        executor = submitit.AutoExecutor(
+            cluster=self._EXECUTOR, folder=params["submitit_folder"],
+            **{f"{self._EXECUTOR}_max_num_timeout": params.get("max_num_timeout", 0)})
+        base = set(OmegaConf.structured(BaseQueueConf).keys())
+        executor.update_parameters(**{
+            k if k in base else f"{self._EXECUTOR}_{k}": v for k, v in params.items()
+            if k not in ("submitit_folder", "max_num_timeout")})
+        return executor
+
+    def launch(self, job_overrides, initial_job_idx: int) -> list[JobReturn]:
+        assert self.config is not None
+        if self.check_size:
+            try:
+                part = find_partition(self.params.get("partition"))
+            except ValueError as err:
+                raise SweepIncomplete(f"error: {err}") from None
+            if part is not None and (why := refusal(self.params, part)):
+                raise SweepIncomplete(f"error: {why}")
+        executor = self._executor()
+        sweep_dir = Path(str(self.config.hydra.sweep.dir))
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        log.info("Submitit 'slurm' sweep output dir : %s", sweep_dir)
+        params, labels = [], []
+        for idx, overrides in enumerate(job_overrides, start=initial_job_idx):
+            labels.append(f"#{idx} {' '.join(filter_overrides(overrides))}")
+            log.info("\t%s", labels[-1])
+            params.append((list(overrides), "hydra.sweep.dir", idx, f"job_id_for_{idx}",
+                           Singleton.get_state()))
+        jobs = executor.map_array(self, *zip(*params, strict=True))
+        log.info("submitted array job %s (%d jobs); watch it with squeue -j %s",
+                 jobs[0].job_id.split("_")[0], len(jobs), jobs[0].job_id.split("_")[0])
+        try:
+            states = self._wait(jobs)
+        except KeyboardInterrupt:
+            ids = " ".join(sorted({j.job_id.split("_")[0] for j in jobs}))
+            raise SweepIncomplete(
+                f"interrupted: the jobs keep running (squeue -j {ids}; scancel {ids} stops "
+                "them); relaunch the same command once they end to collect them") from None
+        return self._collect(jobs, labels, states)
+
+    def _wait(self, jobs) -> dict[str, str]:
+        """Poll squeue until every job has ended; returns {job id: its last state}."""
+        arrays = sorted({j.job_id.split("_")[0] for j in jobs})
+        last: dict[str, str] = {}
+        next_report = time.monotonic() + self.poll_s
+        while True:
+            shown = squeue(arrays)
+            for j in jobs:
+                if j.job_id in shown:
+                    last[j.job_id] = shown[j.job_id][0]
+            live = [j for j in jobs if j.job_id in shown and shown[j.job_id][0] in LIVE
+                    or j.job_id not in shown and j.job_id not in last
+                    and not j.paths.result_pickle.exists()]
+            if not live:
+                return last
+            pending = [shown[j.job_id][1] for j in live
+                       if j.job_id in shown and shown[j.job_id][0] == "PENDING"]
+            if pending and time.monotonic() >= next_report:
+                reasons = Counter(pending)
+                never = [r for r in reasons if r.split(",")[0] in NEVER]
+                log.warning("%d of %d jobs pending (%s)%s", len(pending), len(jobs),
+                            ", ".join(f"{r}: {n}" for r, n in reasons.most_common()),
+                            f"; {never[0]} never clears by itself: scancel and change the "
+                            "request" if never else "")
+                next_report = time.monotonic() + self.pending_report_s
+            time.sleep(self.poll_s)
+
+    def _collect(self, jobs, labels, states: dict[str, str]) -> list[JobReturn]:
+        """The finished jobs' returns; one line per other job, then SweepIncomplete."""
+        returns, failed = [], []
+        for job, label in zip(jobs, labels, strict=True):
+            result = job.paths.result_pickle
+            for _ in range(10):  # a shared file system may show the file late
+                if result.exists():
+                    break
+                time.sleep(1)
+            outcome = None
+            if result.exists():
+                try:
+                    ret = job.results()[0]
+                    if ret.status == JobStatus.COMPLETED:
+                        returns.append(ret)
+                        continue
+                    outcome = f"{type(ret._return_value).__name__}: {ret._return_value}"
+                except Exception as err:  # the job raised: its traceback is in its log
+                    outcome = str(err).strip().splitlines()[-1] if str(err).strip() else None
+            state = states.get(job.job_id, "ENDED")
+            word = last_word(job.paths.stderr) or outcome or "no result"
+            log.error("job %s (%s): %s: %s", job.job_id, label, state, word)
+            failed.append(state)
+        if failed:
+            counts = ", ".join(f"{n} {s}" for s, n in Counter(failed).most_common())
+            raise SweepIncomplete(
+                f"{len(failed)} of {len(jobs)} jobs did not finish ({counts}; their logs are "
+                f"in {Path(str(self.params['submitit_folder'])).parent}); relaunch the same "
+                "command to resume them (finished points are not recomputed)")
+        return returns
+
+
+def squeue(arrays: list[str]) -> dict[str, tuple[str, str]]:
+    """{job id (``12_3``): (state, reason)} of the jobs of these array jobs that SLURM
+    still shows (ended ones for MinJobAge, 5 minutes by default)."""
+    res = subprocess.run(["squeue", "--array", "--noheader", "--states=all", "--jobs",
+                          ",".join(arrays), "--format=%i|%T|%r"], capture_output=True,
+                         text=True, timeout=60)
+    out = {}
+    for line in res.stdout.splitlines():
+        job, state, reason = (line.split("|") + ["", ""])[:3]
+        out[job.strip()] = (state.strip(), reason.strip())
+    return out
+
+
+def last_word(stderr: Path) -> str | None:
+    """The job's own last one-line report (scripts/evolve.py's ``error:``, ``stopped by``
+    or ``interrupted`` line, or SLURM's ``CANCELLED``/``TIME LIMIT`` notice)."""
+    try:
+        lines = stderr.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        text = line.strip()
+        if text.startswith(("error: ", "stopped by ", "interrupted ")):
+            return text
+        if "slurmstepd" in text and "***" in text:
+            return text.split("***")[1].strip()
+    return None
