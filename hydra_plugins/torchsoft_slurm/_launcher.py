@@ -9,7 +9,7 @@ On top of ``hydra_submitit_launcher``'s SlurmLauncher (one array job per sweep) 
   ended, with or without slurmdbd; the results come from submitit's result files;
 * reports each job that did not finish (cancelled, failed, timed out for good) in one
   line with its overrides and the job's own last word (scripts/evolve.py's one line),
-  then ends the sweep with one line (a CompactHydraException: no traceback, exit 1).
+  then ends the sweep with one line (no traceback) and exit status 1.
 
 Timeouts are requeued (``max_num_timeout: 3``): SLURM sends SIGUSR2 ``signal_delay_s``
 before the limit, the run checkpoints and submitit requeues it, and it resumes there.
@@ -20,15 +20,15 @@ from __future__ import annotations
 import dataclasses
 import logging
 import subprocess
+import sys
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from hydra.core.config_store import ConfigStore
 from hydra.core.singleton import Singleton
 from hydra.core.utils import JobReturn, JobStatus, filter_overrides
-from hydra.errors import CompactHydraException
 from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf, SlurmQueueConf
 from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher
 from omegaconf import OmegaConf
@@ -57,8 +57,11 @@ ConfigStore.instance().store(group="hydra/launcher", name="torchsoft_slurm",
                              node=TorchsoftSlurmConf(), provider="torchsoft")
 
 
-class SweepIncomplete(CompactHydraException):
-    """Some jobs of a sweep ended without a result (printed as one line by Hydra)."""
+def stop_sweep(message: str) -> NoReturn:
+    """End the sweep with one line on stderr and exit status 1 (Hydra would add a hint
+    about HYDRA_FULL_ERROR to any exception, even a compact one)."""
+    print(message, file=sys.stderr, flush=True)
+    sys.exit(1)
 
 
 class TorchsoftSlurmLauncher(SlurmLauncher):
@@ -89,9 +92,9 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
             try:
                 part = find_partition(self.params.get("partition"))
             except ValueError as err:
-                raise SweepIncomplete(f"error: {err}") from None
+                stop_sweep(f"error: {err}")
             if part is not None and (why := refusal(self.params, part)):
-                raise SweepIncomplete(f"error: {why}")
+                stop_sweep(f"error: {why}")
         executor = self._executor()
         sweep_dir = Path(str(self.config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)
@@ -109,9 +112,9 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
             states = self._wait(jobs)
         except KeyboardInterrupt:
             ids = " ".join(sorted({j.job_id.split("_")[0] for j in jobs}))
-            raise SweepIncomplete(
+            stop_sweep(
                 f"interrupted: the jobs keep running (squeue -j {ids}; scancel {ids} stops "
-                "them); relaunch the same command once they end to collect them") from None
+                "them); relaunch the same command once they end to collect them")
         return self._collect(jobs, labels, states)
 
     def _wait(self, jobs) -> dict[str, str]:
@@ -166,7 +169,7 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
             failed.append(state)
         if failed:
             counts = ", ".join(f"{n} {s}" for s, n in Counter(failed).most_common())
-            raise SweepIncomplete(
+            stop_sweep(
                 f"{len(failed)} of {len(jobs)} jobs did not finish ({counts}; their logs are "
                 f"in {Path(str(self.params['submitit_folder'])).parent}); relaunch the same "
                 "command to resume them (finished points are not recomputed)")
