@@ -135,23 +135,23 @@ def test_a_sweep_runs_as_one_array_a_cancelled_point_resumes_exactly_and_done_po
 @pytest.mark.slow  # ~3.5 minutes: SLURM holds a requeued job for 2 minutes before it restarts
 def test_a_timeout_is_requeued_and_resumes_and_a_second_sweep_on_it_is_refused(tmp_path,
                                                                                slurm_env):
-    args = ["seed=5", "generations=1000000", "hydra.launcher.timeout_min=1",
-            "hydra.launcher.signal_delay_s=30"]
-    proc = sweep(tmp_path, slurm_env, *args, wait=False)
+    args = ["seed=5", "generations=1000000", "hydra.launcher.signal_delay_s=15"]
+    proc = sweep(tmp_path, slurm_env, *args, "hydra.launcher.timeout_min=1", wait=False)
     try:
         wait_until(lambda: any(tmp_path.glob("multirun/*/morph-t0-s5-r4/run.lock")), 300,
                    "the point's run lock")
         point = next(tmp_path.glob("multirun/*/morph-t0-s5-r4"))
         holder = json.loads((point / "run.lock").read_text())
-        # the same command again, while the first job runs: its job is refused in one line
-        second = sweep(tmp_path, slurm_env, *args)
+        # the same command again while the first job runs (a longer limit, so that SLURM's
+        # warning does not requeue it first; the sweep is the same): refused in one line
+        second = sweep(tmp_path, slurm_env, *args, "hydra.launcher.timeout_min=5")
         assert second.returncode == 1, second.stdout + second.stderr
         refused = [line for line in (second.stdout + second.stderr).splitlines()
                    if "is in use by PID" in line]
         assert len(refused) == 1, second.stdout + second.stderr
         assert f"PID {holder['pid']} on host {holder['host']}, SLURM job " \
                f"{holder['slurm_job']}" in refused[0]
-        # SIGUSR2 30 s before the 1-minute limit: checkpoint, requeue, resume
+        # SIGUSR2 15 s before the 1-minute limit: checkpoint, requeue, resume
         wait_until(lambda: "resuming from generation" in (point / "evolve.log").read_text(),
                    400, "the requeued job's resume")
         log = (point / "evolve.log").read_text()
