@@ -1,6 +1,6 @@
 """The cluster path on a real single-node SLURM (scripts/slurm_local.py; issue 36).
 
-Marked ``slurm``: ``python -m pytest -m slurm -p no:xdist``. It uses the cluster that
+Marked ``slurm``: ``python -m pytest -m slurm -n 0``. It uses the cluster that
 ``scripts/slurm_local.py up`` runs (its default directory), or, as root on Debian, brings
 one up for the session (installing slurm-wlm and munge) and stops it afterwards; else it
 skips, saying why. Each sweep point is tiny, so a job takes seconds (the module's fast
