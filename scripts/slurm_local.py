@@ -99,6 +99,8 @@ def slurm_conf(root: Path, max_time: int, accounting: bool) -> str:
     host = fields["NodeName"]
     storage = (f"AccountingStorageType=accounting_storage/slurmdbd\n"
                f"AccountingStorageHost={host}\nAccountingStoragePort=6819\n"
+               # the munge socket for slurmdbd connections (default: the system's)
+               f"AccountingStoragePass={p['socket']}\n"
                "JobAcctGatherType=jobacct_gather/linux\n" if accounting else
                "AccountingStorageType=accounting_storage/none\n"
                "JobAcctGatherType=jobacct_gather/none\n")
@@ -184,8 +186,8 @@ def start_mysql(root: Path) -> None:
                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     wait_for(lambda: sock.exists() and running(root, "mysqld"), "mariadbd", log)
     sql = ("CREATE DATABASE IF NOT EXISTS slurm_acct_db; "
-           "CREATE USER IF NOT EXISTS 'slurm'@'localhost' IDENTIFIED BY 'slurm'; "
-           "GRANT ALL ON slurm_acct_db.* TO 'slurm'@'localhost'; FLUSH PRIVILEGES;")
+           "CREATE USER IF NOT EXISTS 'slurm'@'127.0.0.1' IDENTIFIED BY 'slurm'; "
+           "GRANT ALL ON slurm_acct_db.* TO 'slurm'@'127.0.0.1'; FLUSH PRIVILEGES;")
     subprocess.run(["mariadb", f"--socket={sock}", "-e", sql], check=True, capture_output=True)
 
 
@@ -201,16 +203,16 @@ SlurmUser=root
 PidFile={pid_file(root, 'slurmdbd')}
 LogFile={p['log']}/slurmdbd.log
 StorageType=accounting_storage/mysql
-StorageHost=localhost
+StorageHost=127.0.0.1
 StorageLoc=slurm_acct_db
 StorageUser=slurm
 StoragePass=slurm
 StoragePort=3307
 """)
     os.chmod(p["dbd_conf"], 0o600)
-    (p["mysql"] / "mysqld.sock")  # slurmdbd connects through TCP (StoragePort)
     if not running(root, "slurmdbd"):
-        subprocess.run(["slurmdbd", "-f", str(p["dbd_conf"])], check=False, capture_output=True,
+        # slurmdbd reads the slurmdbd.conf next to $SLURM_CONF (it has no -f)
+        subprocess.run(["slurmdbd"], check=False, capture_output=True,
                        env={**os.environ, "SLURM_CONF": str(p["conf"])})
         wait_for(lambda: running(root, "slurmdbd"), "slurmdbd", p["log"] / "slurmdbd.log")
     env = {**os.environ, "SLURM_CONF": str(p["conf"])}
