@@ -41,7 +41,7 @@ class Trajectory:
         com_settle, com_end: [B, 3] the centre of mass at the settle's end and at the
             end, metres (float64).
         time: [B, S] seconds at each sample, every ``SimConfig.sample_every`` steps from
-            the start (a robot's clock stops at its end).
+            the start and at the batch's last step (a robot's clock stops at its end).
         com: [B, S, 3] the centre of mass at each sample, metres (float64).
         touching: [B, S] voxels within their rest contact radius (L / 2) of the ground.
         measured: [B, S] bool, the samples from the robot's settle end to its end.
@@ -64,6 +64,12 @@ class Trajectory:
     present: Tensor
     voxel_size: float
     diverged: Tensor
+
+    def take(self, index: Tensor) -> Trajectory:
+        """The trajectories of robots ``index`` ([K] long), in that order."""
+        return dataclasses.replace(self, **{
+            f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), torch.Tensor)})
 
 
 def distance(tr: Trajectory) -> Tensor:

@@ -164,14 +164,16 @@ def _sorted_model(robots: Robots, cfg: SimConfig) -> tuple[Model, Tensor]:
 def _run_sorted(model: Model, inverse: Tensor, cfg: SimConfig, record_every: int | None,
                 frames: int | None, score: Fitness) -> dict[str, Tensor]:
     """Run a sorted chunk (:func:`_sorted_model`); results come back in the input order."""
-    out = _run(model, cfg, record_every, frames, score)
+    out = _run(model, cfg, record_every, frames, score, inverse=inverse)
     return {k: v[..., inverse] for k, v in out.items()}
 
 
 def _run(model: Model, cfg: SimConfig, record_every: int | None,
-         frames: int | None, score: Fitness, state=None) -> dict[str, Tensor]:
+         frames: int | None, score: Fitness, state=None,
+         inverse: Tensor | None = None) -> dict[str, Tensor]:
     """Run one chunk to the end of its longest evaluation (or of the trace), from its
-    rest state (or ``state``), and score it with ``score``."""
+    rest state (or ``state``), and score it with ``score``, which sees the robots in
+    their input order (``inverse``: the model's order -> the input's)."""
     state = model.rest_state() if state is None else state
     B = model.batch_size
     diverged = torch.zeros(B, dtype=torch.bool, device=model.dt.device)
@@ -201,7 +203,7 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
         if record_every is not None and k % record_every == 0 and len(recorded) < frames:
             recorded.append(model.frame(state))
             times.append(torch.clamp(model.end_steps, max=k).double() * model.dt.double())
-        if sampling and k % cfg.sample_every == 0:
+        if sampling and (k % cfg.sample_every == 0 or k == last):  # and the end
             samples.append((k, model.center_of_mass(state), _touching(model, state, cfg)))
 
     com_end = model.center_of_mass(state)
@@ -210,11 +212,15 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
     centers = model.voxel_centers(state)  # [3, X, Y, Z, B]
     trajectory = _trajectory(model, cfg, samples, disp, com_settle, com_end, centers,
                              diverged)
+    if inverse is not None:
+        trajectory = trajectory.take(inverse)
     fit = score(trajectory)
     if not (isinstance(fit, torch.Tensor) and fit.shape == (B,)):
         raise ValueError(f"fitness: must return a [B] = [{B}] tensor, got "
                          f"{getattr(fit, 'shape', type(fit).__name__)}")
-    fit = fit.to(dtype)
+    fit = fit.to(device=model.dt.device, dtype=dtype)
+    if inverse is not None:
+        fit = fit[torch.argsort(inverse)]  # back to the model's order
     fit = torch.where(diverged, -torch.inf, torch.where(model.exists, fit, 0.0))
     disp = torch.where(diverged, torch.nan, disp)
     centers = torch.where(diverged, torch.nan, centers)
