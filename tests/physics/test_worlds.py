@@ -71,8 +71,8 @@ def test_a_block_dropped_on_a_step_comes_to_rest_on_its_top():
     cfg = ts.SimConfig(world=world, friction="stick_slip", backend="eager", amplitude=0.0,
                        settle_time=0.6, cycles=1, dtype="float64")
     from torchsoft.physics.beam.model import BeamModel
-    from torchsoft.physics.simulate import _run
     from torchsoft.physics.fitness import distance
+    from torchsoft.physics.simulate import _run
 
     model = BeamModel.build(one_voxel(), cfg)
     state = model.rest_state()
