@@ -120,3 +120,19 @@ def test_diverged_robots_score_minus_infinity_whatever_the_fitness():
     cfg = ts.SimConfig(settle_time=0.05, cycles=0.5, max_strain=1e-9)  # every robot fails
     res = ts.simulate(robots, cfg, fitness=lambda tr: torch.ones(3))
     assert res.diverged.all() and (res.fitness == -math.inf).all()
+
+
+def test_the_readmes_custom_fitness_example_runs():
+    """The README's example, as a newcomer pastes it, prints four fitnesses."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    section = readme[readme.index("### Tasks and worlds"):]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    assert len(code.strip().splitlines()) <= 12
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout
+    assert re.fullmatch(r"tensor\(\[[^\]]*\]\)\n", out) and out.count(".") == 4, out
