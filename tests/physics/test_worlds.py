@@ -127,8 +127,8 @@ def test_the_rough_grounds_height_field_matches_its_formula():
     x = (torch.rand(500, generator=gen, dtype=torch.float64) - 0.5) * 0.4
     y = (torch.rand(500, generator=gen, dtype=torch.float64) - 0.5) * 0.4
     h = wd.height(world, x, y, L)
-    expected = torch.tensor([reference_rough(world, float(a), float(b)) for a, b in zip(x, y)],
-                            dtype=torch.float64)
+    expected = torch.tensor([reference_rough(world, float(a), float(b))
+                             for a, b in zip(x, y, strict=True)], dtype=torch.float64)
     torch.testing.assert_close(h, expected, rtol=1e-12, atol=1e-15)
     assert h.max() <= 0.7 * L and h.max() > 0.5 * L  # some bump nearly reaches the top
     # another seed, other heights; the slopes are the formula's derivatives

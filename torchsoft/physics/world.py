@@ -4,7 +4,7 @@ A :class:`World` is data (``SimConfig.world``); :func:`ground` answers, for voxe
 how deep each one's contact envelope (a sphere of radius L s / 2, as Voxelyze's floor
 contact) reaches into the ground and along which unit normal the ground pushes back.
 The beam model applies the floor's stiffness, damping and friction along that normal
-(physics/beam/step.py; the native kernel has the same formulas, tile_voxels.inc).
+(physics/beam/step.py; the native kernel has the same formulas, physics/beam/ground.h).
 
 Lengths of a world are in voxel lengths L, as fitness is; angles in degrees.
 
@@ -34,6 +34,7 @@ import math
 
 import torch
 
+from torchsoft.exact import sqrt
 from torchsoft.types import Tensor
 
 WORLDS = ("flat", "slope", "steps", "rough")
@@ -130,7 +131,7 @@ class World:
 def cell_heights(i: Tensor, j: Tensor, seed: int) -> Tensor:
     """u_ij in [LOW, 1): each rough cell's share of the tallest bump, from an integer hash
     of the cell's indices (int64 tensors) and the seed; the native kernel computes the
-    same bits (tile_voxels.inc)."""
+    same bits (physics/beam/ground.h)."""
     a, b, c, d = _HASH
     n = (i * a + j * b + seed * c) & _MASK
     n = ((n ^ (n >> 13)) * d) & _MASK
@@ -183,7 +184,7 @@ def _quadrant(x: Tensor, z: Tensor, x_edge: Tensor, z_top: Tensor
     dx, dz = x_edge - x, z - z_top
     px, pz = dx.clamp_min(0.0), dz.clamp_min(0.0)
     outside = (dx > 0) | (dz > 0)
-    d_out = torch.sqrt(px * px + pz * pz)
+    d_out = sqrt(px * px + pz * pz)
     safe = torch.where(outside, d_out, 1.0)
     wall = dx > dz  # inside: the riser is the nearer face
     d = torch.where(outside, d_out, torch.where(wall, dx, dz))
@@ -219,7 +220,7 @@ def ground(world: World, x: Tensor, radius: Tensor, L: float
                 torch.zeros_like(pz), torch.where(nearer, nz1, nz0))
     if world.kind == "rough":
         h, hx, hy = rough_height(world, px, py, L)
-        inv = 1.0 / torch.sqrt(1.0 + hx * hx + hy * hy)
+        inv = 1.0 / sqrt(1.0 + hx * hx + hy * hy)
         return radius - (pz - h) * inv, -hx * inv, -hy * inv, inv
     return radius - pz, torch.zeros_like(pz), torch.zeros_like(pz), torch.ones_like(pz)
 

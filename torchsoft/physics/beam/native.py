@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import os
 from pathlib import Path
 
 import torch
 
 from torchsoft.physics import cpu_kernel
+from torchsoft.physics import world as wd
 from torchsoft.physics.beam import collision, volume
 from torchsoft.physics.beam.body import BeamBody
 from torchsoft.physics.beam.links import LinkTerms
@@ -88,6 +90,25 @@ def stage_seconds() -> dict[str, float] | None:
 FAR_MARGIN = 3.0
 # preset.floor_friction as the kernel's kFriction* (0 is no floor)
 FRICTIONS = {name: i + 1 for i, name in enumerate(FLOOR_FRICTIONS)}
+# the kernel's ground (ground.h): 0 the flat floor's own code (step.translate_vx1 and
+# translate), else step.translate_ground on the world of kind wd.WORLDS[ground - 1]
+FLOOR_OWN = 0
+
+
+def ground_params(cfg: SimConfig) -> dict:
+    """The ground's fields of the kernel's Params: which code (as step.make_step picks its
+    translational update) and the world's parameters in metres, each the Python float
+    physics/world.py computes (the kernel casts them to the state's type, as torch does)."""
+    world, L = cfg.world, cfg.voxel_size
+    own = world.flat and cfg.preset.floor_friction in ("vx1", "vx2")
+    angle = math.radians(world.angle)
+    return dict(ground=FLOOR_OWN if own or not cfg.floor else 1 + wd.WORLDS.index(world.kind),
+                slope_sin=math.sin(angle), slope_cos=math.cos(angle), rise=world.rise * L,
+                run=world.run * L, start=world.start * L, far=wd.FAR,
+                bump_top=world.height * L, cell_inv=1.0 / (world.wavelength * L),
+                cell_seed=world.seed & 0xFFFFFFFF)  # the cell hash reads its low 32 bits
+
+
 # the closed-loop controller's arrays, null for phase robots
 NETWORK_FIELDS = ("nh1", "nh2", "nout", "ntouch", "nlast", "nsyn", "nbonds", "ncount",
                   "ninterval", "nenergy")
@@ -242,7 +263,8 @@ class NativeStepper:
             first_order_rotation=int(preset.rotation == "first_order"),
             spin_decay=preset.spin_decay / inertia, neural_grip=int(preset.neural_floor_grip),
             neural_equilibrium=int(preset.neural_settle_equilibrium),
-            neural=int(neural is not None), half_m=half_m, half_i=half_i)
+            neural=int(neural is not None), half_m=half_m, half_i=half_i,
+            **ground_params(cfg))
         self._tiles = cpu_kernel.Tiles(body.end_steps.long().tolist(), tile)
 
     def advance(self, state: BeamState, frozen: torch.Tensor, k0: int, n: int) -> BeamState:

@@ -22,6 +22,7 @@
 #include "../exact_math.h"
 #include "../robot_clock.h"
 #include "geometry.h"
+#include "ground.h"
 #include "neural_step.h"
 #include <algorithm>
 #include <cmath>
@@ -106,6 +107,9 @@ struct Args {
   bool strain_over_length, first_order_rotation, neural_grip, neural_equilibrium;
   int friction;
   T spin_decay;
+  // the ground: kFloorOwn or 1 + the world's kind (ground.h), and its parameters
+  int ground;
+  World<T> world;
   // the closed-loop controller (neural_step.h): state [C][B] and [B], fields [16|6|1][C][B]
   bool neural;
   double *nh1, *nh2, *nout, *ntouch, *nlast;
@@ -152,7 +156,8 @@ constexpr int64_t kVector = 32 / sizeof(T);
 #endif
 
 // preset.floor_friction, as passed by native.py (FRICTIONS there)
-constexpr int kFrictionNone = 0, kFrictionVX1 = 1, kFrictionVX2 = 2;
+constexpr int kFrictionNone = 0, kFrictionVX1 = 1, kFrictionVX2 = 2, kFrictionStickSlip = 3,
+              kFrictions = 4;
 
 template <typename T>
 struct Tile {
@@ -333,21 +338,31 @@ struct Tile {
   static constexpr LinkRow kRows[3] = {&Tile::template links_row<0, VOL, STRAIN_L>,
                                        &Tile::template links_row<1, VOL, STRAIN_L>,
                                        &Tile::template links_row<2, VOL, STRAIN_L>};
+  // (Without a floor the ground is not read: one variant. Stick-slip friction has no code of
+  // the flat floor's own: kFloorOwn runs it on the flat ground.)
   using VoxelUpdate = void (Tile::*)();
+  template <bool COLL, int FRICTION, int GROUND,
+            int G = FRICTION == kFrictionNone ? kFloorOwn
+                    : FRICTION == kFrictionStickSlip && GROUND == kFloorOwn ? kGroundFlat
+                                                                             : GROUND>
+  static constexpr VoxelUpdate kUpdates[2] = {&Tile::template voxels<COLL, FRICTION, G, false>,
+                                              &Tile::template voxels<COLL, FRICTION, G, true>};
   template <bool COLL, int FRICTION>
-  static constexpr VoxelUpdate kUpdates[2] = {&Tile::template voxels<COLL, FRICTION, false>,
-                                              &Tile::template voxels<COLL, FRICTION, true>};
+  static constexpr const VoxelUpdate* kOnGrounds[kGrounds] = {
+      kUpdates<COLL, FRICTION, kFloorOwn>, kUpdates<COLL, FRICTION, kGroundFlat>,
+      kUpdates<COLL, FRICTION, kGroundSlope>, kUpdates<COLL, FRICTION, kGroundSteps>,
+      kUpdates<COLL, FRICTION, kGroundRough>};
 
   void run(int64_t k0, int64_t nsteps) {
     // [volumetric stress, strain over L, strain over the rest length][direction]
     static constexpr const LinkRow* kLinkRows[3] = {kRows<true, false>, kRows<false, true>,
                                                    kRows<false, false>};
-    // [collision][friction][first-order rotation]
-    static constexpr const VoxelUpdate* kVoxels[2][3] = {
-        {kUpdates<false, kFrictionNone>, kUpdates<false, kFrictionVX1>,
-         kUpdates<false, kFrictionVX2>},
-        {kUpdates<true, kFrictionNone>, kUpdates<true, kFrictionVX1>,
-         kUpdates<true, kFrictionVX2>}};
+    // [collision][friction][ground][first-order rotation]
+    static constexpr const VoxelUpdate* const* kVoxels[2][kFrictions] = {
+        {kOnGrounds<false, kFrictionNone>, kOnGrounds<false, kFrictionVX1>,
+         kOnGrounds<false, kFrictionVX2>, kOnGrounds<false, kFrictionStickSlip>},
+        {kOnGrounds<true, kFrictionNone>, kOnGrounds<true, kFrictionVX1>,
+         kOnGrounds<true, kFrictionVX2>, kOnGrounds<true, kFrictionStickSlip>}};
     const Dims& d = a.d;
     const int64_t CY = d.CY(), CZ = d.CZ();
     const int64_t stride[3] = {CY * CZ * nb, CZ * nb, nb};
@@ -405,7 +420,8 @@ struct Tile {
       if (grip)
         neural::grip_before<T>(nets, nb, C, cell_rows, present.data(), x.data(), size.data(),
                                (T)(0.5 * (double)a.L));
-      (this->*kVoxels[collide][a.floor ? a.friction : kFrictionNone][a.first_order_rotation])();
+      (this->*kVoxels[collide][a.floor ? a.friction : kFrictionNone][a.ground]
+                     [a.first_order_rotation])();
       if (grip) neural::grip_after<T>(nets, nb, C, cell_rows, x.data(), v.data());
       if (a.neural) network_updates(step);
       if (a.check_every > 0) check_diverged(step + 1);
@@ -519,6 +535,9 @@ struct Tile {
   F(int64_t, floor) F(int64_t, collide) F(int64_t, vol) F(double, nu) F(double, e_hat)    \
   F(int64_t, actuation_lag) F(int64_t, strain_over_length) F(int64_t, friction)          \
   F(int64_t, first_order_rotation) F(double, spin_decay)                                  \
+  F(int64_t, ground) F(double, slope_sin) F(double, slope_cos) F(double, rise)            \
+  F(double, run) F(double, start) F(double, far) F(double, bump_top) F(double, cell_inv)  \
+  F(int64_t, cell_seed)                                                                   \
   F(int64_t, neural_grip) F(int64_t, neural_equilibrium)                                  \
   F(int64_t, neural) F(double, half_m) F(double, half_i)                                  \
   F(int64_t, check_every) F(double, max_strain) F(int64_t, fresh)
@@ -569,6 +588,9 @@ void entry(const Params& p, int64_t k0, int64_t nsteps, int64_t b0, int64_t nb) 
   a.actuation_lag = p.actuation_lag; a.strain_over_length = p.strain_over_length != 0;
   a.friction = (int)p.friction; a.first_order_rotation = p.first_order_rotation != 0;
   a.spin_decay = (T)p.spin_decay;
+  a.ground = (int)p.ground;
+  a.world = World<T>{(T)p.slope_sin, (T)p.slope_cos, (T)p.rise, (T)p.run, (T)p.start,
+                     (T)p.far, (T)p.bump_top, (T)p.cell_inv, (uint32_t)p.cell_seed};
   a.neural_grip = p.neural_grip != 0; a.neural_equilibrium = p.neural_equilibrium != 0;
   a.neural = p.neural != 0; a.half_m = p.half_m; a.half_i = p.half_i;
   a.check_every = p.check_every; a.max_strain = (T)p.max_strain;

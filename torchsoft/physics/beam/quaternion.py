@@ -13,22 +13,10 @@ from __future__ import annotations
 
 import torch
 
-from torchsoft.exact import ATAN, ATAN_F32, COS, SINC, series
+from torchsoft.exact import ATAN, ATAN_F32, COS, SINC, series, sqrt  # noqa: F401 (qt.sqrt)
 from torchsoft.types import Tensor
 
 TINY = 1e-30  # clamps square roots and divisions of exactly-zero lengths; safe in float32
-
-
-def sqrt(x: Tensor) -> Tensor:
-    """The correctly rounded square root, as the native kernel's (and IEEE's). torch's own
-    is not correctly rounded on every CPU: with torch 2.13 on an AVX2-only machine (AMD
-    EPYC) about 20% of float32 and 1.4% of float64 results were one ulp off, while on
-    AVX-512 they were exact. float32 goes through float64: even an ulp-off double rounds
-    to the correct float32 (53 > 2 * 24 + 2 bits). float64 keeps torch's (within an ulp).
-    """
-    if x.dtype == torch.float32:
-        return torch.sqrt(x.double()).float()
-    return torch.sqrt(x)
 
 
 def cross(a: Tensor, b: Tensor) -> Tensor:

@@ -1,24 +1,38 @@
 // Part of Tile (native_step.cpp), included inside its body: the voxel update (floor contact and friction, translation, rotation).
 
-  // The voxel update, one vector loop across the tile's robots per cell of the grid (the
-  // padding cells never move); with self-collision it also tracks the box that bounds each
-  // robot's voxel displacements since its near list was built (stale_near).
-  // FRICTION: kFrictionNone (no floor), kFrictionVX1 or kFrictionVX2 (preset.floor_friction);
+  // The voxel update: the translations (with the floor), then the rotations.
+  // FRICTION: kFrictionNone (no floor), kFrictionVX1, kFrictionVX2 or kFrictionStickSlip
+  // (preset.floor_friction); GROUND: kFloorOwn (the flat floor's own code, step.translate
+  // and translate_vx1) or the world translate_ground runs on (kGround*, ground.h);
   // ROT1: the first-order rotation (preset.rotation)
-  template <bool COLL, int FRICTION, bool ROT1>
+  template <bool COLL, int FRICTION, int GROUND, bool ROT1>
   void voxels() {
+    translations<COLL, FRICTION, GROUND>();
+    rotations<ROT1>();
+  }
+
+  // The translational update, one vector loop across the tile's robots per cell of the
+  // grid (the padding cells never move); with self-collision it also tracks the box that
+  // bounds each robot's voxel displacements since its near list was built (stale_near).
+  template <bool COLL, int FRICTION, int GROUND>
+  void translations() {
     constexpr bool FLOOR = FRICTION != kFrictionNone, VX1 = FRICTION == kFrictionVX1;
+    // step.translate_ground: contact and friction along the ground's normal; on steps and
+    // rough ground each row's depths and normals are computed first (into `stage`), on
+    // the flat ground and the slope (constant normals) where they are used
+    constexpr bool ON_GROUND = FLOOR && GROUND != kFloorOwn;
+    constexpr bool ROW_GROUND = ON_GROUND && (GROUND == kGroundSteps || GROUND == kGroundRough);
+    const World<T>& world = a.world;
     const int64_t CN = C * nb;
-    const T spin_decay = a.spin_decay;
     const T m = a.m, halfL = (T)(0.5 * (double)a.L),
             halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
     const T gx = a.gx * m, gy = a.gy * m, gz = a.gz * m, mu_s = a.mu_s, mu_d = a.mu_d;
-    // Along a row, element r = k nb + b: hr[r] is robot b's step (hm[r], hI[r] that over m
-    // and over I), lo/hi[c][r] the box bounds of the row's voxels at lane b (reduced over
-    // k after the loop).
+    // Along a row, element r = k nb + b: hr[r] is robot b's step (hm[r] that over m),
+    // lo/hi[c][r] the box bounds of the row's voxels at lane b (reduced over k after the
+    // loop).
     const int64_t RL = a.d.Z * nb;
     const T* __restrict hr = clock_row.data();
-    const T *__restrict hm = hr + 4 * RL, *__restrict hI = hr + 5 * RL;
+    const T* __restrict hm = hr + 4 * RL;
     T* __restrict lo = box_row.data();
     T* __restrict hi = lo + 3 * RL;
     if (COLL) {
@@ -35,14 +49,38 @@
       const T* __restrict n0 = COLL ? xnear.data() + e_lo : x0;
       T* __restrict st = stat.data() + e_lo;
       const T* __restrict pr = filled.data() + e_lo;
-      // CONTACT false: the voxel cannot touch the floor, whose terms then fold away (no sqrt
-      // nor div; the same values, bit for bit, as the full update gives a voxel that does
-      // not touch)
-      // whether voxel e touches the floor (VX1: strictly below half its size; VX2: at it)
+      // the ground's depth and normal at voxel e (on steps and rough ground: this row's)
+      T *__restrict gd = stage.data(), *__restrict gnx = gd + RL, *__restrict gny = gnx + RL,
+        *__restrict gnz = gny + RL;
+      if (ROW_GROUND) {
+#pragma omp simd
+        for (int64_t e = 0; e < RL; ++e)
+          ground::contact<GROUND>(world, x0[e], x1[e], x2[e], halfL * sz[e], gd[e], gnx[e],
+                                  gny[e], gnz[e]);
+      }
+      auto at_ground = [&](const int64_t e, T& depth, T& nx, T& ny, T& nz)
+                           __attribute__((always_inline)) {
+        if (ROW_GROUND) {
+          depth = gd[e]; nx = gnx[e]; ny = gny[e]; nz = gnz[e];
+        } else {
+          ground::contact<GROUND>(world, x0[e], x1[e], x2[e], halfL * sz[e], depth, nx, ny, nz);
+        }
+      };
+      // whether voxel e touches the floor (VX1: strictly below half its size; VX2 and
+      // stick-slip: at it)
       auto touches = [&](const int64_t e) __attribute__((always_inline)) {
-        const T depth = halfL * sz[e] - x2[e];
+        T depth;
+        if (ON_GROUND) {
+          T nx, ny, nz;
+          at_ground(e, depth, nx, ny, nz);
+        } else {
+          depth = halfL * sz[e] - x2[e];
+        }
         return (VX1 ? depth > (T)0 : depth >= (T)0) & (pr[e] != (T)0);
       };
+      // CONTACT false: the voxel cannot touch the floor, whose terms then fold away (no sqrt
+      // nor div; the same values, bit for bit, as the full update gives a voxel that does
+      // not touch; on the ground, up to the sign of a zero)
       auto update = [&](const int64_t e, auto contact) __attribute__((always_inline)) {
           constexpr bool CONTACT = decltype(contact)::value;
           T fx = f0[e], fy = f1[e], fz = f2[e];
@@ -52,7 +90,16 @@
           fz = (fz + gz) - gcv[e] * v2[e];
           const T sdt = hr[e] * mv[e];
           T vx = v0[e], vy = v1[e], vz = v2[e];
-          if (FLOOR && VX1) {  // step.translate_vx1
+          if (ON_GROUND) {
+            T depth, nx, ny, nz;
+            at_ground(e, depth, nx, ny, nz);
+            const bool touching =
+                CONTACT && ((VX1 ? depth > (T)0 : depth >= (T)0) & (pr[e] != (T)0));
+            st[e] = translate_ground<FRICTION, CONTACT>(
+                        touching, st[e] != (T)0, fkv[e] * depth, fcv[e], nx, ny, nz, hr[e],
+                        mv[e] * hm[e], sdt, fx, fy, fz, vx, vy, vz)
+                        ? (T)1 : (T)0;
+          } else if (FLOOR && VX1) {  // step.translate_vx1
             const T depth = halfL * sz[e] - x2[e];
             const bool touching = CONTACT && touches(e);
             const T normal = fkv[e] * depth;
@@ -153,7 +200,102 @@
           blo[comp * nb + b] = l_; bhi[comp * nb + b] = h_;
         }
     }
-    // rotation: w += dt movable / I (M - c_rot w); q <- normalize(quat(w dt) q)
+  }
+
+  // step.translate_ground for one voxel: the contact's push along the ground's normal n
+  // (normal: k depth), then the friction rule in the tangent plane on the tangential force
+  // F_t and velocity v_t; updates the velocity (dt: the robot's step, ax: dt movable / m,
+  // sdt: dt movable) and returns the static-friction latch. CONTACT false: no voxel of the
+  // vector touches, and the rule's terms are left out (the same values up to the sign of
+  // a zero: push and friction are zero).
+  template <int FRICTION, bool CONTACT>
+  __attribute__((always_inline)) inline bool translate_ground(
+      const bool touching, const bool was_static, const T normal, const T c, const T nx,
+      const T ny, const T nz, const T dt, const T ax, const T sdt, T fx, T fy, T fz, T& vx,
+      T& vy, T& vz) const {
+    const T m = a.m, halfm = (T)(0.5 * (double)a.m), tiny = (T)1e-30;
+    const T mu_s = a.mu_s, mu_d = a.mu_d;
+    const T vn = (vx * nx + vy * ny) + vz * nz;
+    const T load = -((fx * nx + fy * ny) + fz * nz);  // what presses the voxel in
+    if (CONTACT) {
+      const T push = touching ? normal - c * vn : (T)0;
+      fx = fx + push * nx; fy = fy + push * ny; fz = fz + push * nz;
+    }
+    const T fn = (fx * nx + fy * ny) + fz * nz;
+    T tx = fx - fn * nx, ty = fy - fn * ny, tz = fz - fn * nz;  // F_t
+    T ux = vx - vn * nx, uy = vy - vn * ny, uz = vz - vn * nz;  // v_t
+    const T vn1 = vn + ax * fn;
+    if (!CONTACT) {
+      if (FRICTION == kFrictionVX1) {
+        vx = (vn1 * nx + ux) + ax * tx; vy = (vn1 * ny + uy) + ax * ty;
+        vz = (vn1 * nz + uz) + ax * tz;
+      } else {
+        vx = vn1 * nx + (ux + ax * tx); vy = vn1 * ny + (uy + ax * ty);
+        vz = vn1 * nz + (uz + ax * tz);
+      }
+      return false;
+    }
+    const T ft2 = (tx * tx + ty * ty) + tz * tz, vt2 = (ux * ux + uy * uy) + uz * uz;
+    const T speed = std::sqrt(vt2);
+    if (FRICTION == kFrictionVX1) {  // translate_vx1 in the tangent plane
+      const bool at_rest = vt2 == (T)0;
+      const T lim = mu_s * normal;
+      const bool held = touching & at_rest & (ft2 < lim * lim);
+      const T drag = mu_d * normal;
+      const bool stops = touching & !at_rest & !(drag * dt < m * speed);
+      const bool sliding = touching & !at_rest & !stops;
+      const T kin = sliding ? drag / (speed > tiny ? speed : tiny) : (T)0;
+      const bool stat_now = held | stops;
+      const T keep = stat_now ? (T)0 : (T)1;
+      tx = (tx - kin * ux) * keep; ty = (ty - kin * uy) * keep; tz = (tz - kin * uz) * keep;
+      ux = ux * keep; uy = uy * keep; uz = uz * keep;
+      vx = (vn1 * nx + ux) + ax * tx; vy = (vn1 * ny + uy) + ax * ty;
+      vz = (vn1 * nz + uz) + ax * tz;
+      return stat_now;
+    }
+    T wx, wy, wz;
+    bool stat_now;
+    if (FRICTION == kFrictionVX2) {  // translate in the tangent plane
+      const T lim = mu_s * normal;
+      const bool breaks = ft2 > lim * lim;
+      const bool held = was_static & touching;
+      const bool sliding = touching & !held;
+      const T kin = (sliding & (speed > (T)0)) ? mu_d * normal / (speed > tiny ? speed : tiny)
+                                               : (T)0;
+      const T rx = -kin * ux, ry = -kin * uy, rz = -kin * uz;
+      tx = tx + rx; ty = ty + ry; tz = tz + rz;
+      wx = ux + ax * tx; wy = uy + ax * ty; wz = uz + ax * tz;  // v_t after the step
+      const T work = ((rx * wx + ry * wy) + rz * wz) * sdt;
+      const bool stops = halfm * ((wx * wx + wy * wy) + wz * wz) + work <= (T)0;
+      stat_now = touching & ((held & !breaks) | stops);
+    } else {  // stick-slip: N is the larger of k depth and the load
+      const T bearing = ground::maximum(normal, load);
+      const T lim = mu_s * bearing;
+      const bool fits = ft2 <= lim * lim;
+      const bool stuck = touching & fits & ((was_static & touching) | (vt2 == (T)0));
+      const bool sliding = touching & !stuck;
+      const T pull = std::sqrt(ft2);
+      const bool moving = speed > (T)0;
+      T along = moving ? speed : pull;
+      along = along > tiny ? along : tiny;
+      const T kin = (sliding & (moving | (pull > (T)0))) ? mu_d * bearing / along : (T)0;
+      const T rx = -kin * (moving ? ux : tx), ry = -kin * (moving ? uy : ty),
+              rz = -kin * (moving ? uz : tz);
+      wx = ux + ax * (tx + rx); wy = uy + ax * (ty + ry); wz = uz + ax * (tz + rz);
+      const bool reverses = sliding & moving & (((wx * ux + wy * uy) + wz * uz) <= (T)0);
+      stat_now = stuck | (reverses & fits);
+    }
+    const T keep = stat_now ? (T)0 : (T)1;
+    vx = vn1 * nx + wx * keep; vy = vn1 * ny + wy * keep; vz = vn1 * nz + wz * keep;
+    return stat_now;
+  }
+
+  // The rotational update: w += dt movable / I (M - c_rot w); q <- normalize(quat(w dt) q)
+  template <bool ROT1>
+  void rotations() {
+    const int64_t CN = C * nb, RL = a.d.Z * nb;
+    const T spin_decay = a.spin_decay, tiny = (T)1e-30;
+    const T *__restrict hr = clock_row.data(), *__restrict hI = hr + 5 * RL;
     for (const auto& [e_lo, e_hi] : cell_rows) {
       T *__restrict w0 = w.data() + e_lo, *__restrict w1 = w0 + CN, *__restrict w2 = w1 + CN;
       T *__restrict m0 = moment.data() + e_lo, *__restrict m1 = m0 + CN, *__restrict m2 = m1 + CN;
