@@ -43,7 +43,8 @@ class Trajectory:
         time: [B, S] seconds at each sample, every ``SimConfig.sample_every`` steps from
             the start and at the batch's last step (a robot's clock stops at its end).
         com: [B, S, 3] the centre of mass at each sample, metres (float64).
-        touching: [B, S] voxels within their rest contact radius (L / 2) of the ground.
+        touching: [B, S] voxels within their rest contact radius (L / 2) of the ground
+            (-1 under a built-in fitness, which does not read it).
         measured: [B, S] bool, the samples from the robot's settle end to its end.
         voxel_centers: [B, X, Y, Z, 3] final voxel centres, metres (NaN where empty).
         present: [B, X, Y, Z] bool, the voxels.
@@ -130,3 +131,8 @@ def resolve(name: str) -> Fitness:
 def needs_samples(fitness: Fitness) -> bool:
     """Whether a fitness function reads the trajectory's samples (custom ones may)."""
     return not any(fitness is f for f in UNSAMPLED)
+
+
+def needs_contacts(fitness: Fitness) -> bool:
+    """Whether it may read the samples' ground contacts (a custom one: no built-in does)."""
+    return not any(fitness is f for f in FITNESSES.values())

@@ -16,7 +16,7 @@ import warnings
 import torch
 
 from torchsoft.physics.config import SimConfig
-from torchsoft.physics.fitness import Fitness, Trajectory, needs_samples
+from torchsoft.physics.fitness import Fitness, Trajectory, needs_contacts, needs_samples
 from torchsoft.physics.fitness import resolve as resolve_fitness
 from torchsoft.physics.model import Model, build_model, evaluation_steps, resolve_backend
 from torchsoft.physics.robots import Robots
@@ -185,7 +185,7 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
     events = settle_marks | {last}  # (the divergence checks run inside model.run)
     if record_every is not None:
         events |= set(range(0, last + 1, record_every))
-    sampling = needs_samples(score)
+    sampling, contacts = needs_samples(score), needs_contacts(score)
     if sampling:
         events |= set(range(0, last + 1, cfg.sample_every))
     recorded: list[dict[str, Tensor]] = []
@@ -204,7 +204,9 @@ def _run(model: Model, cfg: SimConfig, record_every: int | None,
             recorded.append(model.frame(state))
             times.append(torch.clamp(model.end_steps, max=k).double() * model.dt.double())
         if sampling and (k % cfg.sample_every == 0 or k == last):  # and the end
-            samples.append((k, model.center_of_mass(state), _touching(model, state, cfg)))
+            touching = (_touching(model, state, cfg) if contacts
+                        else torch.full((B,), -1, dtype=torch.long, device=model.dt.device))
+            samples.append((k, model.center_of_mass(state), touching))
 
     com_end = model.center_of_mass(state)
     dtype = model.dt.dtype
