@@ -34,11 +34,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torchsoft as ts  # noqa: E402
 from torchsoft.body import express  # noqa: E402
 from torchsoft.genome import GenomeConfig  # noqa: E402
+from torchsoft.physics.config import FRICTIONS  # noqa: E402
 from torchsoft.physics.lattice.lattice import build_lattice  # noqa: E402
 from torchsoft.physics.model import (
     evaluation_steps,  # noqa: E402
     resolve_backend,  # noqa: E402
 )
+from torchsoft.physics.world import WORLDS  # noqa: E402
 from torchsoft.variation import init_population  # noqa: E402
 
 CASES = ((5, 25), (5, 750), (10, 25))
@@ -105,15 +107,20 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(f"{r}x{b}" for r, b in CASES),
                     help="comma-separated RxB, e.g. 5x25,5x750,10x25")
     ap.add_argument("--no-genome", action="store_true", help="skip the genome figures")
+    ap.add_argument("--world", default="flat", choices=list(WORLDS),
+                    help="the ground (its defaults, physics/world.py; docs/tasks.md)")
+    ap.add_argument("--friction", default="preset", choices=list(FRICTIONS))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     cfg = ts.SimConfig(model=args.model, backend=args.backend, device=args.device,
-                       dtype=args.dtype, cycles=2.0 if args.quick else 20.0)
+                       dtype=args.dtype, cycles=2.0 if args.quick else 20.0,
+                       world=args.world, friction=args.friction)
     out = {
         "machine": {"cpu": _cpu_name(), "cores": _cores(), "torch_threads": args.threads,
                     "torch": torch.__version__, "python": platform.python_version()},
         "settings": {"model": args.model, "backend": args.backend, "device": args.device,
                      "dtype": args.dtype, "quick": args.quick, "steps": args.steps,
+                     "world": cfg.world.describe(), "friction": cfg.preset.floor_friction,
                      "cycles": cfg.cycles,
                      "settle_time": cfg.settle_time},
         "physics": [],
