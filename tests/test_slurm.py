@@ -132,11 +132,15 @@ def test_a_sweep_runs_as_one_array_a_cancelled_point_resumes_exactly_and_done_po
         pq.read_table(plain / "history.parquet"))
 
 
-@pytest.mark.slow  # ~3.5 minutes: SLURM holds a requeued job for 2 minutes before it restarts
+@pytest.mark.slow  # ~4.5 minutes: SLURM holds a requeued job for 2 minutes before it restarts
 def test_a_timeout_is_requeued_and_resumes_and_a_second_sweep_on_it_is_refused(tmp_path,
                                                                                slurm_env):
     args = ["seed=5", "generations=1000000", "hydra.launcher.signal_delay_s=15"]
-    proc = sweep(tmp_path, slurm_env, *args, "hydra.launcher.timeout_min=1", wait=False)
+    # a 2-minute limit: the second sweep's job must start (Python, imports, the lock)
+    # before SLURM's warning requeues the first, also on a loaded machine (with 1 minute,
+    # beside 4 busy processes on 2 cores, it started after the requeue, took the freed
+    # lock and ran on)
+    proc = sweep(tmp_path, slurm_env, *args, "hydra.launcher.timeout_min=2", wait=False)
     try:
         wait_until(lambda: any(tmp_path.glob("multirun/*/morph-t0-s5-r4/run.lock")), 300,
                    "the point's run lock")
@@ -151,7 +155,7 @@ def test_a_timeout_is_requeued_and_resumes_and_a_second_sweep_on_it_is_refused(t
         assert len(refused) == 1, second.stdout + second.stderr
         assert f"PID {holder['pid']} on host {holder['host']}, SLURM job " \
                f"{holder['slurm_job']}" in refused[0]
-        # SIGUSR2 15 s before the 1-minute limit: checkpoint, requeue, resume
+        # SIGUSR2 15 s before the 2-minute limit: checkpoint, requeue, resume
         wait_until(lambda: "resuming from generation" in (point / "evolve.log").read_text(),
                    400, "the requeued job's resume")
         log = (point / "evolve.log").read_text()
