@@ -55,6 +55,9 @@ def test_climb_steps_runs_records_replays_and_resumes(tmp_path):
     assert meta["task"] == "climb_steps" and meta["fitness"] == "climb"
     assert meta["sim"]["world"]["kind"] == "steps" and meta["sim"]["friction"] == "stick_slip"
     assert "steps of rise 0.5 L" in meta["world"]
+    champion = sorted((run / "champions").glob("*.npz"))[-1]
+    _, saved = ts.load_robots_with_metadata(champion)
+    assert saved["task"] == "climb_steps" and saved["sim"]["world"]["kind"] == "steps"
     # the champion file carries the world; replay scores it on the steps, as recorded
     rep = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay.py"), str(run)],
                          capture_output=True, text=True, timeout=300, cwd=ROOT)
@@ -74,7 +77,7 @@ def test_climb_steps_runs_records_replays_and_resumes(tmp_path):
     # and a relaunch with another task is refused, naming the key
     other = evolve(run, "task=jump", "generations=6")
     assert other.returncode == 2, other.stderr
-    assert "sim.world.kind" in other.stderr or "sim.fitness" in other.stderr, other.stderr
+    assert "task: the checkpoint" in other.stderr and "task='climb_steps'" in other.stderr
 
 
 def test_a_custom_fitness_by_name_evolves(tmp_path):

@@ -123,7 +123,7 @@ def _build(s: EvolveSettings) -> tuple[Rules, ts.SimConfig]:
 def _identity(s: EvolveSettings, rules: Rules, sim: ts.SimConfig) -> dict:
     """The settings a resumed run must share with its checkpoint."""
     sim_fields = {k: v for k, v in dataclasses.asdict(sim).items() if k != "device"}
-    return {"treatments": [dataclasses.asdict(t) for t in s.treatments],
+    return {"treatments": [dataclasses.asdict(t) for t in s.treatments], "task": s.task,
             "resolution": s.resolution, "seed": s.seed, "trials": s.trials,
             "population": s.population, "sim": sim_fields,
             "genome": dataclasses.asdict(rules.genome)}
@@ -160,6 +160,9 @@ def _resumable(s: EvolveSettings, identity: dict, run_dir: Path) -> dict | None:
     if ckpt is None:
         return None
     old = json.loads(ckpt["identity"])
+    # checkpoints before the task's name was recorded: their sim fields (world, fitness,
+    # friction) still decide
+    old.setdefault("task", identity["task"])
     if isinstance(old.get("sim"), dict):  # fields it predates ran as they were then
         old["sim"] = recorded_settings(old["sim"])
     if "genome" in old:
@@ -232,7 +235,7 @@ def _evolve(settings: EvolveSettings, run_dir: Path, evaluate: Evaluator | None,
     names = trial_names(s)
     # The population (genomes, ages, selection: many small, branchy steps) lives on the
     # CPU; only the physics runs on s.device (sim.device).
-    files = RunFiles(run_dir, seeds, names, rules, sim, code)
+    files = RunFiles(run_dir, seeds, names, rules, sim, code, s.task)
     files.prepare(s, identity)
     history = HistoryWriter(run_dir)
 

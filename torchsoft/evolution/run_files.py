@@ -33,6 +33,7 @@ class RunFiles:
         rules: the trials' rules (protection, threshold, resolution).
         sim: the physics settings the champions were evaluated with.
         code: the physics code (model.physics_code) that evaluated them.
+        task: the task's name (conf/task/), recorded with the champions.
     """
 
     run_dir: Path
@@ -41,6 +42,7 @@ class RunFiles:
     rules: Rules
     sim: ts.SimConfig
     code: str
+    task: str = "flat"
 
     def prepare(self, s: EvolveSettings, identity: dict) -> None:
         """Remove what a killed launch left half-written, then write run.json."""
@@ -77,7 +79,7 @@ class RunFiles:
                           "fitness": float(pop.fitness[t, j]), "age": int(pop.age()[t, j]),
                           "protection": rules.protections[t],
                           "threshold": rules.thresholds[t], "resolution": rules.resolution,
-                          "sim": sim_fields, "physics_code": self.code},
+                          "task": self.task, "sim": sim_fields, "physics_code": self.code},
             )
 
 
