@@ -22,9 +22,14 @@ def _evolve_module():
 
 
 def _defaults(cls, *leave_out):
-    """Every field's default as the composed config holds it (tuples become lists)."""
-    return {f.name: list(f.default) if isinstance(f.default, tuple) else f.default
-            for f in dataclasses.fields(cls) if f.name not in leave_out}
+    """Every field's default as the composed config holds it (tuples become lists, a
+    frozen dataclass such as the World a dict of its fields)."""
+    def held(value):
+        if dataclasses.is_dataclass(value):
+            return dataclasses.asdict(value)
+        return list(value) if isinstance(value, tuple) else value
+
+    return {f.name: held(f.default) for f in dataclasses.fields(cls) if f.name not in leave_out}
 
 
 def _compose(overrides):

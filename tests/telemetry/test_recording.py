@@ -391,7 +391,9 @@ def test_lane_labels_keep_clear_of_their_lane_as_the_camera_backs_off():
     L, x0, text = 0.01, 0.0, gait_label(20, 4.11)
     assert label_char(0.5) == label_char(1.0) < label_char(2.0) == 2 * label_char(1.0)
     chars = [lane_label_char(5, lanes, 6.0, L) for lanes in (1, 3, 6, 12)]
-    assert chars[0] == chars[1] < chars[2] < chars[3]  # one column, then wider and wider
+    # one column, then as far or farther (two columns of three still frame on their
+    # height), and farther with four columns
+    assert chars[0] == chars[1] <= chars[2] < chars[3]
     for char in chars:
         centre = label_anchor(text, x0, 0.0, L, char)[0]
         assert centre + 0.5 * label_width(text, char) * L == pytest.approx(x0 - L)
