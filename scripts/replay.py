@@ -31,7 +31,6 @@ from torchsoft.physics.config import recorded_settings
 from torchsoft.telemetry import hold_web_viewer, open_streams
 from torchsoft.telemetry.layout import MATERIALS, box_eye, gait_eye
 from torchsoft.telemetry.voxels import (
-    GROUND_AHEAD,
     LaneColumns,
     morphology_boxes,
     read_gait,
@@ -115,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     material = robot.material[0].cpu().numpy().astype(np.uint8)
     gait = read_gait(res, 0, robot, sim)
     label = f"fitness {fitness:.2f}"
-    lanes = LaneColumns(sim.voxel_size, 0 if sim.world.flat else GROUND_AHEAD)
+    lanes = LaneColumns(sim.voxel_size, sim.world)
     lane = lanes.place(gait, label)
     grid = max(material.shape)
     floor = rrb.LineGrid3D(visible=True, spacing=sim.voxel_size)

@@ -159,10 +159,14 @@ def rough_height(world: World, x: Tensor, y: Tensor, L: float) -> tuple[Tensor, 
     return h, top * (dbx * by) * inv, top * (bx * dby) * inv
 
 
+def tread(world: World, x: Tensor, L: float) -> Tensor:
+    """The staircase's tread under x (metres): 0 before the first riser, then 1, 2, ..."""
+    return (torch.floor((x - world.start * L) / (world.run * L)) + 1.0).clamp_min(0.0)
+
+
 def steps_height(world: World, x: Tensor, L: float) -> Tensor:
     """The staircase's height at x (metres): 0 before the first riser, then rise a tread."""
-    k = torch.floor((x - world.start * L) / (world.run * L)) + 1.0
-    return k.clamp_min(0.0) * (world.rise * L)
+    return tread(world, x, L) * (world.rise * L)
 
 
 def height(world: World, x: Tensor, y: Tensor, L: float) -> Tensor:
@@ -211,7 +215,7 @@ def ground(world: World, x: Tensor, radius: Tensor, L: float
         return radius - d, torch.full_like(pz, -s), torch.zeros_like(pz), torch.full_like(pz, c)
     if world.kind == "steps":
         rise, run, start = world.rise * L, world.run * L, world.start * L
-        k = (torch.floor((px - start) / run) + 1.0).clamp_min(0.0)  # the tread under x
+        k = tread(world, px, L)
         edge = start + (k - 1.0) * run
         d0, nx0, nz0 = _quadrant(px, pz, torch.where(k > 0, edge, -FAR), k * rise)
         d1, nx1, nz1 = _quadrant(px, pz, edge + run, (k + 1.0) * rise)

@@ -61,7 +61,6 @@ from torchsoft.telemetry.layout import blueprint, lane_label_char, treatments_bl
 from torchsoft.telemetry.neural import floor_contacts, touch_pads
 from torchsoft.telemetry.viewer import open_streams
 from torchsoft.telemetry.voxels import (
-    GROUND_AHEAD,
     LABEL_CHAR,
     LaneColumns,
     gait_label,
@@ -182,8 +181,7 @@ class TrialRecordings:
         self.best_ids = np.full(len(self.seeds), -1, dtype=np.int64)
         self.events: list[dict] = []
         # Where each trial's next gait lane goes (columns of lanes, from the origin).
-        reach = 0 if self.sim.world.flat else GROUND_AHEAD  # the ground drawn ahead
-        self._columns = [LaneColumns(self.sim.voxel_size, reach) for _ in self.seeds]
+        self._columns = [LaneColumns(self.sim.voxel_size, self.sim.world) for _ in self.seeds]
         self._char = (lane_label_char(grid, self._lanes, self._lane_length, self.sim.voxel_size)
                       if grid is not None and self._lanes else LABEL_CHAR)
 

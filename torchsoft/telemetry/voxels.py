@@ -50,6 +50,8 @@ LANE_GAP = 2  # voxels between lanes
 VIEW_ELEVATION = 60.0  # degrees above the floor of the gait camera (layout.lanes_eye)
 LABEL_CHAR = 0.7  # voxels per character of a lane label at the gait camera's framing of ~3 lanes
 LANES_PER_COLUMN = 3  # lanes stacked along +y before the next column starts along +x
+GROUND_RGB = (150, 128, 100)
+GROUND_AHEAD = 14  # voxels of ground drawn from a lane's start at least
 
 
 def lane_grid(lanes: int) -> tuple[int, int]:
@@ -231,9 +233,10 @@ class LaneColumns:
     drawn so far (the previous column's lanes and the new lane's label), so that no lane
     or label meets another."""
 
-    def __init__(self, voxel_size: float, reach: float = 0.0) -> None:
+    def __init__(self, voxel_size: float, world: World | None = None) -> None:
         self.voxel = voxel_size
-        self.reach = reach  # voxels drawn from each lane's start at least (its ground)
+        # voxels drawn from each lane's start at least: its ground (ground_mesh), if any
+        self.reach = 0 if world is None or world.flat else GROUND_AHEAD
         self.count = 0
         self.below = -LANE_GAP * voxel_size  # the lane edge the next lane rests on (y)
         self.start_x: float | None = None  # the current column's lane start (x); None: 0
@@ -257,8 +260,6 @@ class LaneColumns:
         return lane
 
 
-GROUND_RGB = (150, 128, 100)
-GROUND_AHEAD = 14  # voxels of ground drawn from a lane's start at least
 
 
 def ground_mesh(world: World, lane: Lane, voxel_size: float,
