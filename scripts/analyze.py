@@ -22,7 +22,8 @@ beside the first CSV):
                           best-so-far morphologies, and the age-0 fitness groups (count,
                           mean, squared deviations); all that the tables and fitness.png
                           need (columns: torchsoft/analysis/generations.py)
-    pvalues.csv           rank-sum p-values, between treatments and within each
+    pvalues.csv           rank-sum p-values, between treatments and within each (with
+                          each treatment's mean gain from --within G1 to G2 and its CI)
     best_by_generation.csv  mean best fitness with its CI at each --generations entry
                           (a table in results.md when there are several)
     best_fitness.csv      mean best fitness per generation and treatment, with CI columns
@@ -182,7 +183,7 @@ def analyze(args: argparse.Namespace) -> int:
     results = results_rows(summaries, args.generations[-1], **ci)
     last = min(int(s.generations[-1]) for s in summaries.values())
     g1, g2 = args.within if args.within else (round(0.2 * last), -1)
-    pvalues = pairwise_rows(summaries, args.generations) + within_rows(summaries, g1, g2)
+    pvalues = pairwise_rows(summaries, args.generations) + within_rows(summaries, g1, g2, **ci)
     write_csv(results, out / "results.csv")
     write_csv(trial_rows(summaries, args.generations[-1]), out / "trials.csv")
     write_csv(pvalues, out / "pvalues.csv")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from scipy import stats
 
 from .helpers import reference_rank_sum_p
 from .synthetic import simulate_history, write_champions, write_run_json
@@ -99,6 +100,8 @@ def test_analyze_writes_every_output(analysed):
         assert sum(1 for _ in csv.DictReader(f)) == 3 * 12
     md = (out / "results.md").read_text()
     assert "| morph t=0.2 R=5 | 4 |" in md and "Within a treatment" in md
+    within = [ln for ln in md.split("Within a treatment")[1].splitlines() if ln.startswith("| ")]
+    assert len(within) == 2 + 3 and all(ln.count("[") == 1 for ln in within[2:])  # gain [CI]
     assert "| morphological overtakes | controller overtakes |" in md
 
 
@@ -129,6 +132,13 @@ def test_analyze_numbers_match_the_rows(analysed):
             want = reference_rank_sum_p(at(r["a"], g), at(r["b"], g))
         else:
             want = reference_rank_sum_p(at(r["a"], 2), at(r["a"], 11))
+            # each trial's own gain from generation 2 to 11, paired by seed
+            gain = at(r["a"], 11) - at(r["a"], 2)
+            ci = stats.bootstrap((gain,), np.mean, n_resamples=200, method="BCa",
+                                 rng=np.random.default_rng(0)).confidence_interval
+            assert float(r["gain"]) == pytest.approx(gain.mean(), rel=1e-12), r
+            assert float(r["gain_low"]) == pytest.approx(ci.low, rel=1e-9), r
+            assert float(r["gain_high"]) == pytest.approx(ci.high, rel=1e-9), r
         assert float(r["p"]) == pytest.approx(want, rel=1e-9), r
         checked += 1
     assert checked == 9

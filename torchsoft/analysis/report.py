@@ -11,7 +11,7 @@ generation 5000 of R=5, 30 trials). :func:`trial_rows` gives the same values per
 trial. :func:`pairwise_rows` gives the Wilcoxon rank-sum p-value of the best fitness
 between every two treatments at
 each chosen generation, and :func:`within_rows` the p-value inside each treatment from
-generation g1 to g2 (the paper's "progress stalls" test); :func:`verdict_lines` says in
+generation g1 to g2 (the paper's "progress stalls" test) with the trials' mean gain; :func:`verdict_lines` says in
 words which treatment leads each comparison, by how much and how surely. Rows are plain
 dicts, so the CSV and Markdown writers need nothing but the standard library.
 """
@@ -177,12 +177,22 @@ def verdict_lines(pvalues: Sequence[Row], alpha: float = 0.05) -> list[str]:
 
 
 def within_rows(
-    summaries: Mapping[Treatment, TreatmentSummary], g1: int, g2: int
+    summaries: Mapping[Treatment, TreatmentSummary], g1: int, g2: int, **ci: Any
 ) -> list[Row]:
-    """Rank-sum p-values of best fitness inside each treatment, generation g1 vs g2."""
+    """Inside each treatment, generation g1 against g2: the rank-sum p-value of best
+    fitness (the paper's "progress stalls" test), and each trial's own gain in best
+    fitness from g1 to g2, its mean with a bootstrap CI (``ci``: :func:`mean_ci`'s
+    options). A trial's best-so-far never falls, so a gain whose CI reaches 0 is a stall;
+    a trial that diverged (non-finite at either generation) is left out of the gain."""
     rows = []
     for s in summaries.values():
         x1, x2 = _best_or_none(s, g1), _best_or_none(s, g2)
+        gain = (math.nan, math.nan, math.nan)
+        if x1 is not None and x2 is not None:
+            both = np.isfinite(x1) & np.isfinite(x2)
+            if both.any():
+                res = mean_ci(x2[both] - x1[both], **ci)
+                gain = (float(res.mean), float(res.low), float(res.high))
         rows.append({
             "test": "within",
             "generation": "",
@@ -190,18 +200,20 @@ def within_rows(
             "a_generation": s.resolve(g1), "b_generation": s.resolve(g2),
             "a_mean": _mean(x1), "b_mean": _mean(x2),
             "p": rank_sum_p(x1, x2) if x1 is not None and x2 is not None else math.nan,
+            "gain": gain[0], "gain_low": gain[1], "gain_high": gain[2],
         })
     return rows
 
 
 def write_csv(rows: Iterable[Row], path: str | Path) -> Path:
-    """Write dict rows as CSV (columns from the first row's keys)."""
+    """Write dict rows as CSV: the columns are every row's keys, in order of first
+    appearance; a row without a column leaves it empty."""
     rows = list(rows)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
         if rows:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
             writer.writeheader()
             writer.writerows(rows)
     return path
@@ -263,12 +275,14 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
                          f"| {_num(r['b_mean'])} | {_p(r['p'])} |")
     within = [r for r in pvalues if r["test"] == "within"]
     if within:
-        lines += ["", "## Within a treatment, generation g1 vs g2 (rank-sum)", "",
-                  "| treatment | g1 | g2 | mean at g1 | mean at g2 | p |",
-                  "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        lines += ["", "## Within a treatment, generation g1 vs g2 (rank-sum; the gain is "
+                  "each trial's own, mean and 95% bootstrap CI)", "",
+                  "| treatment | g1 | g2 | mean at g1 | mean at g2 | gain | p |",
+                  "| --- | ---: | ---: | ---: | ---: | --- | ---: |"]
         for r in within:
             lines.append(f"| {r['a']} | {r['a_generation']} | {r['b_generation']} "
-                         f"| {_num(r['a_mean'])} | {_num(r['b_mean'])} | {_p(r['p'])} |")
+                         f"| {_num(r['a_mean'])} | {_num(r['b_mean'])} | {_ci(r, 'gain')} "
+                         f"| {_p(r['p'])} |")
     return "\n".join(lines) + "\n"
 
 
