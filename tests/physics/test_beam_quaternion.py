@@ -56,3 +56,16 @@ def test_align_to_x_turns_a_direction_onto_x():
     turned = qt.rotate(qt.align_to_x(d, length), d)
     torch.testing.assert_close(turned[0], length, rtol=1e-14, atol=0)
     assert float(turned[1:].abs().max()) < 1e-15
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_a_chord_exactly_along_minus_x_gives_a_finite_zero_rotation(dtype):
+    """align_to_x's one singular direction (the link's b end exactly along -x of its a
+    end: a voxel passing through the place of its padding cell) gives the zero quaternion;
+    its rotation vector is the zero vector in both dtypes, not 0 / 0, so a masked link
+    stays finite and its zero stiffness keeps it out of the forces."""
+    d = torch.tensor([[-0.01, -1.0], [0.0, 0.0], [0.0, 0.0]], dtype=dtype)
+    q = qt.align_to_x(d, d.norm(dim=0))
+    assert torch.equal(q, torch.zeros_like(q))
+    rotvec = qt.to_rotation_vector(q)
+    assert torch.equal(rotvec, torch.zeros_like(rotvec))

@@ -37,10 +37,9 @@ def test_a_ballistic_bodys_jump_height_is_v_squared_over_2g():
     state = model.rest_state()
     v = state.v.clone()
     for v0 in (0.5, 2.0):
-        v[2] = torch.where(model.body.present, v0, 0.0)  # the voxel, not its padding cells
-        # drifting aside a little: straight up it would pass exactly through its padding
-        # cell's place, where the masked link to that cell divides by zero
-        v[0] = torch.where(model.body.present, 0.01, 0.0)
+        # the voxel, not its padding cells: straight up, it passes exactly through the
+        # place of the padding cell above it (a masked link's chord along -x)
+        v[2] = torch.where(model.body.present, v0, 0.0)
         out = _run(model, cfg, None, None, lift, state=dataclasses.replace(state, v=v))
         h, dt = float(out["fitness"][0]) * L, float(model.dt[0])
         assert h == pytest.approx(v0 * v0 / (2 * G), abs=v0 * dt), v0  # within a step

@@ -81,13 +81,13 @@ inline V3<T> rotvec(const Q4<T>& q, T tiny) {
     return {X0 ? (T)0 : q.x * factor, q.y * factor, q.z * factor};
   }
   const T r = std::sqrt(s2 + w * w);
-  const T t1 = std::sqrt(s2) / (r + w);
+  const T rw0 = r + w;
+  const T rw = rw0 > tiny ? rw0 : tiny;  // >= 1 for a unit q; a zero q gives the zero vector
+  const T t1 = std::sqrt(s2) / rw;
   const T g1 = (T)1 + std::sqrt((T)1 + t1 * t1);
   const T t2 = t1 / g1;
   const T g2 = (T)1 + std::sqrt((T)1 + t2 * t2);
   const T t3 = t2 / g2;
-  const T rw = r + w;
-  const T factor = std::copysign((T)16 * series(t3 * t3, kAtan) / (((rw > tiny ? rw : tiny) * g1) * g2),
-                                 q.w);
+  const T factor = std::copysign((T)16 * series(t3 * t3, kAtan) / ((rw * g1) * g2), q.w);
   return {X0 ? (T)0 : q.x * factor, q.y * factor, q.z * factor};
 }

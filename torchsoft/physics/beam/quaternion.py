@@ -90,13 +90,15 @@ def to_rotation_vector(q: Tensor) -> Tensor:
         inv = 1 / (a + sqrt(2 * a))  # tan(phi / 4) / |u|
         factor = 8 * series(s2 * inv * inv, ATAN_F32) * inv
         return u * torch.copysign(factor, q[0])
-    r = sqrt(s2 + w * w)
-    t1 = sqrt(s2) / (r + w)  # tan(phi / 2)
+    # r + w >= 1 for a unit q; clamped, a zero q (the chord alignment of a link whose b end
+    # lies exactly along -x of its a end) gives the zero vector, as in float32, not 0 / 0
+    rw = (sqrt(s2 + w * w) + w).clamp_min(TINY)
+    t1 = sqrt(s2) / rw  # tan(phi / 2)
     g1 = 1 + sqrt(1 + t1 * t1)
     t2 = t1 / g1  # tan(phi / 4)
     g2 = 1 + sqrt(1 + t2 * t2)
     t3 = t2 / g2  # tan(phi / 8)
-    factor = 16 * series(t3 * t3, ATAN) / ((r + w).clamp_min(TINY) * g1 * g2)
+    factor = 16 * series(t3 * t3, ATAN) / (rw * g1 * g2)
     return u * torch.copysign(factor, q[0])
 
 
