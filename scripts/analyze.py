@@ -11,7 +11,8 @@ Interface 15: 20170937). The measures are described in the README's "Analysis" s
 Writes to --out / -o (default ``<first path>/analysis``; with --from-csv, ``analysis/``
 beside the first CSV):
 
-    results.md            the results tables (treatments; p-values between and within)
+    results.md            the results tables (treatments; p-values between and within;
+                          with --paper-points, the Table 1 measures beside the paper's)
     results.csv           one row per treatment at the last --generations entry: best
                           fitness, lineage overtakes (morphological, controller), best-so-far
                           morphologies and the age-0 trend, each counted up to that generation
@@ -77,6 +78,7 @@ from torchsoft.analysis import (
     write_csv,
     write_generations_csv,
 )
+from torchsoft.analysis.paper import BEST_DISTANCE_R5
 from torchsoft.analysis.report import FEW_TRIALS
 
 
@@ -106,7 +108,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     p.add_argument("--paper-points", action="store_true",
                    help="mark the paper's R=5 mean best distances (generations 1000 and "
-                        "5000) on fitness.png, for none, control and morph without threshold")
+                        "5000) on fitness.png, for none, control and morph without "
+                        "threshold, and set its Table 1 beside ours in results.md")
     args = p.parse_args(argv)
     args.generations = [g for part in args.generations for g in part]
     return args
@@ -127,12 +130,6 @@ def _count(n: int, one: str, many: str) -> str:
 def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
     """Show a warning as one ``analyze: warning: ...`` line (no category, no source line)."""
     print(f"analyze: warning: {message}", file=sys.stderr if file is None else file)
-
-
-# The paper's mean best distances at R=5 (Cheney et al. 2018, 30 trials): generation 1000
-# (morph 25.93, none 20.99) and 5000 (morph 31.95, none 21.72, control 22.05).
-PAPER_R5 = {"morph": ((1000, 25.93), (5000, 31.95)), "none": ((1000, 20.99), (5000, 21.72)),
-            "control": ((5000, 22.05),)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -190,7 +187,8 @@ def analyze(args: argparse.Namespace) -> int:
     by_generation = generation_rows(summaries, args.generations, **ci)
     write_csv(by_generation, out / "best_by_generation.csv")
     write_generations_csv(summaries, out / "generations.csv.gz")
-    (out / "results.md").write_text(results_markdown(results, pvalues, by_generation))
+    (out / "results.md").write_text(results_markdown(results, pvalues, by_generation,
+                                                     paper=args.paper_points))
 
     curves, curve_rows = {}, []
     for t, s in summaries.items():
@@ -203,7 +201,7 @@ def analyze(args: argparse.Namespace) -> int:
             curve_rows.append({"treatment": t.label, "generation": g, "mean": m,
                                "ci_low": lo, "ci_high": hi, "trials": len(s.seeds)})
     write_csv(curve_rows, out / "best_fitness.csv")
-    refs = ({t.label: PAPER_R5.get(t.protection, ()) for t in summaries
+    refs = ({t.label: BEST_DISTANCE_R5.get(t.protection, ()) for t in summaries
              if t.resolution == 5 and (t.protection != "morph" or not t.threshold)}
             if args.paper_points else None)
     plot_fitness_curves(curves, out / "fitness.png", title="best fitness (mean, 95% CI)",

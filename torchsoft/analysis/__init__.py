@@ -7,7 +7,9 @@ Reads only the files a run writes (torchsoft/evolution/run.py): ``history.parque
     -> summary (per treatment) -> statistics -> report (tables), figures (PNG)
                                  <-> generations (the per-trial, per-generation CSV)
 
-``scripts/analyze.py`` is the command line over these functions.
+paper holds the paper's published R=5 numbers (Table 1, the distances at 1000 and 5000)
+that report and figures set ours beside. ``scripts/analyze.py`` is the command line over
+these functions.
 """
 
 from torchsoft.analysis.champions import Champion, champion_at, read_champion_file, read_champions

@@ -11,8 +11,9 @@ generation 5000 of R=5, 30 trials). :func:`trial_rows` gives the same values per
 trial. :func:`pairwise_rows` gives the Wilcoxon rank-sum p-value of the best fitness
 between every two treatments at
 each chosen generation, and :func:`within_rows` the p-value inside each treatment from
-generation g1 to g2 (the paper's "progress stalls" test) with the trials' mean gain; :func:`verdict_lines` says in
-words which treatment leads each comparison, by how much and how surely. Rows are plain
+generation g1 to g2 (the paper's "progress stalls" test) with the trials' mean gain;
+:func:`verdict_lines` says in words which treatment leads each comparison, by how much and
+how surely. Rows are plain
 dicts, so the CSV and Markdown writers need nothing but the standard library.
 """
 
@@ -27,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from torchsoft.analysis.paper import table1_markdown
 from torchsoft.analysis.runs import Treatment
 from torchsoft.analysis.statistics import mean_ci, rank_sum_method, rank_sum_p
 from torchsoft.analysis.summary import TreatmentSummary
@@ -220,9 +222,10 @@ def write_csv(rows: Iterable[Row], path: str | Path) -> Path:
 
 
 def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
-                     by_generation: Sequence[Row] = ()) -> str:
+                     by_generation: Sequence[Row] = (), *, paper: bool = False) -> str:
     """The tables as Markdown, laid out like the paper's results tables, and (given
-    :func:`generation_rows`) the mean best fitness at each chosen generation."""
+    :func:`generation_rows`) the mean best fitness at each chosen generation; with
+    ``paper``, the Table 1 measures beside the paper's (:func:`paper.table1_markdown`)."""
     lines = ["# Results", ""]
     verdicts = verdict_lines(pvalues)
     if verdicts:
@@ -253,6 +256,9 @@ def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
                 f"| {_ci(r, 'best_so_far_morphologies')} "
                 f"| {_num(r['age0_slope'], 3, sci=True)} ({_p(r['age0_p'])}, n={r['age0_n']}) |"
             )
+    beside = table1_markdown(results, pvalues) if paper else []
+    if beside:
+        lines += ["", "## Beside the paper's Table 1 (R=5)", "", *beside]
     gens = sorted({r["generation"] for r in by_generation})
     if len(gens) > 1:
         labels = list(dict.fromkeys(r["treatment"] for r in by_generation))
