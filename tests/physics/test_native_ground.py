@@ -170,3 +170,27 @@ def test_a_block_dropped_onto_a_tread_comes_to_rest_on_it():
     centre = model.center_of_mass(state)[:, 0]
     assert float(centre[2]) == pytest.approx(tread + 0.5 * L, abs=0.01 * L)
     assert abs(float(centre[0]) - (world["start"] + 0.5 * world["run"]) * L) < 0.5 * L
+
+
+@pytest.mark.parametrize("rule", ["stick_slip", "vx2"])
+@pytest.mark.parametrize("backend", ["eager", "native"])
+def test_a_held_block_that_breaks_free_does_not_slide_across_the_slope(backend, rule):
+    """A voxel held by static friction on a 50 degree slope (beyond mu_s = 1), whose
+    tangential velocity is rounding noise across the slope (the projection of a held
+    voxel's velocity onto a tilted plane leaves such noise): it breaks free, and its first
+    step moves in the slope's plane of fall, not across it. Taken at face value, the noise
+    would point stick_slip's kinetic friction of that step (mu_d N, a velocity change of
+    mu_d g cos 50 dt) across the slope, and vx2 would carry the noise on."""
+    bots = ts.Robots(material=torch.full((1, 1, 1, 1), 2, dtype=torch.long),
+                     phase=torch.zeros(1, 1, 1, 1), frequency=torch.tensor([2.0]))
+    cfg = ts.SimConfig(model="beam", backend=backend, world={"kind": "slope", "angle": 50.0},
+                       friction=rule, amplitude=0.0, global_damping=0.0, dtype="float64")
+    model = BeamModel.build(bots, cfg)
+    state = model.rest_state()
+    present = model.body.present
+    state.v[1] = torch.where(present, 1e-12, 0.0)  # across the slope (it falls along x)
+    state = dataclasses.replace(state, static=present.clone())
+    state = model.advance(state, torch.zeros(1, dtype=torch.bool), 0, 1)
+    assert not bool(state.static[present])  # it broke free
+    assert float(state.v[0][present].abs()) > 0.0  # and moves in the slope's plane (x, z)
+    assert float(state.v[1][present].abs()) == 0.0  # not across it

@@ -246,6 +246,11 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         slides, feeling mu_d N against v_t (against F_t when v_t = 0), and it sticks when
         that friction would reverse v_t within the step while |F_t| <= mu_s N. Its N is
         the larger of the spring's k depth and the load pressing the voxel in.
+
+        Under 'vx2' and 'stick_slip' a voxel held at the last step has v_t = 0 exactly: on a
+        tilted plane the projection of its velocity leaves rounding noise, which would
+        point the kinetic friction of the step it breaks free in a random direction.
+        ('vx1' keeps VX1's own test, v_t == 0, which that noise fails: its blocks slide.)
         """
         depth, nx, ny, nz = wd.ground(world, state.x, (0.5 * L) * size, L)
         touching = (depth > 0 if rule == "vx1" else depth >= 0) & body.present
@@ -259,6 +264,9 @@ def make_step(body: BeamBody, cfg: SimConfig) -> StepFn:
         fn = (fx * nx + fy * ny) + fz * nz
         tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz  # F_t
         ux, uy, uz = vx - vn * nx, vy - vn * ny, vz - vn * nz  # v_t
+        if rule != "vx1":  # held at the last step: v_t is 0, not the rounding of the
+            rest = state.static & touching  # projection onto a tilted plane
+            ux, uy, uz = (torch.where(rest, 0.0, u) for u in (ux, uy, uz))
         ft2 = (tx * tx + ty * ty) + tz * tz
         vt2 = (ux * ux + uy * uy) + uz * uz
         speed = qt.sqrt(vt2)

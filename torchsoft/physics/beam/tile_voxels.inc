@@ -235,6 +235,10 @@
       }
       return false;
     }
+    if (FRICTION != kFrictionVX1) {  // held at the last step: its v_t is 0, not the rounding
+      const bool rest = was_static & touching;  // of the projection onto a tilted plane
+      ux = rest ? (T)0 : ux; uy = rest ? (T)0 : uy; uz = rest ? (T)0 : uz;
+    }
     const T ft2 = (tx * tx + ty * ty) + tz * tz, vt2 = (ux * ux + uy * uy) + uz * uz;
     const T speed = std::sqrt(vt2);
     if (FRICTION == kFrictionVX1) {  // translate_vx1 in the tangent plane
