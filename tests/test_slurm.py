@@ -93,7 +93,7 @@ def test_a_request_no_node_can_run_is_refused_in_one_line_before_submitting(tmp_
     assert not list(tmp_path.rglob(".submitit"))  # nothing was submitted
 
 
-def test_a_sweep_runs_as_one_array_a_cancelled_point_resumes_exactly_and_done_points_stay(
+def test_a_sweep_is_one_array_a_cancelled_point_resumes_exactly_done_points_are_not_resubmitted(
         tmp_path, slurm_env):
     args = ["seed=1,2", "generations=150", "hydra.launcher.timeout_min=10"]
     proc = sweep(tmp_path, slurm_env, *args, wait=False)
@@ -116,11 +116,25 @@ def test_a_sweep_runs_as_one_array_a_cancelled_point_resumes_exactly_and_done_po
     point2, point1 = root / "morph-t0-s2-r4", root / "morph-t0-s1-r4"
     assert not list(point2.rglob("*.tmp")) and not (point2 / "run.lock").exists()
     done1 = (point1 / "history.parquet").stat().st_mtime_ns
+    before = {p.name for p in (root / ".submitit").iterdir()}
 
     res = sweep(tmp_path, slurm_env, *args)  # the same command
-    assert res.returncode == 0, res.stdout + res.stderr
+    said = res.stdout + res.stderr
+    assert res.returncode == 0, said
     assert one_sweep_dir(tmp_path) == root
     assert (point1 / "history.parquet").stat().st_mtime_ns == done1  # not recomputed
+    # nor resubmitted: the relaunch's array holds the unfinished point alone
+    skipped = [ln for ln in said.splitlines() if "; not submitted" in ln]
+    assert len(skipped) == 1 and "seed=1 " in skipped[0], said
+    assert skipped[0].endswith(f": finished already in {point1.relative_to(tmp_path)}; "
+                               "not submitted"), said
+    again = [p.name for p in (root / ".submitit").iterdir()
+             if p.name not in before and p.is_dir()]  # the job folders (not submission files)
+    assert len(again) == 1 and re.fullmatch(r"\d+", again[0]), again  # one job, no array
+    res = sweep(tmp_path, slurm_env, *args)  # once more: nothing left to submit
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "every point of the sweep has finished already; nothing submitted" in \
+        res.stdout + res.stderr
     assert "resuming from generation" in (point2 / "evolve.log").read_text()
     plain = tmp_path / "plain"
     straight = subprocess.run(

@@ -4,6 +4,8 @@ On top of ``hydra_submitit_launcher``'s SlurmLauncher (one array job per sweep) 
 
 * refuses, before submitting, a request that no node of the partition can ever run
   (``_sizing.refusal``: CPUs, memory, nodes, MaxTime), in one line naming the setting;
+* does not submit a sweep point whose run has finished already (a relaunch of the same
+  command queues only the points left): its result is read from its run directory;
 * while jobs wait, logs now and then how many are pending and why (squeue's reason);
 * waits with ``squeue`` (which needs no accounting), so it returns once every job has
   ended, with or without slurmdbd; the results come from submitit's result files;
@@ -31,7 +33,7 @@ from hydra.core.singleton import Singleton
 from hydra.core.utils import JobReturn, JobStatus, filter_overrides
 from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf, SlurmQueueConf
 from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher
-from omegaconf import OmegaConf
+from omegaconf import OmegaConf, open_dict
 
 from hydra_plugins.torchsoft_slurm._sizing import NEVER, find_partition, refusal
 
@@ -95,16 +97,24 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
                 stop_sweep(f"error: {err}")
             if part is not None and (why := refusal(self.params, part)):
                 stop_sweep(f"error: {why}")
-        executor = self._executor()
         sweep_dir = Path(str(self.config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)
         log.info("Submitit 'slurm' sweep output dir : %s", sweep_dir)
-        params, labels = [], []
+        params, labels, done = [], [], {}
         for idx, overrides in enumerate(job_overrides, start=initial_job_idx):
-            labels.append(f"#{idx} {' '.join(filter_overrides(overrides))}")
+            label = f"#{idx} {' '.join(filter_overrides(overrides))}"
+            if (ret := self._finished(list(overrides), idx)) is not None:
+                done[idx - initial_job_idx] = ret
+                log.info("\t%s: finished already in %s; not submitted", label, ret.working_dir)
+                continue
+            labels.append(label)
             log.info("\t%s", labels[-1])
             params.append((list(overrides), "hydra.sweep.dir", idx, f"job_id_for_{idx}",
                            Singleton.get_state()))
+        if not params:
+            log.info("every point of the sweep has finished already; nothing submitted")
+            return [done[i] for i in range(len(job_overrides))]
+        executor = self._executor()
         jobs = executor.map_array(self, *zip(*params, strict=True))
         log.info("submitted array job %s (%d jobs); watch it with squeue -j %s",
                  jobs[0].job_id.split("_")[0], len(jobs), jobs[0].job_id.split("_")[0])
@@ -115,7 +125,36 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
             stop_sweep(
                 f"interrupted: the jobs keep running (squeue -j {ids}; scancel {ids} stops "
                 "them); relaunch the same command once they end to collect them")
-        return self._collect(jobs, labels, states)
+        returns = iter(self._collect(jobs, labels, states))
+        return [done[i] if i in done else next(returns) for i in range(len(job_overrides))]
+
+    def _finished(self, overrides: list[str], idx: int) -> JobReturn | None:
+        """The return of a sweep point whose run has finished already (its run directory
+        holds a run at its generations, made with its settings), read from there instead
+        of submitted; None for any other point, which is submitted. A point whose settings
+        or run directory would be refused is submitted too, so that its job says why."""
+        from torchsoft.evolution.run import finished_best
+        from torchsoft.evolution.settings import from_config
+
+        assert self.hydra_context is not None and self.config is not None
+        try:
+            cfg = self.hydra_context.config_loader.load_sweep_config(self.config, overrides)
+            with open_dict(cfg.hydra.job):
+                cfg.hydra.job.num = idx
+            run_dir = Path(str(cfg.hydra.sweep.dir)) / str(cfg.hydra.sweep.subdir)
+            if not (run_dir / "checkpoint.pt").is_file():
+                return None
+            task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+            best = finished_best(from_config(OmegaConf.to_container(task, resolve=True)),
+                                 run_dir)
+        except Exception as err:  # noqa: BLE001 (the job meets it again, and reports it)
+            log.debug("#%d: submitted (not read as finished: %s)", idx, err)
+            return None
+        if best is None:
+            return None
+        return JobReturn(overrides=overrides, cfg=task, hydra_cfg=cfg,
+                         working_dir=str(run_dir), task_name=str(cfg.hydra.job.name),
+                         status=JobStatus.COMPLETED, _return_value=max(best))
 
     def _wait(self, jobs) -> dict[str, str]:
         """Poll squeue until every job has ended; returns {job id: its last state}."""
@@ -172,7 +211,7 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
             stop_sweep(
                 f"{len(failed)} of {len(jobs)} jobs did not finish ({counts}; their logs are "
                 f"in {Path(str(self.params['submitit_folder'])).parent}); relaunch the same "
-                "command to resume them (finished points are not recomputed)")
+                "command to resume them (finished points are not submitted again)")
         return returns
 
 

@@ -291,3 +291,23 @@ def test_resuming_on_other_physics_code_warns_and_names_both(tmp_path, settings,
     warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert any("beam:000000000000" in m and "round differently" in m for m in warned), warned
     assert load_checkpoint(tmp_path)["physics_code"] != "beam:000000000000"  # this code's now
+
+
+def test_finished_best_reads_a_finished_run_and_nothing_else(tmp_path, settings, toy):
+    """What a relaunch of a finished run would return at once (the SLURM launcher skips
+    such a sweep point): the final bests of a run at its generations; None for no run, a
+    run cut short, or a finished run asked for more generations."""
+    from dataclasses import replace
+
+    from torchsoft.evolution.run import finished_best
+
+    s = settings(trials=2, generations=6, checkpoint_every=2)
+    assert finished_best(s, tmp_path / "none") is None
+    summary = run_evolution(s, tmp_path / "run", evaluate=toy)
+    assert finished_best(s, tmp_path / "run") == summary.best
+    assert finished_best(replace(s, generations=8), tmp_path / "run") is None  # to extend
+    with pytest.raises(ValueError, match="population"):  # another run's directory
+        finished_best(replace(s, population=8), tmp_path / "run")
+    cut = tmp_path / "cut"
+    run_evolution(replace(s, generations=4), cut, evaluate=toy)  # finished at 4 ...
+    assert finished_best(s, cut) is None  # ... is at 4 of 6: resumed, not finished

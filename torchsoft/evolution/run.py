@@ -192,6 +192,24 @@ def check_launch(settings: EvolveSettings, run_dir: str | os.PathLike) -> ts.Sim
     return sim
 
 
+def finished_best(settings: EvolveSettings, run_dir: str | os.PathLike) -> tuple[float, ...] | None:
+    """Each trial's final best fitness, in batch order, when the run in ``run_dir`` has
+    already finished ``settings.generations`` with these settings (a relaunch would return
+    them at once, without a step); None when it has not (no run there, or one to resume
+    or to extend). Reads only; raises the ValueError of :func:`check_launch` for a
+    checkpoint of another run."""
+    s = validate(settings)
+    rules, sim = _build(s)
+    ckpt = _resumable(s, _identity(s, rules, sim), Path(run_dir))
+    if ckpt is None or ckpt["generation"] != s.generations or not _finished_history(run_dir):
+        return None
+    return tuple(curve_point(Population.from_state_dict(ckpt["population"]))[0].tolist())
+
+
+def _finished_history(run_dir: str | os.PathLike) -> bool:
+    return HistoryWriter(run_dir).path.is_file()  # written whole when a run finishes
+
+
 def run_evolution(
     settings: EvolveSettings, run_dir: str | os.PathLike, *, evaluate: Evaluator | None = None
 ) -> RunSummary:
@@ -239,7 +257,7 @@ def _evolve(settings: EvolveSettings, run_dir: Path, evaluate: Evaluator | None,
     files.prepare(s, identity)
     history = HistoryWriter(run_dir)
 
-    if ckpt is not None and history.path.is_file():
+    if ckpt is not None and _finished_history(run_dir):
         if ckpt["generation"] == s.generations:  # finished: nothing to do
             best = curve_point(Population.from_state_dict(ckpt["population"]))[0]
             return RunSummary(run_dir, seeds, names, tuple(best.tolist()), s.generations,

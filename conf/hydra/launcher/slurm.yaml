@@ -6,7 +6,7 @@
 #       hydra.launcher.partition=<partition>
 # The sweep directory comes from the command's overrides (conf/config.yaml), so relaunching
 # the same command resumes every unfinished point from its last checkpoint (a finished
-# point returns at once). A paper_low point (30 trials, 5000 generations) measured
+# point is not submitted again). A paper_low point (30 trials, 5000 generations) measured
 # 0.5 GB peak RSS and 11-12 s a generation on one thread (README, Running on a cluster).
 defaults:
   - torchsoft_slurm
