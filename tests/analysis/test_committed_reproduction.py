@@ -119,15 +119,17 @@ def test_the_5000_generation_tables_are_analyze_pys_on_the_committed_csvs(tmp_pa
     results_md = set((tmp_path / "results.md").read_text().splitlines())
     part = section("Table 1 at the paper's scale").split(AT_5000)[1].split("\n### ")[0]
     assert part.startswith(f" ({len(seeds)} trials a treatment")
-    tables = [ln for ln in part.splitlines() if ln.startswith("|")]
-    for header in ("| generation | none R=5 | morph t=0 R=5 | control R=5 |",
-                   "| measure | none R=5 | morph t=0 R=5 | control R=5 "
-                   "| the paper at 5000 (none / morph / control) |",
-                   "| treatment | g1 | g2 | mean at g1 | mean at g2 | gain | p |"):
-        assert header in tables
-    assert len(tables) >= 2 + 8 + 2 + 4 + 2 + 3
-    for line in tables:
-        assert line in results_md, line
+    tables = [t for t in part.split("\n\n") if t.startswith("|")]  # the tables, whole
+    headers = ("| generation | control R=5 | morph t=0 R=5 | none R=5 |",
+               "| measure | none R=5 | morph t=0 R=5 | control R=5 "
+               "| the paper at 5000 (none / morph / control) |",
+               "| treatment | g1 | g2 | mean at g1 | mean at g2 | gain | p |")
+    drawn = {h: t.splitlines() for t in tables for h in headers if t.startswith(h + "\n")}
+    assert sorted(drawn) == sorted(headers)
+    assert [len(drawn[h]) for h in headers] == [2 + 8, 2 + 4, 2 + 3]
+    for lines in drawn.values():
+        for line in lines:
+            assert line in results_md, line
     rank = [ln for ln in part.splitlines() if ln.startswith("Rank-sum p at generation 5000")]
     assert len(rank) == 1 and rank[0] in results_md
 
