@@ -12,9 +12,11 @@ References (build them outside this repository):
   protection, voxcad-code-2014); build with ``scripts/voxelyze/build_vx1.sh CHECKOUT``. It runs
   the VXA file that ``ts.save_vxa`` writes, as the paper's runs did.
 
-Robots are ``--robots FILE.npz`` or N seeded random legged robots (torchsoft.body.legged);
-``--controller neural`` gives them closed-loop networks whose synapses a random controller
-CPPN paints (torchsoft.control.neural), for ``--vx1`` built with ``build_vx1.sh --neural``.
+Robots are ``--robots FILE.npz`` (simulated with the settings the file stores, a
+champion's, else the defaults, as in simulate.py) or N seeded random legged robots
+(torchsoft.body.legged); ``--controller neural`` gives them closed-loop networks whose
+synapses a random controller CPPN paints (torchsoft.control.neural), for ``--vx1`` built
+with ``build_vx1.sh --neural``.
 ``field=value`` sets SimConfig fields (e.g. ``model=beam self_collision=false``); the
 references get the same world, materials, damping, dt fraction, amplitude and duration.
 The JSON holds per-robot fitness pairs, Spearman and Pearson correlations, the median
@@ -44,7 +46,7 @@ from scipy import stats
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's torchsoft, and simulate.py
 
-from simulate import parse_overrides  # noqa: E402
+from simulate import describe, parse_overrides, stored_settings  # noqa: E402
 
 import torchsoft as ts  # noqa: E402
 from torchsoft.body.legged import CONTROLLERS, legged_robots  # noqa: E402
@@ -224,9 +226,14 @@ def main(argv: list[str]) -> int:
                   file=sys.stderr)
             return 2
     try:
-        cfg = ts.SimConfig(**parse_overrides(args.overrides))
+        overrides = parse_overrides(args.overrides)
+        stored, unknown = {}, []
+        if args.robots:  # a robot file's stored settings (a champion's), as simulate.py
+            robots, metadata = ts.load_robots_with_metadata(args.robots)
+            stored, unknown = stored_settings(metadata)
+        cfg = ts.SimConfig(**{**stored, **overrides})
         if args.robots:
-            robots = ts.load_robots(args.robots)
+            print(describe(cfg, stored, overrides, unknown, "compare_voxelyze"), file=sys.stderr)
         elif args.controller == "neural":
             robots = neural_legged(args.n, args.resolution, args.seed)
         else:

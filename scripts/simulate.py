@@ -57,9 +57,8 @@ def stored_settings(metadata: dict) -> tuple[dict, list[str]]:
 def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str],
              script: str = "simulate") -> str:
     """One line: where the settings came from, and those that differ from the defaults."""
-    default = ts.SimConfig()
-    changed = [f"{k}={v}" for k, v in dataclasses.asdict(cfg).items()
-               if v != getattr(default, k)]
+    default = dataclasses.asdict(ts.SimConfig())  # (the world as a dict on both sides)
+    changed = [f"{k}={v}" for k, v in dataclasses.asdict(cfg).items() if v != default[k]]
     source = "the file's stored settings" if stored else "the defaults (the file stores none)"
     line = f"{script}: {source}"
     if overrides:

@@ -63,6 +63,29 @@ def test_reports_per_robot_pairs_and_agreement_against_a_reference(tmp_path):
     assert "note:" not in proc.stderr  # nothing the reference cannot follow
 
 
+def test_a_robot_file_is_compared_under_the_settings_it_stores(tmp_path):
+    """A champion is compared as it was evaluated (its stored ``sim``), as simulate.py and
+    export_vxa.py read it; a command-line field=value still wins."""
+    from torchsoft.body.legged import legged_robots
+
+    driver = tmp_path / "fake_driver"
+    driver.write_text(FAKE_DRIVER.format(python=sys.executable))
+    driver.chmod(0o755)
+    robots = legged_robots(2, 4, generator=torch.Generator().manual_seed(1))
+    stored = ts.SimConfig.voxelyze2().replace(cycles=0.5, settle_time=0.05, amplitude=0.1)
+    champions = tmp_path / "champions.npz"
+    ts.save_robots(champions, robots, metadata={"sim": stored.record()})
+    out = tmp_path / "report.json"
+    proc = run("--vx2", str(driver), "--robots", str(champions), "-o", str(out),
+               "--workers", "1", "amplitude=0.2")
+    assert proc.returncode == 0, proc.stderr
+    sim = json.loads(out.read_text())["sim"]
+    assert (sim["cycles"], sim["settle_time"], sim["voxelyze"]) == (0.5, 0.05, "vx2")
+    assert sim["amplitude"] == 0.2  # the override
+    assert "compare_voxelyze: the file's stored settings, overridden by amplitude=0.2" \
+        in proc.stderr
+
+
 def test_it_notes_a_setting_voxelyze_cannot_follow():
     cfg = ts.SimConfig.voxelyze2()
     assert caveats("vx2", cfg) == [] and caveats("vx2", cfg.replace(model="lattice")) == []

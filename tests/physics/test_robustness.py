@@ -248,6 +248,7 @@ def test_simulate_script_uses_the_files_stored_settings_and_overrides_win(tmp_pa
     assert row["fitness"] == pytest.approx(recorded, rel=1e-9)
     assert row["recorded_fitness"] == recorded
     assert "stored settings" in note and "amplitude=0.3" in note and "dtype=float64" in note
+    assert "world=" not in note  # the default flat world is not called a change
     default = float(ts.simulate(bots, ts.SimConfig(settle_time=0.05, cycles=1.0)).fitness[0])
     assert abs(default - recorded) > 1e-3 * abs(recorded)  # the stored settings matter
     row, note = run("cycles=2")
