@@ -46,7 +46,7 @@ from scipy import stats
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's torchsoft, and simulate.py
 
-from simulate import describe, parse_overrides, stored_settings  # noqa: E402
+from simulate import file_settings, parse_overrides  # noqa: E402
 
 import torchsoft as ts  # noqa: E402
 from torchsoft.body.legged import CONTROLLERS, legged_robots  # noqa: E402
@@ -227,19 +227,18 @@ def main(argv: list[str]) -> int:
             return 2
     try:
         overrides = parse_overrides(args.overrides)
-        stored, unknown = {}, []
-        if args.robots:  # a robot file's stored settings (a champion's), as simulate.py
+        if args.robots:  # under the settings the file stores (a champion's), as simulate.py
             robots, metadata = ts.load_robots_with_metadata(args.robots)
-            stored, unknown = stored_settings(metadata)
-        cfg = ts.SimConfig(**{**stored, **overrides})
-        if args.robots:
-            print(describe(cfg, stored, overrides, unknown, "compare_voxelyze"), file=sys.stderr)
-        elif args.controller == "neural":
-            robots = neural_legged(args.n, args.resolution, args.seed)
+            cfg, source = file_settings(metadata, overrides, "compare_voxelyze")
+            print(source, file=sys.stderr)
         else:
-            gen = torch.Generator().manual_seed(args.seed)
-            robots = legged_robots(args.n, args.resolution, generator=gen,
-                                   controller=args.controller)
+            cfg = ts.SimConfig(**overrides)
+            if args.controller == "neural":
+                robots = neural_legged(args.n, args.resolution, args.seed)
+            else:
+                gen = torch.Generator().manual_seed(args.seed)
+                robots = legged_robots(args.n, args.resolution, generator=gen,
+                                       controller=args.controller)
         if args.workers < 1:
             raise ValueError(f"workers: must be >= 1, got {args.workers}")
     except ValueError as err:

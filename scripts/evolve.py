@@ -49,7 +49,7 @@ from torchsoft.evolution.checkpoint import load_checkpoint
 from torchsoft.evolution.settings import (
     EvolveSchema,
     EvolveSettings,
-    from_config,
+    to_settings,
     treatments_of,
 )
 from torchsoft.evolution.stops import Interrupted, RunFailed, Stopped
@@ -99,13 +99,6 @@ def sweep_name(overrides: Any) -> str:
 
 
 OmegaConf.register_new_resolver("sweep_name", sweep_name, replace=True, use_cache=True)
-
-
-def to_settings(cfg: DictConfig) -> EvolveSettings:
-    """The composed config as the library's plain dataclass (no omegaconf types inside)."""
-    d = OmegaConf.to_container(cfg, resolve=True)
-    d.pop("hydra", None)
-    return from_config(d)
 
 
 def _known_keys() -> dict[str, set[str] | None]:

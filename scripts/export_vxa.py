@@ -20,7 +20,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's torchsoft, and simulate.py
 
-from simulate import describe, parse_overrides, stored_settings  # noqa: E402
+from simulate import file_settings, parse_overrides  # noqa: E402
 
 import torchsoft as ts  # noqa: E402
 
@@ -42,14 +42,13 @@ def main(argv: list[str]) -> int:
     try:
         overrides = parse_overrides(args.overrides)
         robots, metadata = ts.load_robots_with_metadata(args.file)
-        stored, unknown = stored_settings(metadata)
-        cfg = ts.SimConfig(**{**stored, **overrides})
+        cfg, source = file_settings(metadata, overrides, "export_vxa")
         b = robots.batch_size
         if args.index is not None and not 0 <= args.index < b:
             raise ValueError(f"index: must be in 0..{b - 1}, got {args.index}")
         indices = [args.index] if args.index is not None else list(range(b))
         paths = output_paths(Path(args.file), args.output, indices, b)
-        print(describe(cfg, stored, overrides, unknown, "export_vxa"), file=sys.stderr)
+        print(source, file=sys.stderr)
         for i, path in zip(indices, paths, strict=True):
             ts.save_vxa(path, robots, cfg, index=i)
             print(path)

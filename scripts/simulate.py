@@ -54,6 +54,15 @@ def stored_settings(metadata: dict) -> tuple[dict, list[str]]:
     return known, sorted(set(sim) - set(FIELDS))
 
 
+def file_settings(metadata: dict, overrides: dict,
+                  script: str = "simulate") -> tuple[ts.SimConfig, str]:
+    """The settings a robot file's robots run with (those it stores, else the defaults;
+    ``overrides`` win), and the one line that says where they came from (describe)."""
+    stored, unknown = stored_settings(metadata)
+    cfg = ts.SimConfig(**{**stored, **overrides})
+    return cfg, describe(cfg, stored, overrides, unknown, script)
+
+
 def describe(cfg: ts.SimConfig, stored: dict, overrides: dict, unknown: list[str],
              script: str = "simulate") -> str:
     """One line: where the settings came from, and those that differ from the defaults."""
@@ -98,13 +107,12 @@ def main(argv: list[str]) -> int:
     try:
         overrides = parse_overrides(argv[1:])
         robots, metadata = ts.load_robots_with_metadata(argv[0])
-        stored, unknown = stored_settings(metadata)
-        cfg = ts.SimConfig(**{**stored, **overrides})
+        cfg, source = file_settings(metadata, overrides)
         res = ts.simulate(robots.to(cfg.device), cfg)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(describe(cfg, stored, overrides, unknown), file=sys.stderr)
+    print(source, file=sys.stderr)
     if (note := code_note(metadata, cfg)) is not None:
         print(note, file=sys.stderr)
     recorded = recorded_fitness(metadata, robots.batch_size)

@@ -134,7 +134,7 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
         of submitted; None for any other point, which is submitted. A point whose settings
         or run directory would be refused is submitted too, so that its job says why."""
         from torchsoft.evolution.run import finished_best
-        from torchsoft.evolution.settings import from_config
+        from torchsoft.evolution.settings import to_settings
 
         assert self.hydra_context is not None and self.config is not None
         try:
@@ -144,14 +144,13 @@ class TorchsoftSlurmLauncher(SlurmLauncher):
             run_dir = Path(str(cfg.hydra.sweep.dir)) / str(cfg.hydra.sweep.subdir)
             if not (run_dir / "checkpoint.pt").is_file():
                 return None
-            task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
-            best = finished_best(from_config(OmegaConf.to_container(task, resolve=True)),
-                                 run_dir)
+            best = finished_best(to_settings(cfg), run_dir)
         except Exception as err:  # noqa: BLE001 (the job meets it again, and reports it)
             log.debug("#%d: submitted (not read as finished: %s)", idx, err)
             return None
         if best is None:
             return None
+        task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
         return JobReturn(overrides=overrides, cfg=task, hydra_cfg=cfg,
                          working_dir=str(run_dir), task_name=str(cfg.hydra.job.name),
                          status=JobStatus.COMPLETED, _return_value=max(best))

@@ -1,5 +1,5 @@
 """The paper's published numbers: marked on fitness.png, and its Table 1 set beside ours in
-results.md (analyze.py --paper-points; torchsoft.analysis.paper)."""
+results.md (analyze.py --paper-points; torchsoft.analysis.paper and report.table1_markdown)."""
 
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ def row(treatment, protection, threshold, resolution=5, best=20.0, trials=30):
 
 
 def test_table_1_beside_the_paper_takes_only_the_papers_treatments_in_its_order():
-    from torchsoft.analysis.paper import table1_markdown
+    from torchsoft.analysis.report import table1_markdown
 
     results = [row("control R=5", "control", "", best=22.0),
                row("morph t=0.2 R=5", "morph", 0.2, best=40.0),

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from torchsoft.analysis.paper import table1_markdown
+from torchsoft.analysis.paper import BEST_DISTANCE_R5, MEASURES, P_R5, PROTECTIONS, TABLE1_R5
 from torchsoft.analysis.runs import Treatment
 from torchsoft.analysis.statistics import mean_ci, rank_sum_method, rank_sum_p
 from torchsoft.analysis.summary import TreatmentSummary
@@ -221,11 +221,58 @@ def write_csv(rows: Iterable[Row], path: str | Path) -> Path:
     return path
 
 
+def paper_protection(row: Row) -> str | None:
+    """The paper's treatment (paper.PROTECTIONS) a results row stands for, or None: matched
+    by its protection, at R=5, and morph protection only without a threshold (the paper's
+    Table 1 is threshold 0)."""
+    if int(row["resolution"]) != 5 or row["protection"] not in PROTECTIONS:
+        return None
+    if row["protection"] == "morph" and row["threshold"] not in ("", None, 0, 0.0):
+        return None
+    return row["protection"]
+
+
+def table1_markdown(results: Sequence[Row], pvalues: Sequence[Row]) -> list[str]:
+    """Markdown lines: this analysis's Table 1 measures (results_rows, each with its CI)
+    beside the paper's, and the rank-sum p-values at the same generation beside the
+    paper's; empty when no treatment matches one of the paper's."""
+    ours = {p: r for r in results if (p := paper_protection(r))}
+    if not ours:
+        return []
+    cols = [p for p in PROTECTIONS if p in ours]
+    (gen,) = {ours[p]["generation"] for p in cols}
+    trials = "/".join(str(ours[p]["trials"]) for p in cols)
+    lines = [f"Generation {gen}, {trials} trials ({' / '.join(cols)}); the paper: generation "
+             "5000, 30 trials a treatment.", "",
+             "| measure | " + " | ".join(ours[p]["treatment"] for p in cols)
+             + " | the paper at 5000 (" + " / ".join(cols) + ") |",
+             "| --- |" + " --- |" * len(cols) + " --- |"]
+    for key, name in MEASURES.items():
+        paper = " / ".join("—" if (v := TABLE1_R5[key][p]) is None else f"{v:g}" for p in cols)
+        lines.append(f"| {name} | " + " | ".join(_ci(ours[p], key) for p in cols)
+                     + f" | {paper} |")
+    at_gen = {p: v for p in cols for g, v in BEST_DISTANCE_R5[p] if g == gen and g != 5000}
+    if at_gen:
+        lines += ["", f"The paper's mean best distance at generation {gen}: "
+                  + ", ".join(f"{p} {v:g}" for p, v in at_gen.items()) + "."]
+    label = {ours[p]["treatment"]: p for p in cols}
+    found = {}
+    for r in pvalues:
+        a, b = label.get(r["a"]), label.get(r["b"])
+        if r["test"] == "between" and a and b and r["a_generation"] == gen:
+            found[(a, b) if (a, b) in P_R5 else (b, a)] = float(r["p"])
+    pairs = [f"{a} vs {b} p = {f'{found[a, b]:.2g}' if math.isfinite(found[a, b]) else 'n/a'}"
+             f" (the paper: {P_R5[a, b]:.2g})" for a, b in P_R5 if (a, b) in found]
+    if pairs:
+        lines += ["", f"Rank-sum p at generation {gen}: " + "; ".join(pairs) + "."]
+    return lines
+
+
 def results_markdown(results: Sequence[Row], pvalues: Sequence[Row],
                      by_generation: Sequence[Row] = (), *, paper: bool = False) -> str:
     """The tables as Markdown, laid out like the paper's results tables, and (given
     :func:`generation_rows`) the mean best fitness at each chosen generation; with
-    ``paper``, the Table 1 measures beside the paper's (:func:`paper.table1_markdown`)."""
+    ``paper``, the Table 1 measures beside the paper's (:func:`table1_markdown`)."""
     lines = ["# Results", ""]
     verdicts = verdict_lines(pvalues)
     if verdicts:

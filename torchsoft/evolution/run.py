@@ -200,14 +200,17 @@ def finished_best(settings: EvolveSettings, run_dir: str | os.PathLike) -> tuple
     checkpoint of another run."""
     s = validate(settings)
     rules, sim = _build(s)
-    ckpt = _resumable(s, _identity(s, rules, sim), Path(run_dir))
-    if ckpt is None or ckpt["generation"] != s.generations or not _finished_history(run_dir):
+    return _final_best(s, _resumable(s, _identity(s, rules, sim), Path(run_dir)), run_dir)
+
+
+def _final_best(s: EvolveSettings, ckpt: dict | None,
+                run_dir: str | os.PathLike) -> tuple[float, ...] | None:
+    """The trials' final bests when ``ckpt`` is a finished run's (at ``s.generations``,
+    its history written whole, as a run's end writes it); else None."""
+    if ckpt is None or ckpt["generation"] != s.generations \
+            or not HistoryWriter(run_dir).path.is_file():
         return None
     return tuple(curve_point(Population.from_state_dict(ckpt["population"]))[0].tolist())
-
-
-def _finished_history(run_dir: str | os.PathLike) -> bool:
-    return HistoryWriter(run_dir).path.is_file()  # written whole when a run finishes
 
 
 def run_evolution(
@@ -257,18 +260,16 @@ def _evolve(settings: EvolveSettings, run_dir: Path, evaluate: Evaluator | None,
     files.prepare(s, identity)
     history = HistoryWriter(run_dir)
 
-    if ckpt is not None and _finished_history(run_dir):
-        if ckpt["generation"] == s.generations:  # finished: nothing to do
-            best = curve_point(Population.from_state_dict(ckpt["population"]))[0]
-            return RunSummary(run_dir, seeds, names, tuple(best.tolist()), s.generations,
-                              time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
-        if not history.reopened():
-            # A finished run relaunched with more generations: its final checkpoint goes
-            # on, with the merged history as part 0. Checkpoint first, so that a crash in
-            # between leaves a state that this branch completes.
-            ckpt["history_parts"] = 1
-            save_checkpoint(run_dir, ckpt)
-            history.reopen()
+    if (best := _final_best(s, ckpt, run_dir)) is not None:  # finished: nothing to do
+        return RunSummary(run_dir, seeds, names, best, s.generations,
+                          time.perf_counter() - launch, 0, 0.0, int(ckpt["generation"]))
+    if ckpt is not None and history.path.is_file() and not history.reopened():
+        # A finished run relaunched with more generations: its final checkpoint goes on,
+        # with the merged history as part 0. Checkpoint first, so that a crash in between
+        # leaves a state that this branch completes.
+        ckpt["history_parts"] = 1
+        save_checkpoint(run_dir, ckpt)
+        history.reopen()
     if s.task != "flat" or not sim.world.flat or sim.fitness != "xy":
         log.info("task %s: %s, fitness %s, friction %s", s.task, sim.world.describe(),
                  sim.fitness, sim.preset.floor_friction)

@@ -247,6 +247,15 @@ class EvolveSchema(EvolveSettings):
     genome: Any = dataclasses.field(default_factory=GenomeSettings)
 
 
+def to_settings(cfg: Any) -> EvolveSettings:
+    """The composed Hydra config (an omegaconf DictConfig) as plain settings, its
+    ``hydra`` node left out before anything is resolved (no run setting refers to it)."""
+    from omegaconf import OmegaConf
+
+    task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+    return from_config(OmegaConf.to_container(task, resolve=True))
+
+
 def from_config(d: dict) -> EvolveSettings:
     """Plain settings from the composed config as a dict (``sim.device: null`` left out:
     the run's ``device`` holds it)."""

@@ -260,8 +260,6 @@ class LaneColumns:
         return lane
 
 
-
-
 def ground_mesh(world: World, lane: Lane, voxel_size: float,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The ground under a lane as a height-field mesh in lane coordinates: vertices
